@@ -14,7 +14,9 @@ controller:
   # The residual takes its momentum from a lag-free central difference of q (one sample late):
   # the filtered encoder velocity lags ~2 ms, which the -J^T F_hat cancellation feeds back.
   observer: {K_I: 50, velocity: central_difference, torque: measured, use_robot_gravity: true, tare_time: 0.2}
-  control: {k_f: 5.8, k_df: 18.5, K_nu: [42, 42], K_i: [155, 155], K_N: 15}
+  # K_PN: null-space posture stiffness toward q at engagement (an extension, docs/method.md):
+  # with damping alone the wrist drifts over the 4 laps, and joint 6 crossed its limit.
+  control: {k_f: 5.8, k_df: 18.5, K_nu: [42, 42], K_i: [155, 155], K_N: 15, K_PN: 5}
   supervisor: {engage_force: 5.0, release_ratio: 0.5}
 reference:
   F_d: 15.0

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Prints the metrics of several hfvc runs as one table, with the simulation issue's bounds.
+"""Prints the metrics of several hfvc runs as one table, with the bounds of experiments/acceptance.yaml.
 
 usage: summarize.py RUN_DIR [RUN_DIR ...]
 A bound is "realistic" or "ideal" (10x tighter) by the run's name; PASS/FAIL is printed per cell.
@@ -8,37 +8,24 @@ import json
 import sys
 from pathlib import Path
 
-# metric: (realistic bound check, formatter); ideal bounds are 10x tighter
-BOUNDS = {
-    "rms_force_error": ("<=", 1.5, "N"),
-    "rms_estimate_error": ("<=", 1.5, "N"),
-    "rms_velocity_error": ("<=", 0.003, "m/s"),
-    "path_slope_error": ("<=", 0.1, ""),
-    "circle_radius_error": ("<=", 0.005, "m"),
-    "circle_laps": (">=", 3.5, ""),
-    "engage_delay": ("<=", 0.020, "s"),
-    "rest_time_after_release": ("<=", 0.5, "s"),
-    "max_torque_ratio": ("<=", 1.0, ""),
-    "min_joint_margin": (">=", 0.0, "rad"),
-}
-TIGHTEN = {"rms_force_error", "rms_estimate_error", "rms_velocity_error", "path_slope_error", "circle_radius_error"}
+import yaml
+
+ACCEPTANCE = Path(__file__).resolve().parent.parent / "experiments" / "acceptance.yaml"
 
 
-def derived(m):
-    out = {k: v["value"] for k, v in m.items()}
-    if "path_slope" in out:
-        out["path_slope_error"] = abs(out["path_slope"] - out["path_slope_expected"])
-    if "circle_radius" in out:
-        out["circle_radius_error"] = abs(out["circle_radius"] - out["circle_radius_expected"])
-    return out
+def load_bounds(path=ACCEPTANCE):
+    spec = yaml.safe_load(Path(path).read_text())
+    bounds = {k: (b["op"], float(b["value"]), b.get("unit", "")) for k, b in spec["bounds"].items()}
+    return bounds, set(spec.get("tighten", []))
 
 
 def main(dirs):
+    BOUNDS, TIGHTEN = load_bounds()
     rows, failures = [], 0
     for d in dirs:
         s = json.loads((Path(d) / "summary.json").read_text())
         ideal = s["scenario"].endswith("_ideal")
-        vals = derived(s["metrics"])
+        vals = {k: v["value"] for k, v in s["metrics"].items()}
         for key, (op, bound, unit) in BOUNDS.items():
             if key not in vals or vals[key] is None:
                 continue

@@ -61,12 +61,12 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params)
   out_.tau = Eigen::VectorXd::Zero(n);
   tau_in_ = beta_ = g_used_ = q_hold_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
   q_h1_ = q_h2_ = tau_h1_ = g_h1_ = dq_c_ = Eigen::VectorXd::Zero(n);
-  controller_.reset(ctrl_state_);
+  controller_.reset(ctrl_state_, Eigen::VectorXd::Zero(n));  // sizes the state once
 }
 
 void Pipeline::reset() noexcept {
   observer_.reset(obs_state_);
-  controller_.reset(ctrl_state_);
+  controller_.reset(ctrl_state_, q_hold_);
   supervisor_.reset(sup_state_);
   frame_state_ = TaskFrameState{};
   has_hold_ = false;
@@ -114,6 +114,7 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
     supervisor_.step(sup_state_, in);
     out_.mode_changed = sup_state_.entered;
     out_.mode = sup_state_.mode;
+    out_.stop_reason = sup_state_.stop_reason;
     out_.tau.setZero();
     return out_;
   }
@@ -186,7 +187,7 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
     out_.mode_changed = true;
     if (mode == Mode::kEngaged) {
       latched_ = out_.contact;
-      controller_.reset(ctrl_state_);
+      controller_.reset(ctrl_state_, q);  // posture reference: q at engagement
     }
     if (mode == Mode::kIdle || mode == Mode::kHold) has_hold_ = false;
   }
@@ -199,7 +200,7 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
   switch (mode) {
     case Mode::kEngaged: {
       const bool ok = out_.frame_status != FrameStatus::kNoFrame &&
-                      controller_.compute(data_, dq, out_.R, out_.force.F, ref, ctrl_state_, out_.tau, out_.control);
+                      controller_.compute(data_, q, dq, out_.R, out_.force.F, ref, ctrl_state_, out_.tau, out_.control);
       if (!ok) {  // singular contact or lost frame: brake now, the supervisor stops next cycle
         brakeTorque(dq);
         SupervisorInput stop = in;
@@ -221,6 +222,7 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
       break;
   }
   out_.mode = sup_state_.mode;
+  out_.stop_reason = sup_state_.stop_reason;
 
   // ---- torque limits: the total joint torque (with the robot's gravity term) stays inside ----
   const Eigen::VectorXd& lim = model_.torqueLimit();

@@ -24,3 +24,7 @@ foreach(t IN LISTS HFVC_TESTS)
   target_link_libraries(${t} PRIVATE hfvc_test_support hfvc_sim)
   gtest_discover_tests(${t} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endforeach()
+
+# docs/parameters.md is generated from the scenario schema and must not go stale.
+add_test(NAME docs_parameters_current
+         COMMAND ${PROJECT_SOURCE_DIR}/scripts/gen_params_doc.sh --check $<TARGET_FILE:hfvc_cli>)

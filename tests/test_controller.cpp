@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <random>
 #include <sstream>
 
@@ -23,6 +24,7 @@ struct ControllerTest : ::testing::Test {
   HybridControllerParams params(bool gravity = true) {
     HybridControllerParams p;
     p.K_N = Eigen::VectorXd::Constant(7, 15.0);
+    p.K_PN = Eigen::VectorXd::Constant(7, 10.0);  // the posture term must not disturb the task
     p.include_gravity = gravity;
     return p;
   }
@@ -74,10 +76,11 @@ TEST_F(ControllerTest, TaskFrameAccelerationEqualsTheCommandOnLinksFourToSeven) 
       ref.nu_d << 0.1 * n(rng), 0.1 * n(rng);
       ref.dnu_d << n(rng), n(rng);
       HybridControllerState s;
+      ctrl.reset(s, q + 0.3 * randomV());  // a posture reference away from q: K_PN acts
       s.e_nu << 0.01 * n(rng), 0.01 * n(rng);
       HybridControllerDiagnostics diag;
       Eigen::VectorXd tau(7);
-      if (!ctrl.compute(data, dq, R, F, ref, s, tau, diag)) continue;  // near-singular contact: refused
+      if (!ctrl.compute(data, q, dq, R, F, ref, s, tau, diag)) continue;  // near-singular contact: refused
       const Eigen::Vector3d acc = taskAcceleration(q, dq, tau, F, R);
       const double err = (acc - diag.a_c).norm() / diag.a_c.norm();
       worst = std::max(worst, err);
@@ -111,7 +114,10 @@ TEST_F(ControllerTest, ThePrintedFormCouplesTheTaskAxes) {
 }
 
 TEST_F(ControllerTest, ForceLoopPushesTowardTheHumanWhenTheForceIsTooLow) {
-  HybridController ctrl(7, params());
+  for (double v_max : {10.0, 0.1}) {  // unsaturated: the printed law; saturated: the speed bound
+  HybridControllerParams p = params();
+  p.max_force_speed = v_max;
+  HybridController ctrl(7, p);
   const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
   const Eigen::VectorXd dq = Eigen::VectorXd::Zero(7);
   computeDynamics(model, data, q, dq);
@@ -122,14 +128,19 @@ TEST_F(ControllerTest, ForceLoopPushesTowardTheHumanWhenTheForceIsTooLow) {
   for (double f : {8.0, 25.0}) {
     frame.update(fs, f * w, R);
     HybridControllerState s;
+    ctrl.reset(s, q);
     HybridControllerDiagnostics diag;
     Eigen::VectorXd tau(7);
     ControlReference ref;
     ref.F_d = 15.0;
-    ASSERT_TRUE(ctrl.compute(data, dq, R, f * w, ref, s, tau, diag));
+    ASSERT_TRUE(ctrl.compute(data, q, dq, R, f * w, ref, s, tau, diag));
     const Eigen::Vector3d acc = taskAcceleration(q, dq, tau, f * w, R);
-    // too little force: accelerate along -w, into the hand; too much: along +w, away from it
-    EXPECT_NEAR(acc.z(), -5.3 * (15.0 - f), 1e-9) << "|F| = " << f;
+    // too little force: accelerate along -w, into the hand; too much: along +w, away from it.
+    // At rest, y_f'' = k_df sat(k_f e_f / k_df) = k_f e_f when unsaturated.
+    const double target = std::clamp(5.3 * (15.0 - f) / 18.5, -v_max, v_max);
+    EXPECT_NEAR(acc.z(), -18.5 * target, 1e-9) << "|F| = " << f << ", v_max = " << v_max;
+    EXPECT_EQ(diag.force_speed_limited, v_max < 1.0);
+  }
   }
 }
 
@@ -147,11 +158,12 @@ TEST_F(ControllerTest, FrameRateTermIsAddedWhenEnabled) {
   frame.update(fs, F0, R0);
   frame.update(fs, F1, R1);
   HybridControllerState s;
+  ctrl.reset(s, q);
   HybridControllerDiagnostics diag;
   Eigen::VectorXd tau(7);
   ControlReference ref;
-  ASSERT_TRUE(ctrl.compute(data, dq, R0, F0, ref, s, tau, diag));
-  ASSERT_TRUE(ctrl.compute(data, dq, R1, F1, ref, s, tau, diag));
+  ASSERT_TRUE(ctrl.compute(data, q, dq, R0, F0, ref, s, tau, diag));
+  ASSERT_TRUE(ctrl.compute(data, q, dq, R1, F1, ref, s, tau, diag));
   const Eigen::VectorXd ddq = pinocchio::aba(model.pinocchio(), plant.data_, q, dq,
                                              Eigen::VectorXd(tau + data.J_c.transpose() * F1));
   const Eigen::Vector3d xdd = data.J_c * ddq + data.dJc_dq;
@@ -172,14 +184,50 @@ TEST_F(ControllerTest, VelocityIntegralIsClampedAgainstWindup) {
   TaskFrameState fs;
   frame.update(fs, Eigen::Vector3d(0, 15, 0), R);
   HybridControllerState s;
+  ctrl.reset(s, q);
   HybridControllerDiagnostics diag;
   Eigen::VectorXd tau(7);
   ControlReference ref;
   ref.nu_d << 1.0, -1.0;  // unreachable from rest within the window: the integral saturates
-  for (int k = 0; k < 100; ++k) ctrl.compute(data, Eigen::VectorXd::Zero(7), R, Eigen::Vector3d(0, 15, 0), ref, s, tau, diag);
+  for (int k = 0; k < 100; ++k) ctrl.compute(data, q, Eigen::VectorXd::Zero(7), R, Eigen::Vector3d(0, 15, 0), ref, s, tau, diag);
   EXPECT_TRUE(diag.windup);
   EXPECT_DOUBLE_EQ(s.e_nu[0], 0.01);
   EXPECT_DOUBLE_EQ(s.e_nu[1], -0.01);
+}
+
+// The posture term lives in the null space: it changes no task acceleration (J dddq = 0), and
+// it moves the joints toward q_N in the metric of M (e^T M dddq = k e^T M P_c e >= 0, since
+// M P_c is the M-orthogonal projector onto the null space, scaled by M).
+TEST_F(ControllerTest, PostureTermActsOnlyInTheNullSpaceTowardThePosture) {
+  HybridControllerParams p0 = params(), p1 = params();
+  p0.K_PN.setZero();
+  p1.K_PN.setConstant(10.0);
+  HybridController c0(7, p0), c1(7, p1);
+  double worst_task = 0.0;
+  for (int trial = 0; trial < 50; ++trial) {
+    const Eigen::VectorXd q = randomQ(), dq = randomV(), q_N = q + 0.3 * randomV();
+    computeDynamics(model, data, q, dq);
+    computeContactKinematics(model, data, randomContact(4 + trial % 4));
+    const Eigen::Vector3d F(3.0, 12.0, -2.0);
+    Eigen::Matrix3d R;
+    TaskFrameState fs;
+    frame.update(fs, F, R);
+    HybridControllerState s0, s1;
+    c0.reset(s0, q_N);
+    c1.reset(s1, q_N);
+    HybridControllerDiagnostics d0, d1;
+    Eigen::VectorXd tau0(7), tau1(7);
+    ControlReference ref;
+    if (!c0.compute(data, q, dq, R, F, ref, s0, tau0, d0)) continue;
+    ASSERT_TRUE(c1.compute(data, q, dq, R, F, ref, s1, tau1, d1));
+    const Eigen::VectorXd dddq = data.M_llt.solve(Eigen::VectorXd(tau1 - tau0));  // exact plant: ddq = a
+    const Eigen::VectorXd e = q_N - q;
+    worst_task = std::max(worst_task, (data.J_c * dddq).norm() / dddq.norm());
+    EXPECT_GE(e.dot(data.M * dddq), -1e-9 * e.norm() * (data.M * dddq).norm());
+    EXPECT_GT(dddq.norm(), 1e-3);
+  }
+  EXPECT_LT(worst_task, 1e-9);
+  RecordProperty("worst_task_leak_relative", std::to_string(worst_task));
 }
 
 TEST_F(ControllerTest, RefusesASingularContact) {
@@ -187,9 +235,10 @@ TEST_F(ControllerTest, RefusesASingularContact) {
   computeDynamics(model, data, Eigen::VectorXd::Zero(7), Eigen::VectorXd::Zero(7));
   computeContactKinematics(model, data, {3, Eigen::Vector3d(0.07, 0.0, 0.1)});  // link 3: rank 2
   HybridControllerState s;
+  ctrl.reset(s, Eigen::VectorXd::Zero(7));
   HybridControllerDiagnostics diag;
   Eigen::VectorXd tau = Eigen::VectorXd::Constant(7, 42.0);
-  EXPECT_FALSE(ctrl.compute(data, Eigen::VectorXd::Zero(7), Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 10),
+  EXPECT_FALSE(ctrl.compute(data, Eigen::VectorXd::Zero(7), Eigen::VectorXd::Zero(7), Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 10),
                             ControlReference{}, s, tau, diag));
   EXPECT_EQ(tau, Eigen::VectorXd::Constant(7, 42.0));
   EXPECT_LT(diag.lambda_min, 1e-4);

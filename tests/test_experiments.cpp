@@ -1,13 +1,15 @@
 // Scenarios and the closed-loop experiment runner (MuJoCo plant, human, camera, pipeline).
-// Asserts only what the current implementation meets; the open gaps are listed in the
-// simulation issue's notes.
+// The four shipped experiments run in full and are held to experiments/acceptance.yaml, the
+// same bounds the main job's table prints.
 #include "hfvc/common/validation.hpp"
 #include "hfvc/sim/experiment.hpp"
 
 #include <gtest/gtest.h>
+#include <yaml-cpp/yaml.h>
 
 #include <cstdio>
 #include <fstream>
+#include <set>
 #include <unistd.h>
 
 using namespace hfvc;
@@ -99,5 +101,37 @@ TEST(Experiment, IdealExperimentOneMeetsItsBounds) {
                         "nud_v"})
     EXPECT_NO_THROW(r.log.column(c)) << c;
 }
+
+// The paper's experiments, in full (43.5 s for experiment 2), against the acceptance bounds.
+struct FullExperiment : ::testing::TestWithParam<std::string> {};
+
+TEST_P(FullExperiment, MeetsTheAcceptanceBounds) {
+  const std::string name = GetParam();
+  const Scenario s = loadScenario(kRoot + "/experiments/" + name + ".yaml", {}, kRoot);
+  const RunResult r = runExperiment(s);
+  const YAML::Node spec = YAML::LoadFile(kRoot + "/experiments/acceptance.yaml");
+  std::set<std::string> tighten;
+  for (const auto& t : spec["tighten"]) tighten.insert(t.as<std::string>());
+  const bool ideal = name.size() > 6 && name.substr(name.size() - 6) == "_ideal";
+  int checked = 0;
+  for (const auto& kv : spec["bounds"]) {
+    const std::string key = kv.first.as<std::string>();
+    const auto it = r.metrics.find(key);
+    if (it == r.metrics.end()) continue;  // e.g. the circle metrics on experiment 1
+    const double bound = kv.second["value"].as<double>() / (ideal && tighten.count(key) ? 10.0 : 1.0);
+    const double v = it->second.value;
+    if (kv.second["op"].as<std::string>() == "<=")
+      EXPECT_LE(v, bound) << name << ": " << key;
+    else
+      EXPECT_GE(v, bound) << name << ": " << key;
+    RecordProperty(key, std::to_string(v));
+    ++checked;
+  }
+  EXPECT_GE(checked, 9) << "metrics missing from the summary";
+}
+
+INSTANTIATE_TEST_SUITE_P(Shipped, FullExperiment,
+                         ::testing::Values("exp1_link6_line", "exp1_link6_line_ideal", "exp2_link7_circle",
+                                           "exp2_link7_circle_ideal"));
 
 }  // namespace

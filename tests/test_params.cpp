@@ -47,6 +47,10 @@ std::vector<BadParam> badParams() {
   scalar("control.K_i[0]", [](PipelineParams& p) -> double& { return p.control.K_i[0]; }, {0.0, -135.0, kNaN});
   scalar("control.K_i[1]", [](PipelineParams& p) -> double& { return p.control.K_i[1]; }, {0.0});
   vec("control.K_N", [](PipelineParams& p) -> Eigen::VectorXd& { return p.control.K_N; });
+  v.push_back({"control.K_PN", [](PipelineParams& p) { p.control.K_PN = Eigen::VectorXd::Constant(7, -1.0); }});
+  v.push_back({"control.K_PN", [](PipelineParams& p) { p.control.K_PN = Eigen::VectorXd::Constant(7, kNaN); }});
+  v.push_back({"control.K_PN", [](PipelineParams& p) { p.control.K_PN = Eigen::VectorXd::Constant(6, 1.0); }});
+  scalar("control.max_force_speed", [](PipelineParams& p) -> double& { return p.control.max_force_speed; }, {0.0, -0.1, 11.0, kNaN});
   scalar("control.integral_limit", [](PipelineParams& p) -> double& { return p.control.integral_limit; }, {0.0, 100.0, kNaN});
   scalar("control.min_inverse_inertia", [](PipelineParams& p) -> double& { return p.control.min_inverse_inertia; }, {0.0, kNaN});
   scalar("supervisor.engage_force", [](PipelineParams& p) -> double& { return p.supervisor.engage_force; }, {0.0, -5.0, kNaN});
@@ -59,6 +63,8 @@ std::vector<BadParam> badParams() {
   scalar("supervisor.rest_joint_speed", [](PipelineParams& p) -> double& { return p.supervisor.rest_joint_speed; }, {0.0, kNaN});
   scalar("supervisor.rest_time", [](PipelineParams& p) -> double& { return p.supervisor.rest_time; }, {-1.0, kNaN});
   scalar("supervisor.max_brake_time", [](PipelineParams& p) -> double& { return p.supervisor.max_brake_time; }, {0.0, 20.0, kNaN});
+  scalar("supervisor.max_contact_speed", [](PipelineParams& p) -> double& { return p.supervisor.max_contact_speed; }, {0.0, -1.0, 20.0, kNaN});
+  scalar("supervisor.max_force", [](PipelineParams& p) -> double& { return p.supervisor.max_force; }, {0.0, 4.0, kNaN});
   scalar("supervisor.rearm_time", [](PipelineParams& p) -> double& { return p.supervisor.rearm_time; }, {-1.0, kNaN});
   vec("hold.K_p", [](PipelineParams& p) -> Eigen::VectorXd& { return p.hold.K_p; });
   vec("hold.K_d", [](PipelineParams& p) -> Eigen::VectorXd& { return p.hold.K_d; });

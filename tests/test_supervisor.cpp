@@ -39,6 +39,37 @@ TEST_F(SupervisorTest, EngagesAfterTheDwellAboveTheThreshold) {
   EXPECT_TRUE(s.entered);
 }
 
+TEST_F(SupervisorTest, ContactSpeedAboveTheCapStopsAtOnceAndSaysWhy) {
+  run(input(15.0), 100);
+  ASSERT_EQ(s.mode, Mode::kEngaged);
+  SupervisorInput in = input(15.0);
+  in.contact_speed = 0.25;  // at the cap: allowed
+  run(in, 10);
+  EXPECT_EQ(s.mode, Mode::kEngaged);
+  in.contact_speed = 0.2501;
+  sup.step(s, in);
+  EXPECT_EQ(s.mode, Mode::kStopping);
+  EXPECT_EQ(s.stop_reason, StopReason::kOverSpeed);
+  EXPECT_STREQ(toString(s.stop_reason), "over_speed");
+}
+
+TEST_F(SupervisorTest, EstimatedForceAboveTheSafetyThresholdStopsAtOnce) {
+  run(input(15.0), 100);
+  ASSERT_EQ(s.mode, Mode::kEngaged);
+  run(input(80.0), 10);
+  EXPECT_EQ(s.mode, Mode::kEngaged);
+  sup.step(s, input(80.01));
+  EXPECT_EQ(s.mode, Mode::kStopping);
+  EXPECT_EQ(s.stop_reason, StopReason::kOverForce);
+}
+
+TEST_F(SupervisorTest, AReleaseIsRecordedAsTheStopReason) {
+  run(input(15.0), 100);
+  run(input(2.0), 10);
+  EXPECT_EQ(s.mode, Mode::kStopping);
+  EXPECT_EQ(s.stop_reason, StopReason::kReleased);
+}
+
 TEST_F(SupervisorTest, DoesNotEngageWhenTheEstimateIsNotUsable) {
   run(input(12.0, /*can_engage=*/false), 100);
   EXPECT_EQ(s.mode, Mode::kIdle);

@@ -87,6 +87,7 @@ struct PipelineOutput {
   Eigen::VectorXd tau;      ///< commanded torque [N m], size n (excludes g if the robot adds it)
   Mode mode = Mode::kIdle;
   bool mode_changed = false;
+  StopReason stop_reason = StopReason::kNone;  ///< reason of the last stop or fault
   FrameStatus frame_status = FrameStatus::kNoFrame;
   ForceEstimate force;      ///< F_hat, rank and singular values of J_c
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();  ///< task frame (world <- task)

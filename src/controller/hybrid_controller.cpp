@@ -14,6 +14,8 @@ void HybridControllerParams::validate(int n) const {
     requireRange("control.K_i[" + std::to_string(i) + "]", K_i[i], 0.0, 1e6, true, "1/s^2");
   }
   requirePositiveVector("control.K_N", K_N, n, "1/s", 1e4);
+  if (K_PN.size() != 0) requireNonNegativeVector("control.K_PN", K_PN, n, "1/s^2", 1e4);
+  requireRange("control.max_force_speed", max_force_speed, 0.0, 10.0, true, "m/s");
   requireRange("control.integral_limit", integral_limit, 0.0, 10.0, true, "m");
   requireRange("control.min_inverse_inertia", min_inverse_inertia, 0.0, 1e3, true, "1/kg");
   requireRange("control.dt", dt, 0.0, 0.1, true, "s");
@@ -22,14 +24,18 @@ void HybridControllerParams::validate(int n) const {
 HybridController::HybridController(int n, HybridControllerParams params)
     : n_(n), params_(std::move(params)), X_(n, 3), Jpinv_(n, 3), q0_(n), a_(n) {
   params_.validate(n);
+  if (params_.K_PN.size() == 0) params_.K_PN = Eigen::VectorXd::Zero(n);
 }
 
-void HybridController::reset(HybridControllerState& s) const {
+void HybridController::reset(HybridControllerState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const {
   s.e_nu.setZero();
   s.has_R_prev = false;
+  if (s.q_N.size() != n_) s.q_N.resize(n_);
+  s.q_N = q;
 }
 
-bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& dq,
+bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+                               const Eigen::Ref<const Eigen::VectorXd>& dq,
                                const Eigen::Matrix3d& R, const Eigen::Vector3d& F_hat, const ControlReference& ref,
                                HybridControllerState& s, Eigen::Ref<Eigen::VectorXd> tau,
                                HybridControllerDiagnostics& diag) {
@@ -67,7 +73,10 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
 
   // Force loop along -w (into the human): stable sign, see header.
   const double yf_dot = -diag.tx_dot.z();
-  const double yf_acc = params_.k_f * diag.e_f - params_.k_df * yf_dot;
+  const double v_target = params_.k_f * diag.e_f / params_.k_df;
+  const double v_f = std::min(std::max(v_target, -params_.max_force_speed), params_.max_force_speed);
+  diag.force_speed_limited = v_f != v_target;
+  const double yf_acc = params_.k_df * (v_f - yf_dot);
   diag.a_c << nu_acc, -yf_acc;
 
   // Cartesian acceleration of the contact point, world frame.
@@ -77,8 +86,8 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   s.R_prev = R;
   s.has_R_prev = true;
 
-  // a = J^# (x_acc - J q0) + q0,  q0 = -K_N dq   (= J^# x_acc + P_c q0).
-  q0_ = -params_.K_N.cwiseProduct(dq);
+  // a = J^# (x_acc - J q0) + q0,  q0 = -K_N dq + K_PN (q_N - q)   (= J^# x_acc + P_c q0).
+  q0_ = params_.K_PN.cwiseProduct(s.q_N - q) - params_.K_N.cwiseProduct(dq);
   a_.noalias() = Jpinv_ * (x_acc - J * q0_);
   a_ += q0_;
 

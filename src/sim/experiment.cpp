@@ -125,7 +125,7 @@ RunResult runExperiment(const Scenario& s) {
   C.addXyz("v");
   C.addXyz("xc_dot");
   for (const char* c : {"nu_true_u", "nu_true_v", "rank", "sigma_min", "contact_valid", "contact_link", "frame_status",
-                        "saturated", "tau_ratio", "q_margin"})
+                        "saturated", "tau_ratio", "q_margin", "stop_reason"})
     C.add(c);
   C.addVec("q_true", n);
   log.columns.assign(log.names.size(), {});
@@ -226,6 +226,7 @@ RunResult runExperiment(const Scenario& s) {
       }
       row.push_back(ratio);
       row.push_back(margin);
+      row.push_back(static_cast<double>(static_cast<int>(out.stop_reason)));
       for (int i = 0; i < n; ++i) row.push_back(tr.q[i]);
       for (std::size_t i = 0; i < row.size(); ++i) log.columns[i].push_back(row[i]);
     }
@@ -294,6 +295,8 @@ RunResult runExperiment(const Scenario& s) {
       const Eigen::Vector2d ab = A.colPivHouseholderQr().solve(W);
       res.metrics["path_slope"] = {ab[1], "", "slope of the contact path in the (u, v) plane"};
       res.metrics["path_slope_expected"] = {s.reference.nu_d[1] / s.reference.nu_d[0], "", "nu_d,v / nu_d,u"};
+      res.metrics["path_slope_error"] = {std::abs(ab[1] - s.reference.nu_d[1] / s.reference.nu_d[0]), "",
+                                         "|path_slope - path_slope_expected|"};
     } else {
       // Kasa circle fit: u^2 + v^2 + D u + E v + F = 0
       Eigen::MatrixXd A(m, 3);
@@ -314,6 +317,8 @@ RunResult runExperiment(const Scenario& s) {
       }
       res.metrics["circle_radius"] = {radius, "m", "least-squares circle radius of the contact path"};
       res.metrics["circle_radius_expected"] = {s.reference.radius, "m", "rho of eq. (24)"};
+      res.metrics["circle_radius_error"] = {std::abs(radius - s.reference.radius), "m",
+                                            "|circle_radius - circle_radius_expected|"};
       res.metrics["circle_laps"] = {std::abs(angle) / (2 * M_PI), "", "laps traced in the window"};
       double rad_rms = 0;
       for (Eigen::Index i = 0; i < m; ++i) rad_rms += std::pow(std::hypot(U[i] - cu, W[i] - cv2) - radius, 2);

@@ -183,6 +183,12 @@ Schema buildSchema() {
            [](Scenario& s, V x) { s.controller.control.K_i = x; });
   S.vector("controller.control.K_N", 0, "1/s", "15", 0.0, 1e4, true, "null-space damping, q0'' = -K_N dq",
            [](Scenario& s, V x) { s.controller.control.K_N = x; });
+  S.vector("controller.control.K_PN", 0, "1/s^2", "0", 0.0, 1e4, false,
+           "null-space posture gains toward q at engagement, q0'' += K_PN (q_N - q) (0: the paper's law)",
+           [](Scenario& s, V x) { s.controller.control.K_PN = x; });
+  S.number("controller.control.max_force_speed", "m/s", "0.1", 0.0, 10.0, true, false,
+           "bound on the force loop's speed target k_f e_f / k_df along the force",
+           [](Scenario& s) -> double& { return s.controller.control.max_force_speed; });
   S.number("controller.control.integral_limit", "m", "0.05", 0.0, 10.0, true, false, "anti-windup clamp of int(nu_d - nu)",
            [](Scenario& s) -> double& { return s.controller.control.integral_limit; });
   S.boolean("controller.control.use_frame_rate", "false", "include the Rdot_t term (the paper neglects it)",
@@ -203,6 +209,12 @@ Schema buildSchema() {
   S.number("controller.supervisor.max_brake_time", "s", "0.3", 0.0, 10.0, true, false,
            "braking hands over to the posture hold after this long",
            [](Scenario& s) -> double& { return s.controller.supervisor.max_brake_time; });
+  S.number("controller.supervisor.max_contact_speed", "m/s", "0.25", 0.0, 10.0, true, false,
+           "contact-point speed cap while engaged (ISO 10218-1 reduced speed); above it: stop",
+           [](Scenario& s) -> double& { return s.controller.supervisor.max_contact_speed; });
+  S.number("controller.supervisor.max_force", "N", "80", 0.0, 1e4, true, false,
+           "estimated-force safety threshold while engaged; above it: stop",
+           [](Scenario& s) -> double& { return s.controller.supervisor.max_force; });
   S.number("controller.hold.K_brake", "1/s", "20", 0.0, 1e4, true, false, "braking: ddq = -K_brake dq",
            [](Scenario& s) -> double& { return s.controller.hold.K_brake; });
   S.vector("controller.hold.K_p", 0, "1/s^2", "2500", 0.0, 1e5, true, "posture hold stiffness (idle, hold)",

@@ -15,6 +15,18 @@ const char* toString(Mode m) {
   return "unknown";
 }
 
+const char* toString(StopReason r) {
+  switch (r) {
+    case StopReason::kNone: return "none";
+    case StopReason::kReleased: return "released";
+    case StopReason::kLawUnusable: return "law_unusable";
+    case StopReason::kOverSpeed: return "over_speed";
+    case StopReason::kOverForce: return "over_force";
+    case StopReason::kNonFinite: return "non_finite";
+  }
+  return "unknown";
+}
+
 void SupervisorParams::validate() const {
   requireRange("supervisor.engage_force", engage_force, 0.0, 1e3, true, "N");
   requireRange("supervisor.engage_time", engage_time, 0.0, 1.0, false, "s");
@@ -28,11 +40,14 @@ void SupervisorParams::validate() const {
   requireRange("supervisor.max_brake_time", max_brake_time, 0.0, 10.0, true, "s");
   requireRange("supervisor.rearm_time", rearm_time, 0.0, 1e3, false, "s");
   requireRange("supervisor.dt", dt, 0.0, 0.1, true, "s");
+  requireRange("supervisor.max_contact_speed", max_contact_speed, 0.0, 10.0, true, "m/s");
+  requireRange("supervisor.max_force", max_force, engage_force, 1e4, true, "N");
 }
 
 Supervisor::Supervisor(SupervisorParams params) : params_(params) { params_.validate(); }
 
-void Supervisor::enter(SupervisorState& s, Mode m) const {
+void Supervisor::enter(SupervisorState& s, Mode m, StopReason why) const {
+  if (why != StopReason::kNone) s.stop_reason = why;
   s.mode = m;
   s.timer = 0.0;
   s.in_mode = 0.0;
@@ -47,7 +62,7 @@ Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
   s.entered = false;
   s.in_mode += p.dt;
   if (!in.inputs_finite) {
-    if (s.mode != Mode::kFault) enter(s, Mode::kFault);
+    if (s.mode != Mode::kFault) enter(s, Mode::kFault, StopReason::kNonFinite);
     return s.mode;
   }
   // A dwell timer: counts while `cond` holds, resets otherwise; true once it reaches `time`.
@@ -68,14 +83,23 @@ Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
       break;
     case Mode::kEngaged:
       if (!in.law_ok) {
-        enter(s, Mode::kStopping);
+        enter(s, Mode::kStopping, StopReason::kLawUnusable);
+        break;
+      }
+      if (!(in.force <= p.max_force)) {
+        enter(s, Mode::kStopping, StopReason::kOverForce);
+        break;
+      }
+      if (!(in.contact_speed <= p.max_contact_speed)) {
+        enter(s, Mode::kStopping, StopReason::kOverSpeed);
         break;
       }
       if (!s.release_armed) {
         s.arm_timer = in.force >= release_level + p.arm_margin ? s.arm_timer + p.dt : 0.0;
         if (s.arm_timer + 1e-12 >= p.arm_time) s.release_armed = true;
       }
-      if (s.release_armed && dwell(in.force < release_level, p.release_time)) enter(s, Mode::kStopping);
+      if (s.release_armed && dwell(in.force < release_level, p.release_time))
+        enter(s, Mode::kStopping, StopReason::kReleased);
       break;
     case Mode::kStopping:
       if (dwell(in.contact_speed < p.rest_speed && in.joint_speed < p.rest_joint_speed, p.rest_time) ||

@@ -55,4 +55,11 @@ inline void requirePositiveVector(const std::string& key, const Eigen::VectorXd&
   for (Eigen::Index i = 0; i < v.size(); ++i) requireRange(key + "[" + std::to_string(i) + "]", v[i], 0.0, hi, true, unit);
 }
 
+/// Every entry in [0, hi] and finite, vector of the given size.
+inline void requireNonNegativeVector(const std::string& key, const Eigen::VectorXd& v, Eigen::Index expected,
+                                     const std::string& unit = "", double hi = 1e12) {
+  requireSize(key, v.size(), expected);
+  for (Eigen::Index i = 0; i < v.size(); ++i) requireRange(key + "[" + std::to_string(i) + "]", v[i], 0.0, hi, false, unit);
+}
+
 }  // namespace hfvc

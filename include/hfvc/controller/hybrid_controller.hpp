@@ -2,7 +2,8 @@
 // paper eqs. (16)-(23), in the corrected, dynamically decoupled form (docs/method.md).
 //
 //   tau = M a + C dq [+ g] - J_c^T F_hat
-//   a   = J_c^# ( R_t a_c + Rdot_t tx_c' - J_c' dq ) + P_c q0'',     q0'' = -K_N dq
+//   a   = J_c^# ( R_t a_c + Rdot_t tx_c' - J_c' dq ) + P_c q0'',
+//   q0'' = -K_N dq + K_PN (q_N - q)        (K_PN = 0: the paper's pure null-space damping)
 //   J_c^# = M^-1 J_c^T M_d,  M_d = (J_c M^-1 J_c^T)^-1,  P_c = I - J_c^# J_c
 //
 // In the ideal closed loop (exact model and force) this gives tx_c'' = a_c: three decoupled
@@ -12,7 +13,15 @@
 // a_c = [nu'_u, nu'_v, a_z] in the task frame [u v w], w along F_hat:
 //   velocity PI (20):  nu' = nud' + K_nu (nud - nu) + K_i e_nu,  e_nu = int (nud - nu) dt
 //   force loop (19):   y_f is the displacement INTO the human, along -w (y_f' = -w.x_c'):
-//                      y_f'' = k_f (F_d - |F_hat|) - k_df y_f',   a_z = -y_f''
+//                      y_f'' = k_df (sat(k_f/k_df (F_d - |F_hat|)) - y_f'),   a_z = -y_f''
+//                      which is the printed k_f e_f - k_df y_f' while |k_f e_f / k_df| is
+//                      below max_force_speed. The saturation (an extension) bounds the
+//                      speed at which the robot closes on, or backs away from, the person:
+//                      unbounded, k_f F_d / k_df = 4.3 m/s, and 0.55 m/s was measured at
+//                      engagement on experiment 1 (docs/method.md#force-loop-speed-limit).
+// The posture term K_PN is an extension (docs/method.md#null-space-posture): with damping alone
+// the redundancy drifts over a cyclic task (the inertia-weighted pseudo-inverse is not
+// integrable), and on experiment 2 it carried joint 6 through its limit in 40 s.
 // With y_f measured along +w, as the printed text reads, the loop is unstable against a
 // compliant hand (docs/method.md#force-loop-sign); the sign above is the stable one.
 #pragma once
@@ -30,6 +39,11 @@ struct HybridControllerParams {
   Eigen::Vector2d K_nu = Eigen::Vector2d(60, 60);    ///< velocity gains [1/s], (0, 1e4]
   Eigen::Vector2d K_i = Eigen::Vector2d(135, 135);   ///< integral gains [1/s^2], (0, 1e6]
   Eigen::VectorXd K_N;                               ///< n null-space damping gains [1/s], (0, 1e4]
+  /// n null-space posture gains [1/s^2], [0, 1e4]; pulls q toward the posture q_N held in the
+  /// state (the pipeline sets it to q at engagement). Empty means all zero (the paper's law).
+  Eigen::VectorXd K_PN;
+  /// Bound on the force loop's speed target |k_f e_f / k_df| along w [m/s], (0, 10].
+  double max_force_speed = 0.1;
   /// Anti-windup: each component of e_nu is clamped to +-integral_limit [m], (0, 10].
   double integral_limit = 0.05;
   bool include_gravity = false;   ///< add g(q) to tau (false: the robot compensates gravity itself)
@@ -52,6 +66,7 @@ struct HybridControllerState {
   Eigen::Vector2d e_nu = Eigen::Vector2d::Zero();   ///< int (nud - nu) dt [m]
   Eigen::Matrix3d R_prev = Eigen::Matrix3d::Identity();
   bool has_R_prev = false;
+  Eigen::VectorXd q_N;       ///< n null-space posture reference [rad] (sized by reset())
 };
 
 /// What the law computed this cycle (for logs and tests).
@@ -62,19 +77,23 @@ struct HybridControllerDiagnostics {
   double e_f = 0.0;                                  ///< F_d - |F_hat| [N]
   double lambda_min = 0.0;   ///< smallest eigenvalue of J_c M^-1 J_c^T [1/kg]
   bool windup = false;       ///< the integral hit its clamp this cycle
+  bool force_speed_limited = false;  ///< the force loop's speed target was saturated
 };
 
 class HybridController {
  public:
   HybridController(int n, HybridControllerParams params);  ///< validates; allocates workspace
 
-  void reset(HybridControllerState& s) const;
+  /// Clears the integral and Rdot history and sets the posture reference q_N to `q` (size n,
+  /// [rad]). Sizes q_N on its first call only: later calls do not allocate.
+  void reset(HybridControllerState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const;
 
-  /// One cycle. `data` holds computeDynamics + computeContactKinematics at the current state;
-  /// R is the task frame (world <- task), F_hat the estimated force [N, world], dq [rad/s].
+  /// One cycle. `data` holds computeDynamics + computeContactKinematics at (q [rad], dq [rad/s]);
+  /// R is the task frame (world <- task), F_hat the estimated force [N, world].
   /// Writes tau (size n) [N m]. Returns false (tau untouched) if the contact is singular.
-  /// No allocation.
-  bool compute(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& dq, const Eigen::Matrix3d& R,
+  /// Precondition: reset(s, ...) was called once. No allocation.
+  bool compute(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+               const Eigen::Ref<const Eigen::VectorXd>& dq, const Eigen::Matrix3d& R,
                const Eigen::Vector3d& F_hat, const ControlReference& ref, HybridControllerState& s,
                Eigen::Ref<Eigen::VectorXd> tau, HybridControllerDiagnostics& diag);
 

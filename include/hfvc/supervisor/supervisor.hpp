@@ -3,6 +3,7 @@
 //   kIdle ──|F_hat| > engage_force for engage_time, estimator and frame usable──► kEngaged
 //   kEngaged ──|F_hat| < release_ratio·F_d for release_time (once armed)──────────► kStopping
 //   kEngaged ──law unusable (singular contact, contact lost)───────────────────────► kStopping
+//   kEngaged ──|x_c'| > max_contact_speed, or |F_hat| > max_force──────────────────► kStopping
 //   kStopping ──contact and joints at rest for rest_time, or after max_brake_time──► kHold
 //   kHold ──|F_hat| < engage_force for rearm_time (the person has let go)──────────► kIdle
 //   any ──non-finite input─────────────────────────────────────────────────────────► kFault
@@ -18,6 +19,17 @@ namespace hfvc {
 enum class Mode { kIdle = 0, kEngaged = 1, kStopping = 2, kHold = 3, kFault = 4 };
 const char* toString(Mode m);
 
+/// Why the supervisor last left kEngaged (or entered kFault). Logged with every stop.
+enum class StopReason {
+  kNone = 0,         ///< no stop since reset
+  kReleased = 1,     ///< |F_hat| fell below release_ratio·F_d: the person let go
+  kLawUnusable = 2,  ///< singular contact or no task frame
+  kOverSpeed = 3,    ///< the contact point moved faster than max_contact_speed
+  kOverForce = 4,    ///< |F_hat| exceeded max_force
+  kNonFinite = 5,    ///< a non-finite measurement (kFault)
+};
+const char* toString(StopReason r);
+
 struct SupervisorParams {
   double engage_force = 5.0;     ///< [N], (0, 1e3]
   double engage_time = 0.003;    ///< [s] dwell above engage_force, [0, 1]
@@ -32,6 +44,12 @@ struct SupervisorParams {
   /// stop a drift (e.g. from a gravity-model error); the hold's posture PD does.
   double max_brake_time = 0.3;
   double rearm_time = 0.5;       ///< [s] below engage_force in kHold before kIdle, [0, 1e3]
+  /// [m/s] contact-point speed cap while engaged, (0, 10]; above it the arm stops at once.
+  /// Default: the ISO 10218-1 reduced speed.
+  double max_contact_speed = 0.25;
+  /// [N] estimated-force safety threshold while engaged, (0, 1e4]; above it the arm stops
+  /// at once (it removes its force command and brakes). Must exceed engage_force.
+  double max_force = 80.0;
   double dt = 1e-3;              ///< [s] supervisor period, (0, 0.1]
   void validate() const;
 };
@@ -53,6 +71,7 @@ struct SupervisorState {
   double in_mode = 0.0;       ///< time spent in the current mode [s]
   double arm_timer = 0.0;     ///< time above the arming level [s]
   bool release_armed = false;
+  StopReason stop_reason = StopReason::kNone;  ///< reason of the last stop or fault
   bool entered = false;       ///< the mode changed in the last step
   long transitions = 0;       ///< number of mode changes since reset
 };
@@ -66,7 +85,7 @@ class Supervisor {
   const SupervisorParams& params() const { return params_; }
 
  private:
-  void enter(SupervisorState& s, Mode m) const;
+  void enter(SupervisorState& s, Mode m, StopReason why = StopReason::kNone) const;
   SupervisorParams params_;
 };
 
