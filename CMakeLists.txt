@@ -74,3 +74,8 @@ if(HFVC_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+
+option(HFVC_BUILD_BENCH "Build the Google Benchmark suite (bench/)" ON)
+if(HFVC_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -45,8 +45,8 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   X_ = J.transpose();
   data.M_llt.solveInPlace(X_);
   const Eigen::Matrix3d lambda_inv = J * X_;
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(lambda_inv, Eigen::EigenvaluesOnly);
-  diag.lambda_min = eig.eigenvalues()[0];
+  eig_.computeDirect(lambda_inv, Eigen::EigenvaluesOnly);  // closed form, ascending
+  diag.lambda_min = eig_.eigenvalues()[0];
   if (!(diag.lambda_min >= params_.min_inverse_inertia)) return false;
   lambda_llt_.compute(lambda_inv);
   const Eigen::Matrix3d M_d = lambda_llt_.solve(Eigen::Matrix3d::Identity());

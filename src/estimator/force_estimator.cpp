@@ -30,20 +30,34 @@ void ForceEstimator::estimate(const Eigen::Ref<const Eigen::Matrix<double, 3, Ei
     tail.applyHouseholderOnTheLeft(h.col(i).tail(n_ - i - 1), hc[i], work_.data());
   }
   const Eigen::Matrix3d R = h.topRows<3>().triangularView<Eigen::Upper>();
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  out.sigma = svd.singularValues();
-  const double smax = out.sigma[0];
-  const double tol = std::max(params_.rank_tolerance * smax, params_.min_singular_value);
-  const Eigen::Vector3d b = svd.matrixU().transpose() * rhs_.head<3>();
-  Eigen::Vector3d y = Eigen::Vector3d::Zero();
-  out.rank = 0;
-  for (int i = 0; i < 3; ++i) {
-    if (out.sigma[i] > tol && std::isfinite(out.sigma[i])) {
-      y[i] = b[i] / out.sigma[i];
-      ++out.rank;
+  // Singular values of J_c = those of R: square roots of the eigenvalues of R^T R (closed
+  // form). Their absolute error is ~eps sigma_max^2 / sigma_min, so they decide the rank only
+  // when sigma_min is well above the tolerance; near it, the SVD of R decides (exact).
+  eig_.computeDirect(R.transpose() * R, Eigen::EigenvaluesOnly);
+  const Eigen::Vector3d lam = eig_.eigenvalues().cwiseMax(0.0);  // ascending
+  out.sigma << std::sqrt(lam[2]), std::sqrt(lam[1]), std::sqrt(lam[0]);
+  const double tol_direct = std::max(params_.rank_tolerance * out.sigma[0], params_.min_singular_value);
+  if (out.sigma[2] > 10.0 * tol_direct && std::isfinite(out.sigma[0])) {
+    // Full rank, well conditioned: R F = (Q^T r)_head by back substitution.
+    out.rank = 3;
+    out.F = R.triangularView<Eigen::Upper>().solve(rhs_.head<3>());
+  } else {
+    // Rank-deficient or near the tolerance: minimum-norm solution through the SVD of R.
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    out.sigma = svd.singularValues();
+    const double smax = out.sigma[0];
+    const double tol = std::max(params_.rank_tolerance * smax, params_.min_singular_value);
+    const Eigen::Vector3d b = svd.matrixU().transpose() * rhs_.head<3>();
+    Eigen::Vector3d y = Eigen::Vector3d::Zero();
+    out.rank = 0;
+    for (int i = 0; i < 3; ++i) {
+      if (out.sigma[i] > tol && std::isfinite(out.sigma[i])) {
+        y[i] = b[i] / out.sigma[i];
+        ++out.rank;
+      }
     }
+    out.F = svd.matrixV() * y;
   }
-  out.F = svd.matrixV() * y;
   if (!out.F.allFinite()) {  // only reachable with non-finite inputs; never return NaN
     out.F.setZero();
     out.rank = 0;

@@ -191,10 +191,12 @@ void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<
 
   data.g = pinocchio::computeGeneralizedGravity(pm, pd, q);
 
-  // Kinematics for the contact point: placements, velocities and accelerations with ddq = 0
-  // (so the classical acceleration of a point is J' dq), then the joint Jacobians.
+  // Kinematics for the contact point. computeCoriolisMatrix has already filled the joint
+  // placements oMi and the world joint Jacobians data.J (the same columns oMi.act(S) that
+  // computeJointJacobians writes), so only the accelerations with ddq = 0 are missing: with
+  // them the classical acceleration of a point is J' dq. (One pass fewer than calling
+  // computeJointJacobians as well; the Jacobian test against finite differences holds.)
   pinocchio::forwardKinematics(pm, pd, q, dq, data.zero_n);
-  pinocchio::computeJointJacobians(pm, pd, q);
 }
 
 void computeContactKinematics(const RobotModel& model, RobotData& data, const ContactPoint& c) {

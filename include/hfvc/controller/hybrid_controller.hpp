@@ -30,6 +30,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 
 namespace hfvc {
 
@@ -106,6 +107,7 @@ class HybridController {
   Eigen::Matrix<double, Eigen::Dynamic, 3> Jpinv_;  ///< J_c^# (inertia-weighted)
   Eigen::VectorXd q0_, a_;
   Eigen::LLT<Eigen::Matrix3d> lambda_llt_;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_;
 };
 
 }  // namespace hfvc

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 #include <Eigen/QR>
 
 namespace hfvc {
@@ -49,6 +50,7 @@ class ForceEstimator {
   Eigen::Matrix<double, Eigen::Dynamic, 3> Jt_;
   Eigen::VectorXd rhs_;
   Eigen::Matrix<double, 1, 1> work_;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_;  ///< closed-form 3 x 3 eigenvalues
 };
 
 }  // namespace hfvc

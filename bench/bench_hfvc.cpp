@@ -1,0 +1,220 @@
+// hfvc benchmarks (Google Benchmark). Everything is built in the fixtures; only the call is
+// timed. Run them through scripts/bench.sh, which prints one table (docs/performance.md).
+//
+//   BM_Update/<link>        one engaged Pipeline::update() on the LWR4, contact on link 6 or 7
+//   BM_Floor/<link>         the Pinocchio computations no cycle can avoid, same state
+//   BM_UpdateLatency/<link> 10^5 individually timed update() calls: median, p99, p99.9
+//   BM_UpdateChain/<n>      update() on a generated serial chain of n joints, contact on link n
+//   BM_FloorChain/<n>       the floor on the same chain
+//   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included
+//
+// The engaged state is static and self-consistent: the arm is at rest at q, a force F acts at
+// the contact, and the measured joint torques hold it there (tau_msr = g - J^T F). The
+// residual converges to J^T F, the estimate to F, and every timed call runs the whole chain
+// (model, observer, estimator, frame, hybrid law, supervisor) in Mode::kEngaged.
+#include "hfvc/pipeline.hpp"
+#include "hfvc/sim/experiment.hpp"
+
+#include <benchmark/benchmark.h>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+
+using namespace hfvc;
+
+namespace {
+
+const std::string kRoot = HFVC_SOURCE_DIR;
+
+// A serial chain of n revolute joints, axes alternating z / y, 0.12 m links of 1 kg.
+std::string chainUrdf(int n) {
+  const std::string path = "/tmp/hfvc_bench_chain_" + std::to_string(n) + ".urdf";
+  std::ostringstream u;
+  u << "<?xml version=\"1.0\"?>\n<robot name=\"chain" << n << "\">\n<link name=\"base\"/>\n";
+  for (int k = 1; k <= n; ++k) {
+    u << "<link name=\"l" << k << "\"><inertial><origin xyz=\"0 0 0.06\"/><mass value=\"1.0\"/>"
+      << "<inertia ixx=\"0.002\" iyy=\"0.002\" izz=\"0.0005\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial>"
+      << "<collision><origin xyz=\"0 0 0.06\"/><geometry><cylinder radius=\"0.03\" length=\"0.12\"/></geometry>"
+      << "</collision></link>\n"
+      << "<joint name=\"j" << k << "\" type=\"revolute\"><parent link=\"" << (k == 1 ? std::string("base") : "l" + std::to_string(k - 1))
+      << "\"/><child link=\"l" << k << "\"/><origin xyz=\"0 0 " << (k == 1 ? 0.0 : 0.12) << "\"/>"
+      << "<axis xyz=\"" << (k % 2 ? "0 0 1" : "0 1 0") << "\"/>"
+      << "<limit lower=\"-3\" upper=\"3\" effort=\"1000\" velocity=\"10\"/></joint>\n";
+  }
+  u << "</robot>\n";
+  std::ofstream(path) << u.str();
+  return path;
+}
+
+struct EngagedRig {
+  RobotModel model;
+  ContactPoint contact;
+  Eigen::VectorXd q;
+  Eigen::Vector3d F;
+  std::unique_ptr<Pipeline> pipe;
+  Measurements meas;
+  ControlReference ref;
+  RobotData floor_data;
+  Eigen::LLT<Eigen::MatrixXd> floor_llt;
+  Eigen::Matrix<double, 6, Eigen::Dynamic> floor_J;
+
+  EngagedRig(RobotModel m, ContactPoint c, Eigen::VectorXd q0, Eigen::Vector3d force)
+      : model(std::move(m)), contact(c), q(std::move(q0)), F(force), floor_data(model),
+        floor_llt(model.n()), floor_J(6, model.n()) {
+    const int n = model.n();
+    PipelineParams p = PipelineParams::defaults(n);
+    pipe = std::make_unique<Pipeline>(model, p);
+    RobotData d(model);
+    computeDynamics(model, d, q, Eigen::VectorXd::Zero(n));
+    computeContactKinematics(model, d, contact);
+    meas.resize(n);
+    meas.q = q;
+    meas.dq.setZero();
+    meas.g_robot = d.g;
+    meas.tau_msr = d.g;  // no contact during the tare
+    for (int k = 0; k < 300; ++k) pipe->update(meas, ref);
+    meas.contact = contact;
+    meas.contact_valid = true;
+    meas.tau_msr = d.g - d.J_c.transpose() * F;  // at rest against F
+    for (int k = 0; k < 1500; ++k) pipe->update(meas, ref);
+    if (pipe->update(meas, ref).mode != Mode::kEngaged)
+      throw std::runtime_error("bench rig: the pipeline did not engage");
+  }
+
+  // The unavoidable rigid-body computations of a cycle, called directly in Pinocchio:
+  // M (crba) and its Cholesky factorization, the Coriolis matrix (C dq for the law, C^T dq for
+  // the residual), gravity, the contact Jacobian and J_c' dq.
+  void floor() {
+    const pinocchio::Model& pm = model.pinocchio();
+    pinocchio::Data& pd = floor_data.pin;
+    const Eigen::VectorXd& dq = meas.dq;
+    pinocchio::crba(pm, pd, q, pinocchio::Convention::WORLD);
+    pd.M.triangularView<Eigen::StrictlyLower>() = pd.M.transpose().triangularView<Eigen::StrictlyLower>();
+    floor_llt.compute(pd.M);
+    pinocchio::computeCoriolisMatrix(pm, pd, q, dq);
+    pinocchio::computeGeneralizedGravity(pm, pd, q);
+    pinocchio::forwardKinematics(pm, pd, q, dq, floor_data.zero_n);
+    const pinocchio::SE3 placement(Eigen::Matrix3d::Identity(), contact.p_link);
+    const auto joint = static_cast<pinocchio::JointIndex>(contact.link);
+    floor_J.setZero();
+    pinocchio::getFrameJacobian(pm, pd, joint, placement, pinocchio::LOCAL_WORLD_ALIGNED, floor_J);
+    benchmark::DoNotOptimize(
+        pinocchio::getFrameClassicalAcceleration(pm, pd, joint, placement, pinocchio::LOCAL_WORLD_ALIGNED));
+    benchmark::DoNotOptimize(floor_llt.matrixLLT().data());
+    benchmark::DoNotOptimize(pd.C.data());
+    benchmark::DoNotOptimize(pd.g.data());
+    benchmark::DoNotOptimize(floor_J.data());
+  }
+};
+
+std::unique_ptr<EngagedRig> lwr4Rig(int link) {
+  RobotModel m = RobotModel::fromUrdf(kRoot + "/models/lwr4.urdf", Eigen::VectorXd());
+  const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.1, -0.5, 0.1, 1.6, 0.1, -0.9, 0.2).finished();
+  const ContactPoint c = link == 6 ? ContactPoint{6, Eigen::Vector3d(0.0, -0.065, 0.039)}
+                                   : ContactPoint{7, Eigen::Vector3d(-0.045, 0.0, 0.025)};
+  return std::make_unique<EngagedRig>(std::move(m), c, q0, Eigen::Vector3d(3.0, 14.0, 4.0).normalized() * 15.0);
+}
+
+std::unique_ptr<EngagedRig> chainRig(int n) {
+  RobotModel m = RobotModel::fromUrdf(chainUrdf(n));
+  Eigen::VectorXd q0(n);
+  for (int i = 0; i < n; ++i) q0[i] = 0.3 * std::sin(1.7 * i + 0.4) + (i % 2 ? 0.25 : 0.0);
+  return std::make_unique<EngagedRig>(std::move(m), ContactPoint{n, Eigen::Vector3d(0.03, 0.0, 0.06)}, q0,
+                                      Eigen::Vector3d(3.0, 14.0, 4.0).normalized() * 15.0);
+}
+
+void checkEngaged(benchmark::State& state, const PipelineOutput& out) {
+  if (out.mode != Mode::kEngaged) state.SkipWithError("left Mode::kEngaged during the benchmark");
+}
+
+void BM_Update(benchmark::State& state) {
+  auto rig = lwr4Rig(static_cast<int>(state.range(0)));
+  const PipelineOutput* out = nullptr;
+  for (auto _ : state) {
+    out = &rig->pipe->update(rig->meas, rig->ref);
+    benchmark::DoNotOptimize(out->tau.data());
+  }
+  checkEngaged(state, *out);
+}
+BENCHMARK(BM_Update)->Arg(6)->Arg(7)->Unit(benchmark::kMicrosecond);
+
+void BM_Floor(benchmark::State& state) {
+  auto rig = lwr4Rig(static_cast<int>(state.range(0)));
+  for (auto _ : state) rig->floor();
+}
+BENCHMARK(BM_Floor)->Arg(6)->Arg(7)->Unit(benchmark::kMicrosecond);
+
+void BM_UpdateLatency(benchmark::State& state) {
+  auto rig = lwr4Rig(static_cast<int>(state.range(0)));
+  std::vector<double> us;
+  us.reserve(static_cast<size_t>(state.max_iterations));
+  const PipelineOutput* out = nullptr;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    out = &rig->pipe->update(rig->meas, rig->ref);
+    benchmark::DoNotOptimize(out->tau.data());
+    const auto t1 = std::chrono::steady_clock::now();
+    const double s = std::chrono::duration<double>(t1 - t0).count();
+    state.SetIterationTime(s);
+    us.push_back(s * 1e6);
+  }
+  checkEngaged(state, *out);
+  std::sort(us.begin(), us.end());
+  auto pct = [&](double p) { return us[std::min(us.size() - 1, static_cast<size_t>(p * static_cast<double>(us.size())))]; };
+  state.counters["median_us"] = pct(0.5);
+  state.counters["p99_us"] = pct(0.99);
+  state.counters["p999_us"] = pct(0.999);
+  state.counters["max_us"] = us.back();
+  state.counters["p999_over_median"] = pct(0.999) / pct(0.5);
+}
+BENCHMARK(BM_UpdateLatency)->Arg(6)->Arg(7)->Iterations(100000)->UseManualTime()->Unit(benchmark::kMicrosecond);
+
+void BM_UpdateChain(benchmark::State& state) {
+  auto rig = chainRig(static_cast<int>(state.range(0)));
+  const PipelineOutput* out = nullptr;
+  for (auto _ : state) {
+    out = &rig->pipe->update(rig->meas, rig->ref);
+    benchmark::DoNotOptimize(out->tau.data());
+  }
+  checkEngaged(state, *out);
+  state.counters["n"] = static_cast<double>(state.range(0));
+}
+BENCHMARK(BM_UpdateChain)->Arg(7)->Arg(14)->Arg(28)->Arg(56)->Unit(benchmark::kMicrosecond);
+
+void BM_FloorChain(benchmark::State& state) {
+  auto rig = chainRig(static_cast<int>(state.range(0)));
+  for (auto _ : state) rig->floor();
+  state.counters["n"] = static_cast<double>(state.range(0));
+}
+BENCHMARK(BM_FloorChain)->Arg(7)->Arg(14)->Arg(28)->Arg(56)->Unit(benchmark::kMicrosecond);
+
+// Whole-scenario throughput: the loop with the in-memory log (every cycle), then optionally
+// the CSV file. Arg 0: loop and log only; arg 1: also writes log.csv.
+void BM_SimulateExperiment2(benchmark::State& state) {
+  const sim::Scenario s = sim::loadScenario(kRoot + "/experiments/exp2_link7_circle.yaml", {}, kRoot);
+  const bool csv = state.range(0) == 1;
+  double wall = 0.0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const sim::RunResult r = sim::runExperiment(s);
+    if (csv) r.log.writeCsv("/tmp/hfvc_bench_exp2.csv");
+    wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    state.SetIterationTime(wall);
+  }
+  state.counters["simulated_s"] = s.duration;
+  state.counters["real_time_factor"] = s.duration / wall;
+}
+BENCHMARK(BM_SimulateExperiment2)->Arg(0)->Arg(1)->Iterations(1)->UseManualTime()->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
