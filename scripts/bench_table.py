@@ -1,0 +1,55 @@
+#!/usr/bin/env python3
+"""Formats the Google Benchmark JSON of scripts/bench.sh as one table.
+
+usage: bench_table.py MICRO.json ONCE.json
+MICRO: repeated runs (medians are reported); ONCE: latency distribution and simulation.
+"""
+import json
+import platform
+import statistics
+import sys
+from collections import defaultdict
+
+
+def load(path):
+    return json.load(open(path))
+
+
+def main(micro_path, once_path):
+    micro, once = load(micro_path), load(once_path)
+    runs = defaultdict(list)
+    for b in micro["benchmarks"]:
+        if b.get("run_type") == "iteration":
+            runs[b["run_name"]].append(b["real_time"])  # microseconds
+    med = {k: statistics.median(v) for k, v in runs.items()}
+    ctx = micro["context"]
+    print(f"machine: {ctx.get('num_cpus')} x {ctx.get('mhz_per_cpu')} MHz, {platform.platform()}")
+    print(f"medians of {len(next(iter(runs.values())))} interleaved repetitions\n")
+    print(f"{'LWR4, engaged':28s} {'update [us]':>12s} {'floor [us]':>11s} {'update/floor':>13s}")
+    for link in (6, 7):
+        u, f = med[f"BM_Update/{link}"], med[f"BM_Floor/{link}"]
+        print(f"{'contact on link ' + str(link):28s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
+    print()
+    print(f"{'serial chain, n joints':28s} {'update [us]':>12s} {'floor [us]':>11s} {'update/floor':>13s}")
+    for n in (7, 14, 28, 56):
+        u, f = med[f"BM_UpdateChain/{n}"], med[f"BM_FloorChain/{n}"]
+        print(f"{'n = ' + str(n):28s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
+    print()
+    for b in once["benchmarks"]:
+        name = b["name"]
+        if name.startswith("BM_UpdateLatency"):
+            link = name.split("/")[1]
+            print(f"latency, 1e5 calls, link {link}: median {b['median_us']:.2f} us, p99 {b['p99_us']:.2f} us, "
+                  f"p99.9 {b['p999_us']:.2f} us ({b['p999_over_median']:.1f}x median), max {b['max_us']:.0f} us")
+    for b in once["benchmarks"]:
+        name = b["name"]
+        if name.startswith("BM_SimulateExperiment2"):
+            what = "loop + in-memory log" if name.split("/")[1] == "0" else "loop + log + log.csv"
+            print(f"experiment 2 (43.5 s simulated), {what}: {b['real_time'] / 1000:.2f} s wall, "
+                  f"{b['real_time_factor']:.1f}x real time")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 3:
+        sys.exit(__doc__)
+    main(*sys.argv[1:])
