@@ -1,9 +1,11 @@
 // hfvc benchmarks (Google Benchmark). Everything is built in the fixtures; only the call is
 // timed. Run them through scripts/bench.sh, which prints one table (docs/performance.md).
 //
-//   BM_Update/<link>        one engaged Pipeline::update() on the LWR4, contact on link 6 or 7
+//   BM_Update/<link>/<cd>   one engaged Pipeline::update() on the LWR4, contact on link 6 or 7;
+//                           cd = 1: the central-difference residual (one more Coriolis pass)
 //   BM_Floor/<link>         the Pinocchio computations no cycle can avoid, same state
 //   BM_UpdateLatency/<link> 10^5 individually timed update() calls: median, p99, p99.9
+//   BM_FloorLatency/<link>  the same for the floor (median-to-median ratio)
 //   BM_UpdateChain/<n>      update() on a generated serial chain of n joints, contact on link n
 //   BM_FloorChain/<n>       the floor on the same chain
 //   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included
@@ -67,11 +69,13 @@ struct EngagedRig {
   Eigen::LLT<Eigen::MatrixXd> floor_llt;
   Eigen::Matrix<double, 6, Eigen::Dynamic> floor_J;
 
-  EngagedRig(RobotModel m, ContactPoint c, Eigen::VectorXd q0, Eigen::Vector3d force)
+  EngagedRig(RobotModel m, ContactPoint c, Eigen::VectorXd q0, Eigen::Vector3d force,
+             ObserverVelocity velocity = ObserverVelocity::kMeasured)
       : model(std::move(m)), contact(c), q(std::move(q0)), F(force), floor_data(model),
         floor_llt(model.n()), floor_J(6, model.n()) {
     const int n = model.n();
     PipelineParams p = PipelineParams::defaults(n);
+    p.observer_velocity = velocity;
     pipe = std::make_unique<Pipeline>(model, p);
     RobotData d(model);
     computeDynamics(model, d, q, Eigen::VectorXd::Zero(n));
@@ -116,12 +120,13 @@ struct EngagedRig {
   }
 };
 
-std::unique_ptr<EngagedRig> lwr4Rig(int link) {
+std::unique_ptr<EngagedRig> lwr4Rig(int link, ObserverVelocity velocity = ObserverVelocity::kMeasured) {
   RobotModel m = RobotModel::fromUrdf(kRoot + "/models/lwr4.urdf", Eigen::VectorXd());
   const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.1, -0.5, 0.1, 1.6, 0.1, -0.9, 0.2).finished();
   const ContactPoint c = link == 6 ? ContactPoint{6, Eigen::Vector3d(0.0, -0.065, 0.039)}
                                    : ContactPoint{7, Eigen::Vector3d(-0.045, 0.0, 0.025)};
-  return std::make_unique<EngagedRig>(std::move(m), c, q0, Eigen::Vector3d(3.0, 14.0, 4.0).normalized() * 15.0);
+  return std::make_unique<EngagedRig>(std::move(m), c, q0, Eigen::Vector3d(3.0, 14.0, 4.0).normalized() * 15.0,
+                                      velocity);
 }
 
 std::unique_ptr<EngagedRig> chainRig(int n) {
@@ -132,20 +137,22 @@ std::unique_ptr<EngagedRig> chainRig(int n) {
                                       Eigen::Vector3d(3.0, 14.0, 4.0).normalized() * 15.0);
 }
 
-void checkEngaged(benchmark::State& state, const PipelineOutput& out) {
-  if (out.mode != Mode::kEngaged) state.SkipWithError("left Mode::kEngaged during the benchmark");
+// The timed loop of every update() benchmark; fails the run if the rig left kEngaged.
+void timeUpdate(benchmark::State& state, EngagedRig& rig) {
+  const PipelineOutput* out = nullptr;
+  for (auto _ : state) {
+    out = &rig.pipe->update(rig.meas, rig.ref);
+    benchmark::DoNotOptimize(out->tau.data());
+  }
+  if (out && out->mode != Mode::kEngaged) state.SkipWithError("left Mode::kEngaged during the benchmark");
 }
 
 void BM_Update(benchmark::State& state) {
-  auto rig = lwr4Rig(static_cast<int>(state.range(0)));
-  const PipelineOutput* out = nullptr;
-  for (auto _ : state) {
-    out = &rig->pipe->update(rig->meas, rig->ref);
-    benchmark::DoNotOptimize(out->tau.data());
-  }
-  checkEngaged(state, *out);
+  const auto velocity = state.range(1) ? ObserverVelocity::kCentralDifference : ObserverVelocity::kMeasured;
+  auto rig = lwr4Rig(static_cast<int>(state.range(0)), velocity);
+  timeUpdate(state, *rig);
 }
-BENCHMARK(BM_Update)->Arg(6)->Arg(7)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update)->Args({6, 0})->Args({7, 0})->Args({7, 1})->Unit(benchmark::kMicrosecond);
 
 void BM_Floor(benchmark::State& state) {
   auto rig = lwr4Rig(static_cast<int>(state.range(0)));
@@ -153,21 +160,20 @@ void BM_Floor(benchmark::State& state) {
 }
 BENCHMARK(BM_Floor)->Arg(6)->Arg(7)->Unit(benchmark::kMicrosecond);
 
-void BM_UpdateLatency(benchmark::State& state) {
-  auto rig = lwr4Rig(static_cast<int>(state.range(0)));
+// Times every call of `call` on its own and reports the distribution as counters. The
+// median is robust to the preemptions of a shared VM, which inflate the mean.
+template <typename Call>
+void timePerCall(benchmark::State& state, Call&& call) {
   std::vector<double> us;
   us.reserve(static_cast<size_t>(state.max_iterations));
-  const PipelineOutput* out = nullptr;
   for (auto _ : state) {
     const auto t0 = std::chrono::steady_clock::now();
-    out = &rig->pipe->update(rig->meas, rig->ref);
-    benchmark::DoNotOptimize(out->tau.data());
+    call();
     const auto t1 = std::chrono::steady_clock::now();
     const double s = std::chrono::duration<double>(t1 - t0).count();
     state.SetIterationTime(s);
     us.push_back(s * 1e6);
   }
-  checkEngaged(state, *out);
   std::sort(us.begin(), us.end());
   auto pct = [&](double p) { return us[std::min(us.size() - 1, static_cast<size_t>(p * static_cast<double>(us.size())))]; };
   state.counters["median_us"] = pct(0.5);
@@ -176,16 +182,27 @@ void BM_UpdateLatency(benchmark::State& state) {
   state.counters["max_us"] = us.back();
   state.counters["p999_over_median"] = pct(0.999) / pct(0.5);
 }
+
+void BM_UpdateLatency(benchmark::State& state) {
+  auto rig = lwr4Rig(static_cast<int>(state.range(0)));
+  const PipelineOutput* out = nullptr;
+  timePerCall(state, [&] {
+    out = &rig->pipe->update(rig->meas, rig->ref);
+    benchmark::DoNotOptimize(out->tau.data());
+  });
+  if (out && out->mode != Mode::kEngaged) state.SkipWithError("left Mode::kEngaged during the benchmark");
+}
 BENCHMARK(BM_UpdateLatency)->Arg(6)->Arg(7)->Iterations(100000)->UseManualTime()->Unit(benchmark::kMicrosecond);
+
+void BM_FloorLatency(benchmark::State& state) {
+  auto rig = lwr4Rig(static_cast<int>(state.range(0)));
+  timePerCall(state, [&] { rig->floor(); });
+}
+BENCHMARK(BM_FloorLatency)->Arg(6)->Arg(7)->Iterations(100000)->UseManualTime()->Unit(benchmark::kMicrosecond);
 
 void BM_UpdateChain(benchmark::State& state) {
   auto rig = chainRig(static_cast<int>(state.range(0)));
-  const PipelineOutput* out = nullptr;
-  for (auto _ : state) {
-    out = &rig->pipe->update(rig->meas, rig->ref);
-    benchmark::DoNotOptimize(out->tau.data());
-  }
-  checkEngaged(state, *out);
+  timeUpdate(state, *rig);
   state.counters["n"] = static_cast<double>(state.range(0));
 }
 BENCHMARK(BM_UpdateChain)->Arg(7)->Arg(14)->Arg(28)->Arg(56)->Unit(benchmark::kMicrosecond);

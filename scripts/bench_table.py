@@ -25,15 +25,24 @@ def main(micro_path, once_path):
     ctx = micro["context"]
     print(f"machine: {ctx.get('num_cpus')} x {ctx.get('mhz_per_cpu')} MHz, {platform.platform()}")
     print(f"medians of {len(next(iter(runs.values())))} interleaved repetitions\n")
-    print(f"{'LWR4, engaged':28s} {'update [us]':>12s} {'floor [us]':>11s} {'update/floor':>13s}")
-    for link in (6, 7):
-        u, f = med[f"BM_Update/{link}"], med[f"BM_Floor/{link}"]
-        print(f"{'contact on link ' + str(link):28s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
+    print("mean time per call (Google Benchmark), median over the repetitions:")
+    print(f"{'LWR4, engaged':34s} {'update [us]':>12s} {'floor [us]':>11s} {'update/floor':>13s}")
+    for link, cd in ((6, 0), (7, 0), (7, 1)):
+        u, f = med[f"BM_Update/{link}/{cd}"], med[f"BM_Floor/{link}"]
+        label = f"contact on link {link}" + (", central difference" if cd else "")
+        print(f"{label:34s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
     print()
-    print(f"{'serial chain, n joints':28s} {'update [us]':>12s} {'floor [us]':>11s} {'update/floor':>13s}")
+    print(f"{'serial chain, n joints':34s} {'update [us]':>12s} {'floor [us]':>11s} {'update/floor':>13s}")
     for n in (7, 14, 28, 56):
         u, f = med[f"BM_UpdateChain/{n}"], med[f"BM_FloorChain/{n}"]
-        print(f"{'n = ' + str(n):28s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
+        print(f"{'n = ' + str(n):34s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
+    print()
+    per_call = {b["name"].split("/")[0] + "/" + b["name"].split("/")[1]: b for b in once["benchmarks"]
+                if "Latency" in b["name"]}
+    print("median of 1e5 individually timed calls (robust to VM preemption):")
+    for link in (6, 7):
+        u, f = per_call[f"BM_UpdateLatency/{link}"]["median_us"], per_call[f"BM_FloorLatency/{link}"]["median_us"]
+        print(f"{'contact on link ' + str(link):34s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
     print()
     for b in once["benchmarks"]:
         name = b["name"]

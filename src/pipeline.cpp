@@ -60,7 +60,8 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params)
   const int n = model.n();
   out_.tau = Eigen::VectorXd::Zero(n);
   tau_in_ = beta_ = g_used_ = q_hold_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
-  q_h1_ = q_h2_ = tau_h1_ = g_h1_ = dq_c_ = Eigen::VectorXd::Zero(n);
+  q_h1_ = q_h2_ = tau_h1_ = g_h1_ = dq_c_ = p_c_ = Eigen::VectorXd::Zero(n);
+  M_h1_ = Eigen::MatrixXd::Zero(n, n);
   controller_.reset(ctrl_state_, Eigen::VectorXd::Zero(n));  // sizes the state once
 }
 
@@ -139,15 +140,18 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
     observer_.update(obs_state_, data_.p, tau_in_, beta_);
   } else {
     // Sample k-1, with the lag-free central difference (q_k - q_{k-2}) / 2dt, paired with the
-    // torque that acted over (t_{k-2}, t_{k-1}] and the gravity at q_{k-1}.
+    // torque that acted over (t_{k-2}, t_{k-1}] and the gravity at q_{k-1}. M(q_{k-1}) is the
+    // previous cycle's; only the Coriolis terms need the new velocity.
     if (history_ >= 2) {
       dq_c_ = (q - q_h2_) / (2.0 * params_.dt);
-      computeDynamics(model_, obs_data_, q_h1_, dq_c_);
+      computeCoriolis(model_, obs_data_, q_h1_, dq_c_);
+      p_c_.noalias() = M_h1_ * dq_c_;
       beta_ = obs_data_.CTdq - g_h1_;
-      observer_.update(obs_state_, obs_data_.p, tau_h1_, beta_);
+      observer_.update(obs_state_, p_c_, tau_h1_, beta_);
     }
     q_h2_ = q_h1_;
     q_h1_ = q;
+    M_h1_ = data_.M;
     tau_h1_ = tau_in_;
     g_h1_ = g_used_;
     if (history_ < 2) ++history_;

@@ -183,10 +183,7 @@ void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<
   data.M = pd.M;
   data.M_llt.compute(data.M);
 
-  pinocchio::computeCoriolisMatrix(pm, pd, q, dq);
-  data.C = pd.C;
-  data.Cdq.noalias() = data.C * dq;
-  data.CTdq.noalias() = data.C.transpose() * dq;
+  computeCoriolis(model, data, q, dq);
   data.p.noalias() = data.M * dq;
 
   data.g = pinocchio::computeGeneralizedGravity(pm, pd, q);
@@ -197,6 +194,14 @@ void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<
   // them the classical acceleration of a point is J' dq. (One pass fewer than calling
   // computeJointJacobians as well; the Jacobian test against finite differences holds.)
   pinocchio::forwardKinematics(pm, pd, q, dq, data.zero_n);
+}
+
+void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+                     const Eigen::Ref<const Eigen::VectorXd>& dq) {
+  pinocchio::computeCoriolisMatrix(model.pinocchio(), data.pin, q, dq);
+  data.C = data.pin.C;
+  data.Cdq.noalias() = data.C * dq;
+  data.CTdq.noalias() = data.C.transpose() * dq;
 }
 
 void computeContactKinematics(const RobotModel& model, RobotData& data, const ContactPoint& c) {

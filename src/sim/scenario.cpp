@@ -213,7 +213,7 @@ Schema buildSchema() {
            "contact-point speed cap while engaged (ISO 10218-1 reduced speed); above it: stop",
            [](Scenario& s) -> double& { return s.controller.supervisor.max_contact_speed; });
   S.number("controller.supervisor.max_force", "N", "80", 0.0, 1e4, true, false,
-           "estimated-force safety threshold while engaged; above it: stop",
+           "estimated-force safety threshold while engaged; above it: stop (must exceed engage_force)",
            [](Scenario& s) -> double& { return s.controller.supervisor.max_force; });
   S.number("controller.hold.K_brake", "1/s", "20", 0.0, 1e4, true, false, "braking: ddq = -K_brake dq",
            [](Scenario& s) -> double& { return s.controller.hold.K_brake; });

@@ -110,6 +110,13 @@ struct RobotData {
 void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                      const Eigen::Ref<const Eigen::VectorXd>& dq);
 
+/// Fills only C, C dq and C^T dq at (q [rad], dq [rad/s]), one Pinocchio pass; M, p, g and the
+/// kinematics block are left as they were. For the velocity-dependent terms at a second
+/// velocity where M(q) is already known (the pipeline's central-difference residual).
+/// computeDynamics calls it. Does not allocate.
+void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+                     const Eigen::Ref<const Eigen::VectorXd>& dq);
+
 /// Fills x_c, xdot_c, J_c and J_c' dq for the point `c`, at the state of the last
 /// computeDynamics call. The last n-k columns of J_c are zero. Does not allocate.
 /// Precondition: 1 <= c.link <= n (checked by RobotModel::validateContact at the boundary).
