@@ -1,7 +1,8 @@
 // hfvc — command-line runner for scenarios.
 //
-//   hfvc run SCENARIO.yaml --out DIR [--set key=value ...] [--no-plots]
-//       simulates, then writes DIR/log.csv, DIR/summary.json and DIR/*.png
+//   hfvc run SCENARIO.yaml --out DIR [--set key=value ...] [--log npy|csv|both] [--no-plots]
+//       simulates, then writes DIR/log.npy (default; or log.csv, or both), DIR/summary.json
+//       and DIR/*.png
 //   hfvc validate SCENARIO.yaml [--set key=value ...]
 //       checks every parameter without running
 //   hfvc params
@@ -31,7 +32,7 @@ using namespace hfvc;
 namespace {
 
 int usage() {
-  std::cerr << "usage: hfvc run SCENARIO.yaml --out DIR [--set key=value ...] [--no-plots]\n"
+  std::cerr << "usage: hfvc run SCENARIO.yaml --out DIR [--set key=value ...] [--log npy|csv|both] [--no-plots]\n"
                "       hfvc validate SCENARIO.yaml [--set key=value ...]\n"
                "       hfvc params\n";
   return 2;
@@ -41,6 +42,7 @@ struct Args {
   std::string cmd, scenario, out;
   std::vector<std::pair<std::string, std::string>> sets;
   bool plots = true;
+  std::string log = "npy";  ///< npy | csv | both
 };
 
 bool parse(int argc, char** argv, Args& a) {
@@ -58,6 +60,12 @@ bool parse(int argc, char** argv, Args& a) {
         return false;
       }
       a.sets.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+    } else if (s == "--log" && i + 1 < argc) {
+      a.log = argv[++i];
+      if (a.log != "npy" && a.log != "csv" && a.log != "both") {
+        std::cerr << "hfvc: --log must be one of npy | csv | both (got '" << a.log << "')\n";
+        return false;
+      }
     } else if (s == "--no-plots") {
       a.plots = false;
     } else if (a.scenario.empty() && s.rfind("--", 0) != 0) {
@@ -110,7 +118,8 @@ int main(int argc, char** argv) {
     fs::remove_all(tmp);
     fs::create_directories(tmp);
     const sim::RunResult r = sim::runExperiment(s);
-    r.log.writeCsv((tmp / "log.csv").string());
+    if (a.log != "csv") r.log.writeNpy((tmp / "log.npy").string());
+    if (a.log != "npy") r.log.writeCsv((tmp / "log.csv").string());
     r.writeSummaryJson((tmp / "summary.json").string());
     if (a.plots) {
       const std::string cmd = std::string("\"") + HFVC_PYTHON + "\" \"" + HFVC_SOURCE_DIR + "/scripts/plot_run.py\" \"" +

@@ -8,7 +8,7 @@
 //   BM_FloorLatency/<link>  the same for the floor (median-to-median ratio)
 //   BM_UpdateChain/<n>      update() on a generated serial chain of n joints, contact on link n
 //   BM_FloorChain/<n>       the floor on the same chain
-//   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included
+//   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included (npy, csv)
 //
 // The engaged state is static and self-consistent: the arm is at rest at q, a force F acts at
 // the contact, and the measured joint torques hold it there (tau_msr = g - J^T F). The
@@ -214,23 +214,33 @@ void BM_FloorChain(benchmark::State& state) {
 }
 BENCHMARK(BM_FloorChain)->Arg(7)->Arg(14)->Arg(28)->Arg(56)->Unit(benchmark::kMicrosecond);
 
-// Whole-scenario throughput: the loop with the in-memory log (every cycle), then optionally
-// the CSV file. Arg 0: loop and log only; arg 1: also writes log.csv.
+// Whole-scenario throughput: the loop with the in-memory log (every cycle), then the log file.
+// Arg 0: loop and log only; 1: also writes log.npy (hfvc run's default); 2: also writes log.csv.
+// Five runs, median reported.
 void BM_SimulateExperiment2(benchmark::State& state) {
   const sim::Scenario s = sim::loadScenario(kRoot + "/experiments/exp2_link7_circle.yaml", {}, kRoot);
-  const bool csv = state.range(0) == 1;
+  const long file = state.range(0);
   double wall = 0.0;
   for (auto _ : state) {
     const auto t0 = std::chrono::steady_clock::now();
     const sim::RunResult r = sim::runExperiment(s);
-    if (csv) r.log.writeCsv("/tmp/hfvc_bench_exp2.csv");
+    if (file == 1) r.log.writeNpy("/tmp/hfvc_bench_exp2.npy");
+    if (file == 2) r.log.writeCsv("/tmp/hfvc_bench_exp2.csv");
     wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     state.SetIterationTime(wall);
   }
   state.counters["simulated_s"] = s.duration;
   state.counters["real_time_factor"] = s.duration / wall;
 }
-BENCHMARK(BM_SimulateExperiment2)->Arg(0)->Arg(1)->Iterations(1)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SimulateExperiment2)
+    ->Arg(0)
+    ->Arg(1)
+    ->Arg(2)
+    ->Iterations(1)
+    ->Repetitions(5)
+    ->ReportAggregatesOnly(true)
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

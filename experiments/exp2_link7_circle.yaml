@@ -24,7 +24,10 @@ reference:
   radius: 0.12
   period: 10.0
 plant:
-  substeps: 4
+  # MuJoCo semi-implicit Euler at the control rate (docs/simulation.md#integrator): the same
+  # metrics as the RK4 x 4 reference within the table there, 5x faster.
+  integrator: euler
+  substeps: 1
   viscous: [1.0, 1.0, 0.5, 0.5, 0.3, 0.2, 0.1]
   coulomb: [0.8, 0.8, 0.5, 0.5, 0.3, 0.2, 0.1]
   encoder_resolution: 2.4e-6   # 14-bit motor encoder behind a 160:1 gear

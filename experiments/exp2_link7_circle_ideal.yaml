@@ -24,7 +24,10 @@ reference:
   radius: 0.12
   period: 10.0
 plant:
-  substeps: 4
+  # MuJoCo semi-implicit Euler at the control rate (docs/simulation.md#integrator): the same
+  # metrics as the RK4 x 4 reference within the table there, 5x faster.
+  integrator: euler
+  substeps: 1
   viscous: 0
   coulomb: 0
   encoder_resolution: 0

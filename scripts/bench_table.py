@@ -50,12 +50,13 @@ def main(micro_path, once_path):
             link = name.split("/")[1]
             print(f"latency, 1e5 calls, link {link}: median {b['median_us']:.2f} us, p99 {b['p99_us']:.2f} us, "
                   f"p99.9 {b['p999_us']:.2f} us ({b['p999_over_median']:.1f}x median), max {b['max_us']:.0f} us")
+    whats = {"0": "loop + in-memory log", "1": "loop + log + log.npy (default)", "2": "loop + log + log.csv"}
     for b in once["benchmarks"]:
         name = b["name"]
-        if name.startswith("BM_SimulateExperiment2"):
-            what = "loop + in-memory log" if name.split("/")[1] == "0" else "loop + log + log.csv"
-            print(f"experiment 2 (43.5 s simulated), {what}: {b['real_time'] / 1000:.2f} s wall, "
-                  f"{b['real_time_factor']:.1f}x real time")
+        if name.startswith("BM_SimulateExperiment2") and b.get("aggregate_name") == "median":
+            what = whats[name.split("/")[1]]
+            print(f"experiment 2 (43.5 s simulated), {what}: {b['real_time'] / 1000:.3f} s wall, "
+                  f"{b['real_time_factor']:.1f}x real time (median of 5)")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Figures for one hfvc run, analogous to the paper's Figs. 3-5 and 7-9.
 
-usage: plot_run.py DIR      (reads DIR/log.csv and DIR/summary.json, writes DIR/*.png)
+usage: plot_run.py DIR      (reads DIR/log.npy or DIR/log.csv, and DIR/summary.json; writes DIR/*.png)
 """
 import json
 import sys
@@ -14,7 +14,21 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def load(path):
+# hfvc::Mode codes, as stored in log.npy's `state` field
+MODES = ["idle", "engaged", "stopping", "hold", "fault"]
+
+
+def load_log(out):
+    """The run's log as {column: array}; `state` as mode names. Prefers log.npy."""
+    if (out / "log.npy").exists():
+        rec = np.load(out / "log.npy")
+        log = {name: rec[name] for name in rec.dtype.names}
+        log["state"] = np.array(MODES)[log["state"].astype(int)]
+        return log
+    return load_csv(out / "log.csv")
+
+
+def load_csv(path):
     with open(path) as f:
         header = f.readline().strip().split(",")
     state_col = header.index("state")
@@ -27,7 +41,7 @@ def load(path):
 
 def main(out):
     out = Path(out)
-    log = load(out / "log.csv")
+    log = load_log(out)
     summary = json.loads((out / "summary.json").read_text())
     name = summary["scenario"]
     ev = summary["events"]

@@ -14,4 +14,4 @@ done
 echo
 "$ROOT/.venv/bin/python" "$ROOT/scripts/summarize.py" "${dirs[@]}" || true
 echo
-echo "Logs (log.csv), metrics (summary.json) and figures (*.png) are in: $OUT/<scenario>/"
+echo "Logs (log.npy; 'hfvc run --log csv' for text), metrics (summary.json) and figures (*.png) are in: $OUT/<scenario>/"

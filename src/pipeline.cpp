@@ -49,6 +49,10 @@ PipelineParams synced(PipelineParams p, int n) {
 Pipeline::Pipeline(const RobotModel& model, PipelineParams params)
     : model_(model),
       params_(synced(std::move(params), model.n())),
+      // C and C^T dq only where the residual uses them at this sample; g only where it is not
+      // the robot's (reported and compensated by the robot)
+      dynamics_{params_.observer_velocity == ObserverVelocity::kMeasured,
+                !params_.use_robot_gravity || !params_.robot_compensates_gravity},
       data_(model),
       observer_(model.n(), params_.observer),
       estimator_(model.n(), params_.estimator),
@@ -123,7 +127,7 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
   const auto& dq = meas.dq;
 
   // ---- model ----
-  computeDynamics(model_, data_, q, dq);
+  computeDynamics(model_, data_, q, dq, dynamics_);
 
   // ---- observer ----
   g_used_ = params_.use_robot_gravity ? meas.g_robot : data_.g;

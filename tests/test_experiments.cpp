@@ -7,7 +7,10 @@
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <iterator>
 #include <fstream>
 #include <set>
 #include <unistd.h>
@@ -102,12 +105,51 @@ TEST(Experiment, IdealExperimentOneMeetsItsBounds) {
     EXPECT_NO_THROW(r.log.column(c)) << c;
 }
 
+// log.npy: the NumPy format's header (magic, version 1.0, little-endian length, padded to 64
+// bytes, one '<f8' field per column in order, the shape) and the records, bit for bit.
+TEST(Log, NpyFileIsTheColumnsBitForBit) {
+  Log log;
+  log.names = {"t", "state", "x"};
+  log.columns = {{0.0, 0.001, 0.002}, {0.0, 1.0, 1.0}, {1.0 / 3.0, -2.5e-300, std::nan("")}};
+  char name[] = "/tmp/hfvc_log_XXXXXX";
+  close(mkstemp(name));
+  log.writeNpy(name);
+  std::ifstream f(name, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  std::remove(name);
+  ASSERT_GE(bytes.size(), 10u);
+  EXPECT_EQ(bytes.substr(0, 6), "\x93NUMPY");
+  EXPECT_EQ(bytes[6], 1);
+  EXPECT_EQ(bytes[7], 0);
+  const std::size_t hlen = static_cast<unsigned char>(bytes[8]) | (static_cast<unsigned char>(bytes[9]) << 8);
+  EXPECT_EQ((10 + hlen) % 64, 0u);
+  const std::string header = bytes.substr(10, hlen);
+  EXPECT_EQ(header.back(), '\n');
+  EXPECT_NE(header.find("'descr': [('t', '<f8'), ('state', '<f8'), ('x', '<f8')]"), std::string::npos) << header;
+  EXPECT_NE(header.find("'fortran_order': False"), std::string::npos);
+  EXPECT_NE(header.find("'shape': (3,)"), std::string::npos);
+  ASSERT_EQ(bytes.size(), 10 + hlen + 3 * 3 * sizeof(double));
+  for (std::size_t r = 0; r < 3; ++r)
+    for (std::size_t c = 0; c < 3; ++c) {
+      double v;
+      std::memcpy(&v, bytes.data() + 10 + hlen + (r * 3 + c) * sizeof(double), sizeof(double));
+      EXPECT_EQ(std::memcmp(&v, &log.columns[c][r], sizeof(double)), 0) << "row " << r << " column " << c;
+    }
+}
+
 // The paper's experiments, in full (43.5 s for experiment 2), against the acceptance bounds.
+// "+rk4": the same scenario on the reference plant integration (RK4, 4 substeps) instead of the
+// shipped semi-implicit Euler, so the verdict does not hang on the cheaper integrator.
 struct FullExperiment : ::testing::TestWithParam<std::string> {};
 
 TEST_P(FullExperiment, MeetsTheAcceptanceBounds) {
-  const std::string name = GetParam();
-  const Scenario s = loadScenario(kRoot + "/experiments/" + name + ".yaml", {}, kRoot);
+  std::string name = GetParam();
+  std::vector<std::pair<std::string, std::string>> sets;
+  if (const auto plus = name.find("+rk4"); plus != std::string::npos) {
+    name = name.substr(0, plus);
+    sets = {{"plant.integrator", "rk4"}, {"plant.substeps", "4"}};
+  }
+  const Scenario s = loadScenario(kRoot + "/experiments/" + name + ".yaml", sets, kRoot);
   const RunResult r = runExperiment(s);
   const YAML::Node spec = YAML::LoadFile(kRoot + "/experiments/acceptance.yaml");
   std::set<std::string> tighten;
@@ -132,6 +174,6 @@ TEST_P(FullExperiment, MeetsTheAcceptanceBounds) {
 
 INSTANTIATE_TEST_SUITE_P(Shipped, FullExperiment,
                          ::testing::Values("exp1_link6_line", "exp1_link6_line_ideal", "exp2_link7_circle",
-                                           "exp2_link7_circle_ideal"));
+                                           "exp2_link7_circle_ideal", "exp2_link7_circle+rk4"));
 
 }  // namespace

@@ -138,6 +138,44 @@ TEST_F(ModelTest, ContactJacobianAndJdotQdotMatchFiniteDifferences) {
   }
 }
 
+// The pipeline asks only for the terms it uses (DynamicsRequest). Every request must give the
+// same M, p, C dq and contact kinematics as the full one: C dq by RNEA without gravity equals
+// C(q, dq) dq from computeCoriolisMatrix, and the copied zero-ddq accelerations give the same
+// J' dq. The tolerance is rounding: the two C dq come from different sums of ~1e2 N m terms.
+TEST_F(ModelTest, EveryDynamicsRequestGivesTheSameSharedTerms) {
+  RobotData full(model), part(model);
+  for (int trial = 0; trial < 50; ++trial) {
+    const Eigen::VectorXd q = randomQ(), dq = randomV(2.0);
+    const ContactPoint c{1 + trial % 7, randomPoint()};
+    computeDynamics(model, full, q, dq);
+    computeContactKinematics(model, full, c);
+    for (const bool cm : {true, false}) {
+      for (const bool g : {true, false}) {
+        part.g.setConstant(-1.0);  // sentinels: a skipped term keeps its previous value
+        part.CTdq.setConstant(-2.0);
+        computeDynamics(model, part, q, dq, DynamicsRequest{cm, g});
+        computeContactKinematics(model, part, c);
+        const std::string what = std::string("coriolis_matrix ") + (cm ? "on" : "off") + ", gravity " + (g ? "on" : "off");
+        EXPECT_LT((part.M - full.M).cwiseAbs().maxCoeff(), 1e-12) << what;
+        EXPECT_LT((part.p - full.p).cwiseAbs().maxCoeff(), 1e-12) << what;
+        EXPECT_LT((part.Cdq - full.Cdq).cwiseAbs().maxCoeff(), 1e-11 * (1.0 + full.Cdq.cwiseAbs().maxCoeff())) << what;
+        EXPECT_LT((part.J_c - full.J_c).cwiseAbs().maxCoeff(), 1e-12) << what;
+        EXPECT_LT((part.x_c - full.x_c).norm(), 1e-12) << what;
+        EXPECT_LT((part.xdot_c - full.xdot_c).norm(), 1e-12) << what;
+        EXPECT_LT((part.dJc_dq - full.dJc_dq).norm(), 1e-11 * (1.0 + full.dJc_dq.norm())) << what;
+        if (g)
+          EXPECT_LT((part.g - full.g).cwiseAbs().maxCoeff(), 1e-12) << what;
+        else
+          EXPECT_TRUE((part.g.array() == -1.0).all()) << what;
+        if (cm)
+          EXPECT_LT((part.CTdq - full.CTdq).cwiseAbs().maxCoeff(), 1e-12) << what;
+        else
+          EXPECT_TRUE((part.CTdq.array() == -2.0).all()) << what;
+      }
+    }
+  }
+}
+
 TEST_F(ModelTest, ContactValidationNamesTheProblem) {
   EXPECT_NO_THROW(model.validateContact({6, Eigen::Vector3d(0.065, 0, 0.04)}));
   try {

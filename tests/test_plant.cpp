@@ -151,6 +151,65 @@ TEST_F(PlantTest, ResidualOnTheMujocoPlantRecoversTheAppliedForce) {
   EXPECT_LT((e.F - F).norm(), 0.01 * F.norm()) << "F_hat = " << e.F.transpose();
 }
 
+// The shipped experiments integrate with MuJoCo's semi-implicit Euler at the control rate
+// (one model evaluation per step) instead of RK4 x 4. Euler is first order: on the same
+// closed-loop motion (a joint PD on the readings, plus a spring-damper hand on link 6, so the
+// contact path of stepEuler is exercised) the error against a fine RK4 reference must halve
+// when the step halves, and be small at the shipped 1 ms.
+TEST_F(PlantTest, EulerConvergesToRk4AtFirstOrder) {
+  const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
+  const ContactPoint c{6, Eigen::Vector3d(0.0, -0.065, 0.04)};
+  auto run = [&](sim::Integrator integ, int substeps, const Eigen::VectorXd& coulomb) {
+    PlantParams p;
+    p.integrator = integ;
+    p.substeps = substeps;
+    p.true_velocity = true;
+    p.viscous = Eigen::VectorXd::Constant(7, 0.5);
+    p.coulomb = coulomb;
+    MujocoPlant plant(test::lwr4Urdf(), model, p);
+    plant.reset(q0);
+    Eigen::Vector3d anchor = Eigen::Vector3d::Zero();
+    bool anchored = false;
+    plant.setContact(c, [&](double, const Eigen::Vector3d& x, const Eigen::Vector3d& xd) {
+      if (!anchored) {
+        anchor = x + Eigen::Vector3d(0.02, 0.0, 0.0);
+        anchored = true;
+      }
+      return Eigen::Vector3d(500.0 * (anchor - x) - 10.0 * xd);
+    });
+    RobotData d(model);
+    Eigen::MatrixXd traj(7, 1000);
+    for (int k = 0; k < 1000; ++k) {
+      const double t = k * 1e-3;
+      const auto& r = plant.readings();
+      computeDynamics(model, d, r.q, r.dq);
+      const Eigen::VectorXd qd = q0 + Eigen::VectorXd::Constant(7, 0.4 * std::sin(2.0 * M_PI * t));
+      plant.step(d.M * (100.0 * (qd - r.q) - 20.0 * r.dq) + d.Cdq);
+      traj.col(k) = plant.truth().q;
+    }
+    return traj;
+  };
+  const Eigen::VectorXd no_coulomb = Eigen::VectorXd::Zero(7);
+  const Eigen::MatrixXd ref = run(sim::Integrator::kRK4, 8, no_coulomb);
+  const double e1 = (run(sim::Integrator::kEuler, 1, no_coulomb) - ref).cwiseAbs().maxCoeff();
+  const double e2 = (run(sim::Integrator::kEuler, 2, no_coulomb) - ref).cwiseAbs().maxCoeff();
+  const double e4 = (run(sim::Integrator::kEuler, 4, no_coulomb) - ref).cwiseAbs().maxCoeff();
+  RecordProperty("euler_error_1ms_rad", std::to_string(e1));
+  RecordProperty("euler_error_0.5ms_rad", std::to_string(e2));
+  RecordProperty("euler_error_0.25ms_rad", std::to_string(e4));
+  EXPECT_GT(e1 / e2, 1.6) << e1 << " " << e2;  // first order: 2 (1.6..2.4 allows the O(h^2) remainder)
+  EXPECT_LT(e1 / e2, 2.4) << e1 << " " << e2;
+  EXPECT_GT(e2 / e4, 1.6) << e2 << " " << e4;
+  EXPECT_LT(e2 / e4, 2.4) << e2 << " " << e4;
+  // against the 0.4 rad motion: below 1.5 mrad (0.4 %); measured 0.85 mrad
+  EXPECT_LT(e1, 1.5e-3) << "rad";
+  // with Coulomb friction (frictionloss, non-smooth) the order is not guaranteed, the size is
+  const Eigen::VectorXd coulomb = (Eigen::VectorXd(7) << 0.8, 0.8, 0.5, 0.5, 0.3, 0.2, 0.1).finished();
+  const double ec = (run(sim::Integrator::kEuler, 1, coulomb) - run(sim::Integrator::kRK4, 8, coulomb)).cwiseAbs().maxCoeff();
+  RecordProperty("euler_error_1ms_coulomb_rad", std::to_string(ec));
+  EXPECT_LT(ec, 1.5e-3) << "rad";  // measured 0.74 mrad
+}
+
 TEST(PlantParamsTest, RejectsBadValues) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   PlantParams p;

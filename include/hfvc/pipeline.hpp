@@ -5,7 +5,7 @@
 //                  send out.tau to the robot (without gravity if the robot compensates it)
 //
 // Each update(), in order:
-//   model      computeDynamics(q, dq)                     M, C, g, p = M dq
+//   model      computeDynamics(q, dq)                     M, C dq, p = M dq; C, g where used
 //   observer   residual r, eq. (7), from the joint torque and beta = C^T dq - g
 //   estimator  F_hat = (J_c^T)^# r, eq. (9), at the contact point (latched once engaged)
 //   frame      R_t = [u v w], w = F_hat/|F_hat|, eqs. (10)-(15) corrected
@@ -126,6 +126,7 @@ class Pipeline {
 
   const RobotModel& model_;
   PipelineParams params_;
+  DynamicsRequest dynamics_;  ///< the terms this configuration uses (fixed at construction)
   RobotData data_;
   ResidualObserver observer_;
   ForceEstimator estimator_;

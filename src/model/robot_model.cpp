@@ -111,6 +111,8 @@ RobotModel::RobotModel(pinocchio::Model model, std::vector<std::vector<LinkCylin
   for (int k = 1; k <= n; ++k)
     if (link_names_[static_cast<size_t>(k - 1)].empty()) link_names_[static_cast<size_t>(k - 1)] = "link" + std::to_string(k);
 
+  model_no_gravity_ = model_;
+  model_no_gravity_.gravity.setZero();
   q_min_ = model_.lowerPositionLimit;
   q_max_ = model_.upperPositionLimit;
   dq_max_ = model_.velocityLimit;
@@ -173,27 +175,33 @@ RobotData::RobotData(const RobotModel& model)
 }
 
 void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
-                     const Eigen::Ref<const Eigen::VectorXd>& dq) {
+                     const Eigen::Ref<const Eigen::VectorXd>& dq, const DynamicsRequest& request) {
   const pinocchio::Model& pm = model.pinocchio();
   pinocchio::Data& pd = data.pin;
   assert(q.size() == pm.nq && dq.size() == pm.nv);
 
+  // crba (WORLD) also fills the joint placements oMi and the world joint Jacobians data.J,
+  // the same columns oMi.act(S) that computeJointJacobians writes.
   pinocchio::crba(pm, pd, q, pinocchio::Convention::WORLD);
   pd.M.triangularView<Eigen::StrictlyLower>() = pd.M.transpose().triangularView<Eigen::StrictlyLower>();
   data.M = pd.M;
   data.M_llt.compute(data.M);
-
-  computeCoriolis(model, data, q, dq);
   data.p.noalias() = data.M * dq;
 
-  data.g = pinocchio::computeGeneralizedGravity(pm, pd, q);
-
-  // Kinematics for the contact point. computeCoriolisMatrix has already filled the joint
-  // placements oMi and the world joint Jacobians data.J (the same columns oMi.act(S) that
-  // computeJointJacobians writes), so only the accelerations with ddq = 0 are missing: with
-  // them the classical acceleration of a point is J' dq. (One pass fewer than calling
-  // computeJointJacobians as well; the Jacobian test against finite differences holds.)
-  pinocchio::forwardKinematics(pm, pd, q, dq, data.zero_n);
+  if (request.coriolis_matrix) {
+    computeCoriolis(model, data, q, dq);
+    // Only the velocities and the accelerations with ddq = 0 are missing for the contact
+    // kinematics: with them the classical acceleration of a point is J' dq.
+    pinocchio::forwardKinematics(pm, pd, q, dq, data.zero_n);
+  } else {
+    // C dq = RNEA(q, dq, ddq = 0) without gravity. Its forward pass leaves the velocities v, and
+    // in a_gf the spatial accelerations with ddq = 0 plus gravity's; with zero gravity that is
+    // exactly what forwardKinematics(q, dq, 0) writes into a, so it is copied instead of a pass.
+    data.Cdq = pinocchio::rnea(model.pinocchioNoGravity(), pd, q, dq, data.zero_n);
+    for (std::size_t i = 1; i < pd.a.size(); ++i) pd.a[i] = pd.a_gf[i];
+  }
+  // (after the copy: the gravity pass overwrites a_gf)
+  if (request.gravity) data.g = pinocchio::computeGeneralizedGravity(pm, pd, q);
 }
 
 void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,

@@ -80,8 +80,10 @@ MujocoPlant::MujocoPlant(const std::string& urdf_path, const RobotModel& nominal
     throw std::runtime_error(msg);
   }
   m_->opt.timestep = params_.control_dt / params_.substeps;
-  m_->opt.integrator = mjINT_RK4;
+  m_->opt.integrator = params_.integrator == Integrator::kRK4 ? mjINT_RK4 : mjINT_EULER;
   m_->opt.disableflags |= mjDSBL_CONTACT;  // the human is a force law, not a MuJoCo contact
+  // One arm is one constraint island: discovering islands only costs time (the solution is the same).
+  m_->opt.disableflags |= mjDSBL_ISLAND;
   for (int i = 0; i < n_; ++i) {
     m_->dof_damping[i] = params_.viscous.size() ? params_.viscous[i] : 0.0;
     m_->dof_frictionloss[i] = params_.coulomb.size() ? params_.coulomb[i] : 0.0;
@@ -118,7 +120,7 @@ MujocoPlant::~MujocoPlant() {
 void MujocoPlant::reset(const Eigen::VectorXd& q0) {
   mj_resetData(m_, d_);
   for (int i = 0; i < n_; ++i) d_->qpos[i] = q0[i];
-  mj_forward(m_, d_);
+  mj_forward(m_, d_);  // also leaves what mj_step1 computes, which stepEuler() relies on
   first_measure_ = true;
   truth_.t = 0.0;
   tau_sum_.setZero();
@@ -150,6 +152,14 @@ void MujocoPlant::step(const Eigen::VectorXd& tau_cmd) {
     truth_.tau_motor[i] = std::isfinite(c) ? c : 0.0;
   }
   tau_sum_.setZero();
+  if (params_.integrator == Integrator::kRK4)
+    stepRK4();
+  else
+    stepEuler();
+  measure();
+}
+
+void MujocoPlant::stepRK4() {
   for (int s = 0; s < params_.substeps; ++s) {
     mju_zero(d_->qfrc_applied, n_);
     for (int i = 0; i < n_; ++i) d_->qfrc_applied[i] = truth_.tau_motor[i];
@@ -169,7 +179,30 @@ void MujocoPlant::step(const Eigen::VectorXd& tau_cmd) {
     for (int i = 0; i < n_; ++i) tau_sum_[i] += truth_.tau_motor[i] + d_->qfrc_passive[i] + d_->qfrc_constraint[i];
   }
   mj_forward(m_, d_);
-  measure();
+}
+
+// Invariant: on entry d_ holds mj_step1's results (kinematics, passive and bias forces) for the
+// current state (reset() and the previous step leave them), so the contact force is computed from
+// them and each physics step costs one model evaluation: mj_step2 integrates, mj_step1 evaluates
+// the new state.
+void MujocoPlant::stepEuler() {
+  for (int s = 0; s < params_.substeps; ++s) {
+    for (int i = 0; i < n_; ++i) d_->qfrc_applied[i] = truth_.tau_motor[i];
+    truth_.contact_force.setZero();
+    if (law_) {
+      Eigen::Vector3d x, xd;
+      contactKinematics(x, xd);
+      truth_.contact_force = law_(truth_.t, x, xd);
+      const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
+      mj_applyFT(m_, d_, truth_.contact_force.data(), zero.data(), x.data(), contact_.link, d_->qfrc_applied);
+    }
+    mj_step2(m_, d_);
+    truth_.t += m_->opt.timestep;
+    // link-side torque = motor torque minus joint friction (viscous at the start of the step,
+    // friction loss as solved for the step)
+    for (int i = 0; i < n_; ++i) tau_sum_[i] += truth_.tau_motor[i] + d_->qfrc_passive[i] + d_->qfrc_constraint[i];
+    mj_step1(m_, d_);
+  }
 }
 
 void MujocoPlant::measure() {

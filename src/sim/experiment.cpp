@@ -4,7 +4,9 @@
 
 #include <Eigen/Dense>
 
+#include <algorithm>
 #include <chrono>
+#include <cstdint>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -36,6 +38,42 @@ void Log::writeCsv(const std::string& path) const {
     std::fputc('\n', f);
   }
   std::fclose(f);
+}
+
+void Log::writeNpy(const std::string& path) const {
+  std::string dict = "{'descr': [";
+  for (std::size_t i = 0; i < names.size(); ++i) dict += (i ? ", ('" : "('") + names[i] + "', '<f8')";
+  dict += "], 'fortran_order': False, 'shape': (" + std::to_string(rows()) + ",), }";
+  // magic, version, header length, then the dict padded with spaces and a newline to 64 bytes
+  const bool v2 = dict.size() + 1 + 10 > 65535;
+  const std::size_t preamble = v2 ? 12 : 10;
+  const std::size_t total = (preamble + dict.size() + 1 + 63) / 64 * 64;
+  dict.append(total - preamble - dict.size() - 1, ' ');
+  dict.push_back('\n');
+  std::string head = "\x93NUMPY";
+  head.push_back(static_cast<char>(v2 ? 2 : 1));
+  head.push_back('\0');
+  const std::size_t len = dict.size();
+  for (std::size_t b = 0; b < (v2 ? 4u : 2u); ++b) head.push_back(static_cast<char>((len >> (8 * b)) & 0xff));
+  static_assert(sizeof(double) == 8, "float64");
+  const std::uint16_t probe = 1;
+  if (*reinterpret_cast<const unsigned char*>(&probe) != 1) throw std::runtime_error("log: writeNpy needs a little-endian host");
+
+  FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) throw std::runtime_error("log: cannot write '" + path + "'");
+  bool ok = std::fwrite(head.data(), 1, head.size(), f) == head.size() &&
+            std::fwrite(dict.data(), 1, dict.size(), f) == dict.size();
+  // rows are records: transpose the columns in blocks
+  const std::size_t nc = names.size(), block = 1024;
+  std::vector<double> buf(block * nc);
+  for (std::size_t r0 = 0; ok && r0 < rows(); r0 += block) {
+    const std::size_t nr = std::min(block, rows() - r0);
+    for (std::size_t c = 0; c < nc; ++c)
+      for (std::size_t r = 0; r < nr; ++r) buf[r * nc + c] = columns[c][r0 + r];
+    ok = std::fwrite(buf.data(), sizeof(double), nr * nc, f) == nr * nc;
+  }
+  ok = (std::fclose(f) == 0) && ok;
+  if (!ok) throw std::runtime_error("log: writing '" + path + "' failed");
 }
 
 void RunResult::writeSummaryJson(const std::string& path) const {

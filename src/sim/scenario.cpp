@@ -235,8 +235,13 @@ Schema buildSchema() {
   S.number("reference.period", "s", "10", 0.0, 1e3, true, false, "circle period T, eq. (24)",
            [](Scenario& s) -> double& { return s.reference.period; });
   // ---- plant
-  S.integer("plant.substeps", "4", 1, 100, "physics steps per control period (RK4)",
+  S.integer("plant.substeps", "4", 1, 100, "physics steps per control period",
             [](Scenario& s, long x) { s.plant.substeps = static_cast<int>(x); });
+  S.choice("plant.integrator", "rk4", {"rk4", "euler"},
+           "RK4 (reference), or MuJoCo's semi-implicit Euler with implicit damping (one model evaluation per step)",
+           [](Scenario& s, const std::string& x) {
+             s.plant.integrator = x == "rk4" ? Integrator::kRK4 : Integrator::kEuler;
+           });
   S.vector("plant.viscous", 0, "N m s/rad", "0", 0.0, 1e3, false, "joint viscous friction",
            [](Scenario& s, V x) { s.plant.viscous = x; });
   S.vector("plant.coulomb", 0, "N m", "0", 0.0, 1e3, false, "joint Coulomb friction",

@@ -52,6 +52,8 @@ class RobotModel {
 
   int n() const { return static_cast<int>(model_.nv); }
   const pinocchio::Model& pinocchio() const { return model_; }
+  /// The same model with zero gravity (for C dq by RNEA); shares RobotData's Pinocchio data.
+  const pinocchio::Model& pinocchioNoGravity() const { return model_no_gravity_; }
 
   const Eigen::VectorXd& positionLower() const { return q_min_; }   ///< [rad]
   const Eigen::VectorXd& positionUpper() const { return q_max_; }   ///< [rad]
@@ -73,6 +75,7 @@ class RobotModel {
 
  private:
   pinocchio::Model model_;
+  pinocchio::Model model_no_gravity_;
   std::vector<std::vector<LinkCylinder>> geometry_;
   std::vector<std::string> link_names_;
   Eigen::VectorXd q_min_, q_max_, dq_max_, tau_max_;
@@ -84,14 +87,15 @@ struct RobotData {
 
   pinocchio::Data pin;  ///< Pinocchio's own workspace
 
-  // ---- filled by computeDynamics(q, dq) ----
+  // ---- filled by computeDynamics(q, dq, request) ----
   Eigen::MatrixXd M;                   ///< n x n inertia matrix, symmetric [kg m^2]
   Eigen::LLT<Eigen::MatrixXd> M_llt;   ///< Cholesky factorization of M
-  Eigen::MatrixXd C;                   ///< n x n Christoffel-consistent Coriolis matrix [kg m^2/s]
-  Eigen::VectorXd g;                   ///< n gravity torques [N m]
   Eigen::VectorXd Cdq;                 ///< C dq [N m]
-  Eigen::VectorXd CTdq;                ///< C^T dq [N m] (needed by the residual observer)
   Eigen::VectorXd p;                   ///< generalized momentum M dq [N m s]
+  Eigen::MatrixXd C;                   ///< n x n Christoffel-consistent Coriolis matrix [kg m^2/s]
+                                       ///< (request.coriolis_matrix; also computeCoriolis)
+  Eigen::VectorXd CTdq;                ///< C^T dq [N m], for the residual (as C)
+  Eigen::VectorXd g;                   ///< n gravity torques [N m] (request.gravity)
 
   // ---- filled by computeContactKinematics(contact), after computeDynamics ----
   Eigen::Vector3d x_c = Eigen::Vector3d::Zero();       ///< contact point, world [m]
@@ -103,12 +107,22 @@ struct RobotData {
   Eigen::VectorXd zero_n;                              ///< n zeros (ddq = 0 for J' dq)
 };
 
+/// Which of the optional terms computeDynamics computes. M, its Cholesky, C dq, p and the
+/// kinematics are always filled; skipped terms keep their previous values.
+struct DynamicsRequest {
+  /// C and C^T dq (Pinocchio's computeCoriolisMatrix). When false, C dq comes from RNEA on the
+  /// gravity-free model, which is cheaper, and C, C^T dq are not touched.
+  bool coriolis_matrix = true;
+  bool gravity = true;  ///< g (skip it when the robot reports and compensates gravity)
+};
+
 /// Fills RobotData's dynamics block at the state (q [rad], dq [rad/s]), both of size n:
-/// M (and its Cholesky), C, g, C dq, C^T dq, p = M dq. Also leaves Pinocchio's kinematics
-/// (placements, velocities, zero-ddq accelerations, joint Jacobians) ready for
-/// computeContactKinematics. Does not allocate. Sizes must match (checked in debug builds).
+/// M (and its Cholesky), C dq, p = M dq and, as requested, C, C^T dq and g. Also leaves
+/// Pinocchio's kinematics (placements, velocities, zero-ddq accelerations, joint Jacobians)
+/// ready for computeContactKinematics. Does not allocate. Sizes must match (checked in debug
+/// builds). tests/test_model.cpp checks that every request gives the same shared terms.
 void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
-                     const Eigen::Ref<const Eigen::VectorXd>& dq);
+                     const Eigen::Ref<const Eigen::VectorXd>& dq, const DynamicsRequest& request = {});
 
 /// Fills only C, C dq and C^T dq at (q [rad], dq [rad/s]), one Pinocchio pass; M, p, g and the
 /// kinematics block are left as they were. For the velocity-dependent terms at a second

@@ -3,6 +3,11 @@
 // The controller never sees this class's ground truth: it only gets RobotReadings, what a
 // real LWR4 reports through FRI in torque mode.
 //
+// Integration (PlantParams::integrator): RK4 at `substeps` per period (the reference), or
+// MuJoCo's semi-implicit Euler (implicit in the joint damping) with the mj_step1/mj_step2 split,
+// which evaluates the model once per physics step, about 5x cheaper. docs/simulation.md compares
+// the two on the experiments; tests/test_plant.cpp checks Euler's first-order convergence to RK4.
+//
 // Per control period (ZOH): the motors apply tau_m = clip(tau_cmd + g_robot(q_msr), +-tau_max),
 // where g_robot is the robot's OWN gravity model (the nominal URDF, computed with Pinocchio
 // from the measured q), as the LWR4 adds its gravity compensation. The true dynamics are
@@ -25,9 +30,12 @@ struct mjData_;
 
 namespace hfvc::sim {
 
+enum class Integrator { kRK4, kEuler };
+
 struct PlantParams {
   double control_dt = 1e-3;       ///< [s] control period, (0, 0.1]
   int substeps = 4;               ///< physics steps per period (physics dt = control_dt/substeps), [1, 100]
+  Integrator integrator = Integrator::kRK4;  ///< RK4, or semi-implicit Euler (implicit damping)
   Eigen::VectorXd viscous;        ///< n joint viscous friction [N m s/rad], >= 0 (empty: 0)
   Eigen::VectorXd coulomb;        ///< n joint Coulomb friction [N m], >= 0 (empty: 0)
   double encoder_resolution = 0;  ///< [rad] quantization step of the encoders, >= 0 (0: none)
@@ -95,6 +103,8 @@ class MujocoPlant {
 
  private:
   void measure();
+  void stepRK4();
+  void stepEuler();
   void contactKinematics(Eigen::Vector3d& x, Eigen::Vector3d& xd);
 
   int n_;

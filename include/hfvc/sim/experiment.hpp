@@ -18,7 +18,12 @@ struct Log {
   std::vector<std::vector<double>> columns;
   std::size_t rows() const { return columns.empty() ? 0 : columns.front().size(); }
   const std::vector<double>& column(const std::string& name) const;
+  /// Text, one row per line, `%.9g`; the state column as its name (idle, engaged, ...).
   void writeCsv(const std::string& path) const;
+  /// NumPy .npy (format 1.0/2.0): a 1-D structured array with one little-endian float64 field per
+  /// column, in column order; `state` as its integer code (hfvc::Mode). numpy.load reads it,
+  /// exact to the bit. About 20x faster to write than CSV. Throws std::runtime_error on I/O.
+  void writeNpy(const std::string& path) const;
 };
 
 /// One metric with the bound it is checked against (if any).
