@@ -4,8 +4,8 @@
 //   BM_Update/<link>/<cd>   one engaged Pipeline::update() on the LWR4, contact on link 6 or 7;
 //                           cd = 1: the central-difference residual (one more Coriolis pass)
 //   BM_Floor/<link>         the Pinocchio computations no cycle can avoid, same state
-//   BM_UpdateLatency/<link> 10^5 individually timed update() calls: median, p99, p99.9
-//   BM_FloorLatency/<link>  the same for the floor (median-to-median ratio)
+//   BM_Latency/<link>       10^5 individually timed update() calls interleaved with 10^5 floor
+//                           calls: median, p99, p99.9 of update, and the median-to-median ratio
 //   BM_UpdateChain/<n>      update() on a generated serial chain of n joints, contact on link n
 //   BM_FloorChain/<n>       the floor on the same chain
 //   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included (npy, csv)
@@ -160,45 +160,52 @@ void BM_Floor(benchmark::State& state) {
 }
 BENCHMARK(BM_Floor)->Arg(6)->Arg(7)->Unit(benchmark::kMicrosecond);
 
-// Times every call of `call` on its own and reports the distribution as counters. The
-// median is robust to the preemptions of a shared VM, which inflate the mean.
-template <typename Call>
-void timePerCall(benchmark::State& state, Call&& call) {
-  std::vector<double> us;
-  us.reserve(static_cast<size_t>(state.max_iterations));
+// The floor's gravity pass alone. update() skips it when the robot reports and compensates
+// gravity (the default and the LWR4's case); the floor keeps it, as the issue defines it.
+void BM_FloorGravityPass(benchmark::State& state) {
+  auto rig = lwr4Rig(7);
+  for (auto _ : state)
+    benchmark::DoNotOptimize(
+        pinocchio::computeGeneralizedGravity(rig->model.pinocchio(), rig->floor_data.pin, rig->q).data());
+}
+BENCHMARK(BM_FloorGravityPass)->Unit(benchmark::kMicrosecond);
+
+// Times 10^5 update() calls and 10^5 floor calls, each on its own and interleaved (update,
+// floor, update, ...), so both see the same machine state; a slow phase of the shared VM hits
+// both. Reports the distribution of update() and the ratio of the medians. The medians are
+// robust to preemption, which inflates the means.
+void BM_Latency(benchmark::State& state) {
+  auto rig = lwr4Rig(static_cast<int>(state.range(0)));
+  std::vector<double> up, fl;
+  up.reserve(static_cast<size_t>(state.max_iterations));
+  fl.reserve(static_cast<size_t>(state.max_iterations));
+  const PipelineOutput* out = nullptr;
   for (auto _ : state) {
     const auto t0 = std::chrono::steady_clock::now();
-    call();
-    const auto t1 = std::chrono::steady_clock::now();
-    const double s = std::chrono::duration<double>(t1 - t0).count();
-    state.SetIterationTime(s);
-    us.push_back(s * 1e6);
-  }
-  std::sort(us.begin(), us.end());
-  auto pct = [&](double p) { return us[std::min(us.size() - 1, static_cast<size_t>(p * static_cast<double>(us.size())))]; };
-  state.counters["median_us"] = pct(0.5);
-  state.counters["p99_us"] = pct(0.99);
-  state.counters["p999_us"] = pct(0.999);
-  state.counters["max_us"] = us.back();
-  state.counters["p999_over_median"] = pct(0.999) / pct(0.5);
-}
-
-void BM_UpdateLatency(benchmark::State& state) {
-  auto rig = lwr4Rig(static_cast<int>(state.range(0)));
-  const PipelineOutput* out = nullptr;
-  timePerCall(state, [&] {
     out = &rig->pipe->update(rig->meas, rig->ref);
     benchmark::DoNotOptimize(out->tau.data());
-  });
+    const auto t1 = std::chrono::steady_clock::now();
+    rig->floor();
+    const auto t2 = std::chrono::steady_clock::now();
+    state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count());
+    up.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+    fl.push_back(std::chrono::duration<double, std::micro>(t2 - t1).count());
+  }
   if (out && out->mode != Mode::kEngaged) state.SkipWithError("left Mode::kEngaged during the benchmark");
+  std::sort(up.begin(), up.end());
+  std::sort(fl.begin(), fl.end());
+  auto pct = [](const std::vector<double>& v, double p) {
+    return v[std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size())))];
+  };
+  state.counters["median_us"] = pct(up, 0.5);
+  state.counters["floor_median_us"] = pct(fl, 0.5);
+  state.counters["ratio"] = pct(up, 0.5) / pct(fl, 0.5);
+  state.counters["p99_us"] = pct(up, 0.99);
+  state.counters["p999_us"] = pct(up, 0.999);
+  state.counters["max_us"] = up.back();
+  state.counters["p999_over_median"] = pct(up, 0.999) / pct(up, 0.5);
 }
-BENCHMARK(BM_UpdateLatency)->Arg(6)->Arg(7)->Iterations(100000)->UseManualTime()->Unit(benchmark::kMicrosecond);
-
-void BM_FloorLatency(benchmark::State& state) {
-  auto rig = lwr4Rig(static_cast<int>(state.range(0)));
-  timePerCall(state, [&] { rig->floor(); });
-}
-BENCHMARK(BM_FloorLatency)->Arg(6)->Arg(7)->Iterations(100000)->UseManualTime()->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Latency)->Arg(6)->Arg(7)->Iterations(100000)->UseManualTime()->Unit(benchmark::kMicrosecond);
 
 void BM_UpdateChain(benchmark::State& state) {
   auto rig = chainRig(static_cast<int>(state.range(0)));

@@ -31,22 +31,24 @@ def main(micro_path, once_path):
         u, f = med[f"BM_Update/{link}/{cd}"], med[f"BM_Floor/{link}"]
         label = f"contact on link {link}" + (", central difference" if cd else "")
         print(f"{label:34s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
+    g = med.get("BM_FloorGravityPass")
+    if g is not None:
+        print(f"(the floor's gravity pass alone: {g:.2f} us; update() skips it when the robot reports gravity)")
     print()
     print(f"{'serial chain, n joints':34s} {'update [us]':>12s} {'floor [us]':>11s} {'update/floor':>13s}")
     for n in (7, 14, 28, 56):
         u, f = med[f"BM_UpdateChain/{n}"], med[f"BM_FloorChain/{n}"]
         print(f"{'n = ' + str(n):34s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
     print()
-    per_call = {b["name"].split("/")[0] + "/" + b["name"].split("/")[1]: b for b in once["benchmarks"]
-                if "Latency" in b["name"]}
-    print("median of 1e5 individually timed calls (robust to VM preemption):")
-    for link in (6, 7):
-        u, f = per_call[f"BM_UpdateLatency/{link}"]["median_us"], per_call[f"BM_FloorLatency/{link}"]["median_us"]
-        print(f"{'contact on link ' + str(link):34s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
+    per_call = {b["name"].split("/")[1]: b for b in once["benchmarks"] if b["name"].startswith("BM_Latency/")}
+    print("median of 1e5 individually timed calls, update and floor interleaved (robust to VM preemption):")
+    for link in ("6", "7"):
+        b = per_call[link]
+        print(f"{'contact on link ' + link:34s} {b['median_us']:12.2f} {b['floor_median_us']:11.2f} {b['ratio']:13.2f}")
     print()
     for b in once["benchmarks"]:
         name = b["name"]
-        if name.startswith("BM_UpdateLatency"):
+        if name.startswith("BM_Latency/"):
             link = name.split("/")[1]
             print(f"latency, 1e5 calls, link {link}: median {b['median_us']:.2f} us, p99 {b['p99_us']:.2f} us, "
                   f"p99.9 {b['p999_us']:.2f} us ({b['p999_over_median']:.1f}x median), max {b['max_us']:.0f} us")

@@ -59,8 +59,7 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params)
       frame_(params_.frame),
       controller_(model.n(), params_.control),
       supervisor_(params_.supervisor),
-      obs_state_(observer_.makeState()),
-      obs_data_(model) {
+      obs_state_(observer_.makeState()) {
   const int n = model.n();
   out_.tau = Eigen::VectorXd::Zero(n);
   tau_in_ = beta_ = g_used_ = q_hold_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
@@ -127,6 +126,13 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
   const auto& dq = meas.dq;
 
   // ---- model ----
+  // Central-difference residual: C^T dq at sample k-1 first, into the same workspace (the
+  // request below leaves C and C^T dq alone, so they stay those of k-1; one Pinocchio data).
+  const bool central = params_.observer_velocity == ObserverVelocity::kCentralDifference;
+  if (central && history_ >= 2) {
+    dq_c_ = (q - q_h2_) / (2.0 * params_.dt);
+    computeCoriolis(model_, data_, q_h1_, dq_c_);
+  }
   computeDynamics(model_, data_, q, dq, dynamics_);
 
   // ---- observer ----
@@ -145,12 +151,10 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
   } else {
     // Sample k-1, with the lag-free central difference (q_k - q_{k-2}) / 2dt, paired with the
     // torque that acted over (t_{k-2}, t_{k-1}] and the gravity at q_{k-1}. M(q_{k-1}) is the
-    // previous cycle's; only the Coriolis terms need the new velocity.
+    // previous cycle's; only the Coriolis terms need the new velocity (computed before the model).
     if (history_ >= 2) {
-      dq_c_ = (q - q_h2_) / (2.0 * params_.dt);
-      computeCoriolis(model_, obs_data_, q_h1_, dq_c_);
       p_c_.noalias() = M_h1_ * dq_c_;
-      beta_ = obs_data_.CTdq - g_h1_;
+      beta_ = data_.CTdq - g_h1_;  // at (q_{k-1}, dq_c), computed above
       observer_.update(obs_state_, p_c_, tau_h1_, beta_);
     }
     q_h2_ = q_h1_;

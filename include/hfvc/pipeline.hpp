@@ -142,8 +142,8 @@ class Pipeline {
   PipelineOutput out_;
   Eigen::VectorXd tau_in_, beta_, g_used_, q_hold_, acc_, tau_applied_prev_;
   // residual one sample late (kCentralDifference): q_{k-1}, q_{k-2}, M, torque and gravity at
-  // k-1 (all from the previous cycle), and C^T at (q_{k-1}, central-difference velocity)
-  RobotData obs_data_;
+  // k-1 (all from the previous cycle); C^T dq at (q_{k-1}, central-difference velocity) is in
+  // data_.CTdq (computeDynamics is asked not to touch it in that mode)
   Eigen::MatrixXd M_h1_;
   Eigen::VectorXd q_h1_, q_h2_, tau_h1_, g_h1_, dq_c_, p_c_;
   int history_ = 0;
