@@ -2,7 +2,9 @@
 
 #include "hfvc/common/validation.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace hfvc {
 
@@ -31,6 +33,21 @@ void PipelineParams::validate(int n) const {
   hold.validate(n);
   requireRange("tare_time", tare_time, 0.0, 60.0, false, "s");
   requireRange("contact_max_distance", contact_max_distance, 0.0, 1.0, true, "m");
+  requireRange("max_desired_force", max_desired_force, 0.0, supervisor.max_force - 1e-9, true, "N");
+  requireRange("min_engage_sigma", min_engage_sigma, 0.0, 1.0, true, "m");
+}
+
+const char* toString(EngageBlocker b) {
+  switch (b) {
+    case EngageBlocker::kNone: return "none";
+    case EngageBlocker::kObserverNotReady: return "observer_not_ready";
+    case EngageBlocker::kNoContact: return "no_contact";
+    case EngageBlocker::kContactStale: return "contact_stale";
+    case EngageBlocker::kIllConditioned: return "ill_conditioned";
+    case EngageBlocker::kNoFrame: return "no_frame";
+    case EngageBlocker::kNearJointLimit: return "near_joint_limit";
+  }
+  return "unknown";
 }
 
 void Measurements::resize(int n) {
@@ -75,6 +92,7 @@ void Pipeline::reset() noexcept {
   frame_state_ = TaskFrameState{};
   has_hold_ = false;
   history_ = 0;
+  contact_age_ = 0.0;
   Eigen::VectorXd tau = std::move(out_.tau);
   out_ = PipelineOutput{};
   out_.tau = std::move(tau);
@@ -88,7 +106,9 @@ bool Pipeline::inputsValid(const Measurements& m, const ControlReference& ref) c
   if (params_.observer_torque == ObserverTorque::kMeasured && (m.tau_msr.size() != n || !m.tau_msr.allFinite()))
     return false;
   if (params_.use_robot_gravity && (m.g_robot.size() != n || !m.g_robot.allFinite())) return false;
-  if (m.contact_valid && (m.contact.link < 1 || m.contact.link > n || !m.contact.p_link.allFinite())) return false;
+  if (m.contact_valid && (m.contact.link < 1 || m.contact.link > n || !m.contact.p_link.allFinite() ||
+                          !(m.contact_age >= 0.0) || !std::isfinite(m.contact_age)))
+    return false;
   if (!(std::isfinite(ref.F_d) && ref.F_d > 0.0) || !ref.nu_d.allFinite() || !ref.dnu_d.allFinite()) return false;
   return true;
 }
@@ -120,6 +140,7 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
     out_.mode = sup_state_.mode;
     out_.stop_reason = sup_state_.stop_reason;
     out_.tau.setZero();
+    has_hold_ = false;  // kFault holds the posture of the next valid cycle
     return out_;
   }
   const auto& q = meas.q;
@@ -184,15 +205,49 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
   // ---- frame ----
   out_.frame_status = frame_.update(frame_state_, out_.force.F, out_.R);
 
+  // ---- limits: F_d cap, joint position and speed ----
+  ref_ = ref;
+  out_.F_d_capped = ref.F_d > params_.max_desired_force;
+  if (out_.F_d_capped) ref_.F_d = params_.max_desired_force;
+  out_.F_d = ref_.F_d;
+  double margin = std::numeric_limits<double>::infinity(), speed_ratio = 0.0;
+  const Eigen::VectorXd &q_lo = model_.positionLower(), &q_hi = model_.positionUpper(), &dq_hi = model_.velocityLimit();
+  for (Eigen::Index i = 0; i < q.size(); ++i) {
+    margin = std::min({margin, q_hi[i] - q[i], q[i] - q_lo[i]});
+    if (dq_hi[i] > 0.0) speed_ratio = std::max(speed_ratio, std::abs(dq[i]) / dq_hi[i]);
+  }
+  out_.joint_margin = margin;
+  // camera fix age: the caller's, or counted here while it reports no fix
+  contact_age_ = meas.contact_valid ? meas.contact_age : contact_age_ + params_.dt;
+
+  // ---- why not engage ----
+  const auto& sp = params_.supervisor;
+  if (!observer_ready)
+    out_.engage_blocker = EngageBlocker::kObserverNotReady;
+  else if (!out_.contact_available)
+    out_.engage_blocker = EngageBlocker::kNoContact;
+  else if (!(contact_age_ <= sp.camera_timeout))
+    out_.engage_blocker = EngageBlocker::kContactStale;
+  else if (out_.force.rank < 3 || !(out_.force.sigma_min() >= params_.min_engage_sigma))
+    out_.engage_blocker = EngageBlocker::kIllConditioned;
+  else if (out_.frame_status == FrameStatus::kNoFrame)
+    out_.engage_blocker = EngageBlocker::kNoFrame;
+  else if (!(margin >= sp.min_joint_margin))
+    out_.engage_blocker = EngageBlocker::kNearJointLimit;
+  else
+    out_.engage_blocker = EngageBlocker::kNone;
+
   // ---- supervisor ----
   SupervisorInput in;
   in.force = out_.force.norm();
-  in.F_d = ref.F_d;
-  in.can_engage = observer_ready && out_.contact_available && out_.force.rank == 3 &&
-                  out_.frame_status != FrameStatus::kNoFrame;
+  in.F_d = ref_.F_d;
+  in.can_engage = out_.engage_blocker == EngageBlocker::kNone;
   in.law_ok = true;
   in.contact_speed = out_.contact_available ? data_.xdot_c.norm() : 0.0;
   in.joint_speed = dq.cwiseAbs().maxCoeff();
+  in.joint_margin = margin;
+  in.joint_speed_ratio = speed_ratio;
+  in.contact_age = contact_age_;
   in.inputs_finite = true;
   const Mode mode = supervisor_.step(sup_state_, in);
   if (sup_state_.entered) {
@@ -212,7 +267,7 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
   switch (mode) {
     case Mode::kEngaged: {
       const bool ok = out_.frame_status != FrameStatus::kNoFrame &&
-                      controller_.compute(data_, q, dq, out_.R, out_.force.F, ref, ctrl_state_, out_.tau, out_.control);
+                      controller_.compute(data_, q, dq, out_.R, out_.force.F, ref_, ctrl_state_, out_.tau, out_.control);
       if (!ok) {  // singular contact or lost frame: brake now, the supervisor stops next cycle
         brakeTorque(dq);
         SupervisorInput stop = in;
@@ -227,10 +282,8 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
       break;
     case Mode::kIdle:
     case Mode::kHold:
+    case Mode::kFault:  // inputs are valid again: hold the posture found (captured above)
       holdTorque(q, dq);
-      break;
-    case Mode::kFault:
-      out_.tau.setZero();
       break;
   }
   out_.mode = sup_state_.mode;
@@ -247,6 +300,7 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
       out_.torque_saturated = true;
     }
   }
+  ctrl_state_.hold_integral = out_.torque_saturated;  // anti-windup for the next cycle
   tau_applied_prev_ = out_.tau;
   if (add_g) tau_applied_prev_ += g_used_;
   return out_;

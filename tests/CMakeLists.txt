@@ -18,6 +18,7 @@ set(HFVC_TESTS
   test_realtime
   test_plant
   test_experiments
+  test_fuzz
 )
 foreach(t IN LISTS HFVC_TESTS)
   add_executable(${t} ${t}.cpp)
@@ -28,3 +29,10 @@ endforeach()
 # docs/parameters.md is generated from the scenario schema and must not go stale.
 add_test(NAME docs_parameters_current
          COMMAND ${PROJECT_SOURCE_DIR}/scripts/gen_params_doc.sh --check $<TARGET_FILE:hfvc_cli>)
+
+# The short fault matrix (experiments/faults.yaml, rows marked short); the README command runs
+# all rows and regenerates docs/safety.md.
+add_test(NAME fault_matrix_short
+         COMMAND ${HFVC_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/fault_matrix.py $<TARGET_FILE:hfvc_cli>
+                 ${CMAKE_BINARY_DIR}/fault_matrix_short --short)
+set_tests_properties(fault_matrix_short PROPERTIES TIMEOUT 600)

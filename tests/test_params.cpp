@@ -65,6 +65,11 @@ std::vector<BadParam> badParams() {
   scalar("supervisor.max_brake_time", [](PipelineParams& p) -> double& { return p.supervisor.max_brake_time; }, {0.0, 20.0, kNaN});
   scalar("supervisor.max_contact_speed", [](PipelineParams& p) -> double& { return p.supervisor.max_contact_speed; }, {0.0, -1.0, 20.0, kNaN});
   scalar("supervisor.max_force", [](PipelineParams& p) -> double& { return p.supervisor.max_force; }, {0.0, 4.0, kNaN});
+  scalar("supervisor.min_joint_margin", [](PipelineParams& p) -> double& { return p.supervisor.min_joint_margin; }, {-0.1, 2.0, kNaN});
+  scalar("supervisor.max_joint_speed_ratio", [](PipelineParams& p) -> double& { return p.supervisor.max_joint_speed_ratio; }, {0.0, 1.5, kNaN});
+  scalar("supervisor.camera_timeout", [](PipelineParams& p) -> double& { return p.supervisor.camera_timeout; }, {0.0, -1.0, 100.0, kNaN});
+  scalar("max_desired_force", [](PipelineParams& p) -> double& { return p.max_desired_force; }, {0.0, -10.0, 80.0, 200.0, kNaN});
+  scalar("min_engage_sigma", [](PipelineParams& p) -> double& { return p.min_engage_sigma; }, {0.0, -0.1, 2.0, kNaN});
   scalar("supervisor.rearm_time", [](PipelineParams& p) -> double& { return p.supervisor.rearm_time; }, {-1.0, kNaN});
   vec("hold.K_p", [](PipelineParams& p) -> Eigen::VectorXd& { return p.hold.K_p; });
   vec("hold.K_d", [](PipelineParams& p) -> Eigen::VectorXd& { return p.hold.K_d; });

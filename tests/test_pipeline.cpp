@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <memory>
 
 using namespace hfvc;
 
@@ -12,6 +13,12 @@ namespace {
 
 const Eigen::VectorXd kQ0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
 const ContactPoint kContact{6, Eigen::Vector3d(0.0, -0.065, 0.04)};
+// For the closed loop: the law moves the contact mostly by turning joint 6 (the point is 0.065 m
+// from its axis, and the M-weighted inverse favours the light wrist), 1.2-1.6 rad in 2.5 s.
+// From kQ0's 0.8 rad that came within 0.05 rad of the 2.09 rad limit after 2.2-2.5 s engaged,
+// and the joint-limit guard (supervisor.min_joint_margin) stopped the arm. From -0.4 the margin
+// lasts 2.9-3.3 s; the test runs 2.8 s engaged.
+const Eigen::VectorXd kQ0Loop = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, -0.4, 0.0).finished();
 
 // Smooth 0 -> 1 ramp over T (and its derivative), for a velocity reference started at rest.
 double ramp(double t, double T) { return t <= 0 ? 0 : t >= T ? 1 : 0.5 * (1 - std::cos(M_PI * t / T)); }
@@ -21,8 +28,9 @@ struct ClosedLoop : ::testing::TestWithParam<std::tuple<double, ObserverVelocity
   RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
 };
 
-// Starting from F0 = 8 N and from 25 N: the force settles at F_d = 15 N (within 0.05 N after
-// 2 s) while the contact point tracks nu_d = [0.015, 0.03] m/s (error < 0.1 mm/s after 1 s).
+// Starting from F0 = 8 N and from 25 N: the force settles at F_d = 15 N (within 0.05 N from 2 s
+// to 2.8 s engaged) while the contact point tracks nu_d = [0.015, 0.03] m/s (error < 0.1 mm/s
+// after 1 s).
 TEST_P(ClosedLoop, RegulatesTheForceAndTracksTheVelocity) {
   const double F0 = std::get<0>(GetParam());
   PipelineParams p = PipelineParams::defaults(7);
@@ -33,12 +41,12 @@ TEST_P(ClosedLoop, RegulatesTheForceAndTracksTheVelocity) {
   // The one-sample-late central-difference residual adds a 1 ms delay to F_hat: at 200/s the
   // loop is unstable (docs/method.md), so that variant runs at the library default, 50/s.
   if (p.observer_velocity == ObserverVelocity::kCentralDifference) p.observer.K_I.setConstant(50.0);
-  test::Rig rig(model, p, kQ0);
+  test::Rig rig(model, p, kQ0Loop);
 
   // The hand: normal mostly along +y (it pushes the robot along +y), tilted a little.
   const Eigen::Vector3d n = Eigen::Vector3d(0.1, 1.0, 0.05).normalized();
   Eigen::Vector3d x0, v0;
-  rig.plant.pointState(kQ0, Eigen::VectorXd::Zero(7), kContact, x0, v0);
+  rig.plant.pointState(kQ0Loop, Eigen::VectorXd::Zero(7), kContact, x0, v0);
   test::CompliantWall hand{n, x0 + (F0 / 500.0) * n, 500.0, 10.0};
   rig.plant.contact = kContact;
   rig.meas.contact = kContact;  // an ideal camera: the true contact point
@@ -62,8 +70,10 @@ TEST_P(ClosedLoop, RegulatesTheForceAndTracksTheVelocity) {
     const PipelineOutput& out = rig.step(ref);
     if (out.mode == Mode::kEngaged && t_engaged < 0) t_engaged = rig.t;
     if (t_engaged < 0) continue;
-    ASSERT_EQ(out.mode, Mode::kEngaged) << "t = " << rig.t << ", |F_hat| = " << out.force.norm();
+    ASSERT_EQ(out.mode, Mode::kEngaged) << "t = " << rig.t << ", |F_hat| = " << out.force.norm() << ", stop: "
+                                        << toString(out.stop_reason) << ", joint margin " << out.joint_margin << ", q " << rig.plant.q.transpose();
     const double te = rig.t - t_engaged;
+    if (te > 2.8) break;
     if (te > 2.0) max_f_err = std::max(max_f_err, std::abs(rig.plant.last_force.norm() - 15.0));
     if (te > 1.0) {
       max_v_err = std::max(max_v_err, (out.control.nu - ref.nu_d).norm());
@@ -72,7 +82,7 @@ TEST_P(ClosedLoop, RegulatesTheForceAndTracksTheVelocity) {
   }
   ASSERT_GT(t_engaged, 0.3);
   EXPECT_LT(t_engaged, 0.33) << "engagement should follow the hand's arrival within ~tens of ms";
-  EXPECT_GT(engaged_cycles_checked, 3000);
+  EXPECT_GT(engaged_cycles_checked, 1700);
   EXPECT_LT(max_f_err, 0.05) << "max | |F| - F_d | after 2 s [N]";
   // At 50/s (central-difference variant) the lag of F_hat couples the force transient into the
   // plane more (docs/method.md, K_I table: 0.22 mm/s at 50/s), so that variant gets 0.3 mm/s.
@@ -124,6 +134,114 @@ TEST(Pipeline, StopsAndHoldsWhenThePersonLetsGo) {
   ASSERT_GT(t_hold, 0);
   EXPECT_LT(t_hold - t_stop, 0.5);
   EXPECT_LT((rig.pipe.output().x_c - x_at_hold).norm(), 2e-3) << "hold keeps the posture";
+}
+
+// A NaN for one cycle: zero torque in that cycle (nothing can be computed from it), kFault, and
+// from the next valid cycle a finite hold torque that pulls back to the posture found there
+// (the PD of HoldParams), until reset().
+TEST(Pipeline, AfterANonFiniteCycleTheFaultHoldsThePosture) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  Pipeline pipe(model, PipelineParams::defaults(7));
+  Measurements m;
+  m.resize(7);
+  m.q = kQ0;
+  ControlReference ref;
+  pipe.update(m, ref);
+  m.dq[0] = NAN;
+  EXPECT_EQ(pipe.update(m, ref).tau.norm(), 0.0);
+  m.dq[0] = 0.0;
+  const Eigen::VectorXd q_fault = m.q;
+  pipe.update(m, ref);  // captures the hold posture
+  m.q[1] += 0.01;       // displaced by 10 mrad: the hold pushes back
+  const PipelineOutput& out = pipe.update(m, ref);
+  EXPECT_EQ(out.mode, Mode::kFault);
+  EXPECT_EQ(out.stop_reason, StopReason::kNonFinite);
+  ASSERT_TRUE(out.tau.allFinite());
+  // tau = M (-K_p (q - q_hold) - K_d dq) + C dq, with dq = 0: M times -2500 * 0.01 on joint 2
+  RobotData d(model);
+  computeDynamics(model, d, m.q, m.dq);
+  const Eigen::VectorXd expected = d.M * (-2500.0 * (m.q - q_fault));
+  EXPECT_LT((out.tau - expected).norm(), 1e-9 * expected.norm());
+  pipe.reset();
+  EXPECT_EQ(pipe.update(m, ref).mode, Mode::kIdle);
+}
+
+// Camera dropout while engaged: the latched point is kept (the law keeps working) until
+// supervisor.camera_timeout without a fix, then the arm stops with kCameraTimeout. Before
+// engagement, a fix older than the timeout, or an ill-conditioned estimator, blocks engagement
+// with its reason.
+TEST(Pipeline, CameraDropoutKeepsThePointThenStopsAndStaleOrIllConditionedCannotEngage) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  const Eigen::Vector3d n(0.0, 1.0, 0.0);
+  ControlReference ref;
+  ref.F_d = 15.0;
+  // 0.3 s at rest (the residual's taring), then the hand presses 0.02 m into link 6
+  auto engaged_rig = [&](PipelineParams p) {
+    auto rig = std::make_unique<test::Rig>(model, p, kQ0);
+    Eigen::Vector3d x0, v0;
+    rig->plant.pointState(kQ0, Eigen::VectorXd::Zero(7), kContact, x0, v0);
+    rig->plant.contact = kContact;
+    rig->meas.contact = kContact;
+    for (int k = 0; k < 300; ++k) rig->step(ref);
+    rig->plant.force_law = test::CompliantWall{n, x0 + 0.02 * n, 500.0, 10.0};
+    rig->meas.contact_valid = true;
+    return rig;
+  };
+  {
+    PipelineParams p = PipelineParams::defaults(7);
+    p.supervisor.camera_timeout = 0.5;
+    auto rig = engaged_rig(p);
+    for (int k = 0; k < 500; ++k) rig->step(ref);
+    ASSERT_EQ(rig->pipe.output().mode, Mode::kEngaged);
+    rig->meas.contact_valid = false;  // the camera stops delivering
+    double t_drop = rig->t, t_stop = -1;
+    for (int k = 0; k < 1000 && t_stop < 0; ++k) {
+      const PipelineOutput& out = rig->step(ref);
+      if (out.mode == Mode::kStopping) t_stop = rig->t;
+      else EXPECT_EQ(out.mode, Mode::kEngaged) << "t = " << rig->t;
+    }
+    ASSERT_GT(t_stop, 0);
+    EXPECT_NEAR(t_stop - t_drop, 0.5, 0.0025);
+    EXPECT_EQ(rig->pipe.output().stop_reason, StopReason::kCameraTimeout);
+  }
+  {
+    auto rig = engaged_rig(PipelineParams::defaults(7));
+    rig->meas.contact_age = 3.0;  // older than the default 2 s
+    for (int k = 0; k < 500; ++k) EXPECT_NE(rig->step(ref).mode, Mode::kEngaged);
+    EXPECT_EQ(rig->pipe.output().engage_blocker, EngageBlocker::kContactStale);
+    rig->meas.contact_age = 0.0;
+    for (int k = 0; k < 50; ++k) rig->step(ref);
+    EXPECT_EQ(rig->pipe.output().mode, Mode::kEngaged);
+  }
+  {
+    PipelineParams p = PipelineParams::defaults(7);
+    p.min_engage_sigma = 0.9;  // [m]: more than this contact's J_c offers
+    auto rig = engaged_rig(p);
+    for (int k = 0; k < 500; ++k) EXPECT_NE(rig->step(ref).mode, Mode::kEngaged);
+    EXPECT_EQ(rig->pipe.output().engage_blocker, EngageBlocker::kIllConditioned);
+    EXPECT_LT(rig->pipe.output().force.sigma_min(), 0.9);
+    EXPECT_GT(rig->pipe.output().force.norm(), 5.0) << "it is pushed, and still refuses";
+  }
+}
+
+// Desired-force cap: a reference above max_desired_force is replaced by the cap, and said so.
+TEST(Pipeline, DesiredForceIsCappedAndFlagged) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  PipelineParams p = PipelineParams::defaults(7);
+  p.max_desired_force = 30.0;
+  Pipeline pipe(model, p);
+  Measurements m;
+  m.resize(7);
+  m.q = kQ0;
+  ControlReference ref;
+  ref.F_d = 100.0;
+  const PipelineOutput& out = pipe.update(m, ref);
+  EXPECT_EQ(out.F_d, 30.0);
+  EXPECT_TRUE(out.F_d_capped);
+  ref.F_d = 20.0;
+  pipe.update(m, ref);
+  EXPECT_EQ(out.F_d, 20.0);
+  EXPECT_FALSE(out.F_d_capped);
 }
 
 TEST(Pipeline, NonFiniteMeasurementGivesFaultAndZeroTorque) {

@@ -55,7 +55,8 @@ TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
   // Exercise every branch of the law. (With the central-difference residual AND the Rdot term
   // this rig went unstable after ~0.4 s engaged: an open finding, see the notes.)
   p.control.use_frame_rate = GetParam() == ObserverVelocity::kMeasured;
-  const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
+  // joint 6 at -0.4: the law turns it by ~1.5 rad in 2.5 s engaged (see test_pipeline.cpp, kQ0Loop)
+  const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, -0.4, 0.0).finished();
   test::Rig rig(model, p, q0);
   const ContactPoint c{6, Eigen::Vector3d(0.0, -0.065, 0.04)};
   Eigen::Vector3d x0, v0;
@@ -72,7 +73,7 @@ TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
       rig.plant.force_law = test::CompliantWall{Eigen::Vector3d::UnitY(), x0 + 0.02 * Eigen::Vector3d::UnitY(), 500, 10};
       rig.meas.contact_valid = true;
     }
-    if (k == 4000) rig.plant.force_law = nullptr;  // release -> stopping -> hold
+    if (k == 2800) rig.plant.force_law = nullptr;  // release -> stopping -> hold
     // Build the measurement outside the counted region (the test rig allocates; update must not).
     rig.meas.q = rig.plant.q;
     rig.meas.dq = rig.plant.dq;
@@ -90,7 +91,7 @@ TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
   }
   EXPECT_EQ(allocations_in_update, 0);
   EXPECT_GT(cycles[static_cast<int>(Mode::kIdle)], 100);
-  EXPECT_GT(cycles[static_cast<int>(Mode::kEngaged)], 3000);
+  EXPECT_GT(cycles[static_cast<int>(Mode::kEngaged)], 2000);
   EXPECT_GT(cycles[static_cast<int>(Mode::kStopping)], 10);
   EXPECT_GT(cycles[static_cast<int>(Mode::kHold)], 400);  // then back to idle after rearm_time
   EXPECT_GT(cycles[static_cast<int>(Mode::kFault)], 0);

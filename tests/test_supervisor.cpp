@@ -63,6 +63,36 @@ TEST_F(SupervisorTest, EstimatedForceAboveTheSafetyThresholdStopsAtOnce) {
   EXPECT_EQ(s.stop_reason, StopReason::kOverForce);
 }
 
+// Joint limits while engaged: position margin (default 0.05 rad) and speed share (0.8).
+TEST_F(SupervisorTest, AJointNearItsLimitOrTooFastStopsAtOnce) {
+  for (int which = 0; which < 2; ++which) {
+    sup.reset(s);
+    run(input(15.0), 100);
+    ASSERT_EQ(s.mode, Mode::kEngaged);
+    SupervisorInput in = input(15.0);
+    if (which == 0) in.joint_margin = 0.0501; else in.joint_speed_ratio = 0.8;
+    sup.step(s, in);
+    EXPECT_EQ(s.mode, Mode::kEngaged) << "at the bound it keeps going";
+    if (which == 0) in.joint_margin = 0.0499; else in.joint_speed_ratio = 0.8001;
+    sup.step(s, in);
+    EXPECT_EQ(s.mode, Mode::kStopping);
+    EXPECT_EQ(s.stop_reason, StopReason::kJointLimit);
+    EXPECT_STREQ(toString(s.stop_reason), "joint_limit");
+  }
+}
+
+TEST_F(SupervisorTest, ACameraFixOlderThanTheTimeoutStopsAtOnce) {
+  run(input(15.0), 100);
+  SupervisorInput in = input(15.0);
+  in.contact_age = 2.0;
+  sup.step(s, in);
+  EXPECT_EQ(s.mode, Mode::kEngaged);
+  in.contact_age = 2.001;
+  sup.step(s, in);
+  EXPECT_EQ(s.mode, Mode::kStopping);
+  EXPECT_EQ(s.stop_reason, StopReason::kCameraTimeout);
+}
+
 TEST_F(SupervisorTest, AReleaseIsRecordedAsTheStopReason) {
   run(input(15.0), 100);
   run(input(2.0), 10);

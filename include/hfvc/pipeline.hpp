@@ -64,6 +64,14 @@ struct PipelineParams {
   double tare_time = 0.2;
   /// A located contact must lie within this distance of the link surface [m], (0, 1].
   double contact_max_distance = 0.05;
+  /// [N] cap on the desired force F_d, (0, supervisor.max_force). A larger ControlReference::F_d
+  /// is replaced by the cap and PipelineOutput::F_d_capped says so. The default is well below
+  /// the ISO/TS 15066 quasi-static limit for the hand (140 N).
+  double max_desired_force = 50.0;
+  /// [m] the estimator's smallest singular value of J_c needed to engage, (0, 1]: below it the
+  /// force estimate amplifies the residual's noise by 1/sigma_min, and engagement is refused
+  /// (PipelineOutput::engage_blocker = kIllConditioned).
+  double min_engage_sigma = 0.05;
 
   /// Defaults of the paper's experiment 1 for an n-joint robot.
   static PipelineParams defaults(int n);
@@ -78,9 +86,25 @@ struct Measurements {
   Eigen::VectorXd g_robot;  ///< gravity torques reported by the robot [N m] (use_robot_gravity)
   bool contact_valid = false;  ///< a located contact point is available (camera, 30 Hz)
   ContactPoint contact;        ///< latest located contact (link k, p_c in link frame)
+  /// [s] since the camera located `contact` (0 when it is this cycle's fix), >= 0. While
+  /// engaged the latched point is kept; supervisor.camera_timeout bounds how old it may get.
+  double contact_age = 0.0;
 
   void resize(int n);  ///< allocates: call at configuration
 };
+
+/// Why the pipeline would not engage this cycle (kNone: nothing stops it; the force threshold
+/// and its dwell still apply). Reported in every mode; meaningful in kIdle.
+enum class EngageBlocker {
+  kNone = 0,
+  kObserverNotReady = 1,  ///< the residual's start-up taring is not finished
+  kNoContact = 2,         ///< no located contact point
+  kContactStale = 3,      ///< the last camera fix is older than supervisor.camera_timeout
+  kIllConditioned = 4,    ///< estimator rank < 3 or sigma_min < min_engage_sigma
+  kNoFrame = 5,           ///< |F_hat| too small for a task frame
+  kNearJointLimit = 6,    ///< a joint within supervisor.min_joint_margin of a limit
+};
+const char* toString(EngageBlocker b);
 
 /// Everything the pipeline computed this cycle.
 struct PipelineOutput {
@@ -97,6 +121,10 @@ struct PipelineOutput {
   Eigen::Vector3d xdot_c = Eigen::Vector3d::Zero();  ///< its world velocity [m/s]
   HybridControllerDiagnostics control;               ///< valid while engaged
   bool torque_saturated = false;  ///< tau was clipped to the torque limits this cycle
+  EngageBlocker engage_blocker = EngageBlocker::kNone;
+  double F_d = 0.0;               ///< [N] the desired force used (after the cap)
+  bool F_d_capped = false;        ///< ControlReference::F_d exceeded max_desired_force
+  double joint_margin = 0.0;      ///< [rad] min_i distance of q_i to its nearer limit
 };
 
 class Pipeline {
@@ -106,7 +134,9 @@ class Pipeline {
   Pipeline(const RobotModel& model, PipelineParams params);
 
   /// Runs the whole chain for one period. No allocation; never throws. On a wrong size or a
-  /// non-finite value the pipeline enters Mode::kFault and commands zero torque.
+  /// non-finite value the pipeline enters Mode::kFault and commands zero torque for that cycle
+  /// (the robot's own gravity compensation still acts); from the next valid cycle on, kFault
+  /// holds the posture it finds (joint PD, HoldParams) until reset().
   const PipelineOutput& update(const Measurements& meas, const ControlReference& ref) noexcept;
 
   /// Back to idle: restarts the observer integral (keeps its bias), clears the latched
@@ -140,6 +170,7 @@ class Pipeline {
   SupervisorState sup_state_;
 
   PipelineOutput out_;
+  ControlReference ref_;  ///< the reference after the F_d cap
   Eigen::VectorXd tau_in_, beta_, g_used_, q_hold_, acc_, tau_applied_prev_;
   // residual one sample late (kCentralDifference): q_{k-1}, q_{k-2}, M, torque and gravity at
   // k-1 (all from the previous cycle); C^T dq at (q_{k-1}, central-difference velocity) is in
@@ -147,6 +178,7 @@ class Pipeline {
   Eigen::MatrixXd M_h1_;
   Eigen::VectorXd q_h1_, q_h2_, tau_h1_, g_h1_, dq_c_, p_c_;
   int history_ = 0;
+  double contact_age_ = 0.0;  ///< [s] age of the camera fix (see Measurements::contact_age)
   ContactPoint latched_;
   bool has_hold_ = false;
   bool tare_started_ = false;

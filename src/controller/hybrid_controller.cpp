@@ -30,6 +30,7 @@ HybridController::HybridController(int n, HybridControllerParams params)
 void HybridController::reset(HybridControllerState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const {
   s.e_nu.setZero();
   s.has_R_prev = false;
+  s.hold_integral = false;
   if (s.q_N.size() != n_) s.q_N.resize(n_);
   s.q_N = q;
 }
@@ -58,9 +59,9 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   const double f = F_hat.norm();
   diag.e_f = ref.F_d - f;
 
-  // Velocity PI with a clamped integral (anti-windup).
+  // Velocity PI with a clamped integral, frozen while the torque saturates (anti-windup).
   const Eigen::Vector2d e_nu_dot = ref.nu_d - diag.nu;
-  s.e_nu += params_.dt * e_nu_dot;
+  if (!s.hold_integral) s.e_nu += params_.dt * e_nu_dot;
   diag.windup = false;
   for (int i = 0; i < 2; ++i) {
     if (std::abs(s.e_nu[i]) > params_.integral_limit) {

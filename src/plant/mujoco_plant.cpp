@@ -141,6 +141,13 @@ void MujocoPlant::contactKinematics(Eigen::Vector3d& x, Eigen::Vector3d& xd) {
   xd = jacp_ * Eigen::Map<const Eigen::VectorXd>(d_->qvel, n_);
 }
 
+void MujocoPlant::step(const Eigen::VectorXd& tau_cmd, double period) {
+  const double nominal = m_->opt.timestep;
+  m_->opt.timestep = period / params_.substeps;
+  step(tau_cmd);
+  m_->opt.timestep = nominal;
+}
+
 void MujocoPlant::step(const Eigen::VectorXd& tau_cmd) {
   // Motor torque for this period: command + the robot's own gravity compensation, clipped.
   truth_.torque_clipped = false;

@@ -16,6 +16,8 @@ void CameraParams::validate() const {
   requireRange("camera.lateral_noise_px", lateral_noise_px, 0.0, 100.0, false, "px");
   requireRange("camera.focal_px", focal_px, 1.0, 1e5, false, "px");
   requireRange("camera.detect_distance", detect_distance, 0.0, 1.0, false, "m");
+  requireRange("camera.dropout_start", dropout_start, 0.0, 1e6, false, "s");
+  requireRange("camera.dropout_duration", dropout_duration, 0.0, 1e6, false, "s");
 }
 
 DepthCamera::DepthCamera(CameraParams params) : p_(std::move(params)), rng_(p_.seed) {
@@ -31,7 +33,8 @@ DepthCamera::DepthCamera(CameraParams params) : p_(std::move(params)), rng_(p_.s
 bool DepthCamera::update(double t, bool touching, const Eigen::Vector3d& true_point, CameraFrame& out) {
   if (t + 1e-12 >= next_capture_) {
     next_capture_ += 1.0 / p_.rate;
-    if (touching) {
+    const bool dropped = t >= p_.dropout_start && t < p_.dropout_start + p_.dropout_duration;
+    if (touching && !dropped) {
       Eigen::Vector3d pc = R_wc_.transpose() * (true_point - p_.position);
       if (p_.noise) {
         const double z = std::max(pc.z(), 0.1);

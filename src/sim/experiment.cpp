@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <fstream>
 #include <limits>
+#include <random>
 #include <stdexcept>
 
 namespace hfvc::sim {
@@ -163,7 +164,7 @@ RunResult runExperiment(const Scenario& s) {
   C.addXyz("v");
   C.addXyz("xc_dot");
   for (const char* c : {"nu_true_u", "nu_true_v", "rank", "sigma_min", "contact_valid", "contact_link", "frame_status",
-                        "saturated", "tau_ratio", "q_margin", "stop_reason"})
+                        "saturated", "tau_ratio", "q_margin", "stop_reason", "engage_blocker", "F_d_capped"})
     C.add(c);
   C.addVec("q_true", n);
   log.columns.assign(log.names.size(), {});
@@ -179,8 +180,15 @@ RunResult runExperiment(const Scenario& s) {
   double t_engage = kNaN, t_located = kNaN, t_touch = kNaN, t_stop = kNaN, t_hold = kNaN;
   const double omega = 2.0 * M_PI / s.reference.period, rho = s.reference.radius;
 
+  // fault injection (docs/safety.md): period jitter, skipped controller cycles, a NaN in dq
+  std::mt19937 fault_rng(s.faults.seed);
+  std::uniform_real_distribution<double> jitter(-s.faults.period_jitter, s.faults.period_jitter);
+  const long k_nan = s.faults.nan_dq_at >= 0.0 ? std::lround(s.faults.nan_dq_at / dt) : -1;
+  double t_fix = kNaN;
+
   for (long k = 0; k <= steps; ++k) {
-    const double t = k * dt;
+    // with jitter the clock is the plant's; otherwise k dt exactly
+    const double t = s.faults.period_jitter > 0.0 ? plant.truth().t : k * dt;
     const RobotReadings& rd = plant.readings();
     const PlantTruth& tr = plant.truth();
     meas.q = rd.q;
@@ -199,6 +207,7 @@ RunResult runExperiment(const Scenario& s) {
       if (loc.valid) {
         meas.contact = loc.contact;
         meas.contact_valid = true;
+        t_fix = t;
         if (std::isnan(t_located)) t_located = t;
       }
     }
@@ -216,7 +225,10 @@ RunResult runExperiment(const Scenario& s) {
         ref.dnu_d << omega * omega * rho * std::cos(omega * te), -omega * omega * rho * std::sin(omega * te);
       }
     }
-    const PipelineOutput& out = pipe.update(meas, ref);
+    meas.contact_age = std::isnan(t_fix) ? 0.0 : t - t_fix;
+    if (k == k_nan) meas.dq[0] = kNaN;
+    const bool missed = s.faults.miss_every > 0 && (k + 1) % s.faults.miss_every == 0 && k > 0;
+    const PipelineOutput& out = missed ? pipe.output() : pipe.update(meas, ref);
     if (out.mode == Mode::kEngaged && std::isnan(t_engage)) t_engage = t;
     if (out.mode == Mode::kStopping && std::isnan(t_stop)) t_stop = t;
     if (out.mode == Mode::kHold && std::isnan(t_hold) && !std::isnan(t_stop)) t_hold = t;
@@ -245,7 +257,7 @@ RunResult runExperiment(const Scenario& s) {
       row.push_back(ref.nu_d[1]);
       row.push_back(out.force.norm());
       row.push_back(tr.contact_force.norm());
-      row.push_back(ref.F_d);
+      row.push_back(out.F_d);
       for (int i = 0; i < 3; ++i) row.push_back(out.R(i, 0));
       for (int i = 0; i < 3; ++i) row.push_back(out.R(i, 1));
       for (int i = 0; i < 3; ++i) row.push_back(tr.contact_velocity[i]);
@@ -265,10 +277,17 @@ RunResult runExperiment(const Scenario& s) {
       row.push_back(ratio);
       row.push_back(margin);
       row.push_back(static_cast<double>(static_cast<int>(out.stop_reason)));
+      row.push_back(static_cast<double>(static_cast<int>(out.engage_blocker)));
+      row.push_back(out.F_d_capped ? 1.0 : 0.0);
       for (int i = 0; i < n; ++i) row.push_back(tr.q[i]);
       for (std::size_t i = 0; i < row.size(); ++i) log.columns[i].push_back(row[i]);
     }
-    if (k < steps) plant.step(out.tau);
+    if (k < steps) {
+      if (s.faults.period_jitter > 0.0)
+        plant.step(out.tau, dt * (1.0 + jitter(fault_rng)));
+      else
+        plant.step(out.tau);
+    }
   }
   res.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
 

@@ -24,6 +24,9 @@ void HumanParams::validate() const {
   requireRange("human.t_extra_push", t_extra_push, t_approach + approach_time + push_time, 1e4, false, "s");
   requireRange("human.extra_push_depth", extra_push_depth, 0.0, 0.2, false, "m");
   requireRange("human.extra_push_time", extra_push_time, 0.0, 100.0, true, "s");
+  if (extra_pushes < 1 || extra_pushes > 10)
+    throw ConfigError("human.extra_pushes: must be an integer in [1, 10] (got " + std::to_string(extra_pushes) + ")");
+  requireRange("human.extra_push_interval", extra_push_interval, 0.0, 100.0, true, "s");
   requireRange("human.t_release", t_release, t_extra_push, 1e4, true, "s");
   requireRange("human.release_time", release_time, 0.0, 100.0, true, "s");
   requireRange("human.release_distance", release_distance, 0.0, 1.0, true, "m");
@@ -65,8 +68,10 @@ double smoothstep(double s) {
 }  // namespace
 
 double HumanPartner::offset(double t) const {
-  double off = p_.extra_push_depth * smoothstep((t - p_.t_extra_push) / p_.extra_push_time);
-  off -= (p_.extra_push_depth + p_.release_distance) * smoothstep((t - p_.t_release) / p_.release_time);
+  double off = 0.0;
+  for (int k = 0; k < p_.extra_pushes; ++k)
+    off += p_.extra_push_depth * smoothstep((t - p_.t_extra_push - k * p_.extra_push_interval) / p_.extra_push_time);
+  off -= (p_.extra_pushes * p_.extra_push_depth + p_.release_distance) * smoothstep((t - p_.t_release) / p_.release_time);
   return off;
 }
 

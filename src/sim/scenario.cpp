@@ -212,6 +212,21 @@ Schema buildSchema() {
   S.number("controller.supervisor.max_contact_speed", "m/s", "0.25", 0.0, 10.0, true, false,
            "contact-point speed cap while engaged (ISO 10218-1 reduced speed); above it: stop",
            [](Scenario& s) -> double& { return s.controller.supervisor.max_contact_speed; });
+  S.number("controller.supervisor.min_joint_margin", "rad", "0.05", 0.0, 1.0, false, false,
+           "while engaged, a joint this close to a limit stops the arm",
+           [](Scenario& s) -> double& { return s.controller.supervisor.min_joint_margin; });
+  S.number("controller.supervisor.max_joint_speed_ratio", "", "0.8", 0.0, 1.0, true, false,
+           "while engaged, a joint faster than this share of its velocity limit stops the arm",
+           [](Scenario& s) -> double& { return s.controller.supervisor.max_joint_speed_ratio; });
+  S.number("controller.supervisor.camera_timeout", "s", "2", 0.0, 60.0, true, false,
+           "while engaged, stop after this long without a camera fix (the latched point is kept until then)",
+           [](Scenario& s) -> double& { return s.controller.supervisor.camera_timeout; });
+  S.number("controller.max_desired_force", "N", "50", 0.0, 1e4, true, false,
+           "cap on F_d (below supervisor.max_force; ISO/TS 15066 hand: 140 N)",
+           [](Scenario& s) -> double& { return s.controller.max_desired_force; });
+  S.number("controller.min_engage_sigma", "m", "0.05", 0.0, 1.0, true, false,
+           "smallest singular value of J_c that may engage",
+           [](Scenario& s) -> double& { return s.controller.min_engage_sigma; });
   S.number("controller.supervisor.max_force", "N", "80", 0.0, 1e4, true, false,
            "estimated-force safety threshold while engaged; above it: stop (must exceed engage_force)",
            [](Scenario& s) -> double& { return s.controller.supervisor.max_force; });
@@ -308,6 +323,10 @@ Schema buildSchema() {
            [](Scenario& s) -> double& { return s.human.extra_push_depth; });
   S.number("human.extra_push_time", "s", "0.15", 0.0, 100.0, true, false, "duration of the extra push",
            [](Scenario& s) -> double& { return s.human.extra_push_time; });
+  S.integer("human.extra_pushes", "1", 1, 10, "number of extra pushes, each extra_push_depth deeper",
+            [](Scenario& s, long x) { s.human.extra_pushes = static_cast<int>(x); });
+  S.number("human.extra_push_interval", "s", "0.5", 0.0, 100.0, true, false, "between the starts of the extra pushes",
+           [](Scenario& s) -> double& { return s.human.extra_push_interval; });
   S.number("human.t_release", "s", "11", 0.0, inf, false, false, "start of the release (after the extra push)",
            [](Scenario& s) -> double& { return s.human.t_release; });
   S.number("human.release_time", "s", "0.05", 0.0, 100.0, true, false, "duration of the withdrawal",
@@ -336,6 +355,18 @@ Schema buildSchema() {
   S.number("camera.lateral_noise_px", "px", "0.8", 0.0, 100.0, false, false, "lateral noise",
            [](Scenario& s) -> double& { return s.camera.lateral_noise_px; });
   S.integer("camera.seed", "3", 0, 4294967295L, "camera noise seed", [](Scenario& s, long x) { s.camera.seed = static_cast<unsigned>(x); });
+  S.number("camera.dropout_start", "s", "0", 0.0, 1e6, false, false, "start of a localization dropout (fault injection)",
+           [](Scenario& s) -> double& { return s.camera.dropout_start; });
+  S.number("camera.dropout_duration", "s", "0", 0.0, 1e6, false, false, "no camera frames for this long (0: none)",
+           [](Scenario& s) -> double& { return s.camera.dropout_duration; });
+  // ---- faults (injected by the runner; docs/safety.md)
+  S.number("faults.period_jitter", "", "0", 0.0, 0.5, false, true, "actual period = dt (1 + U(-j, j))",
+           [](Scenario& s) -> double& { return s.faults.period_jitter; });
+  S.integer("faults.miss_every", "0", 0, 1000000, "every k-th cycle the controller is skipped (0: never)",
+            [](Scenario& s, long x) { s.faults.miss_every = static_cast<int>(x); });
+  S.number("faults.nan_dq_at", "s", "-1", -1.0, 1e6, false, false, "dq_1 is NaN for one cycle at this time (< 0: never)",
+           [](Scenario& s) -> double& { return s.faults.nan_dq_at; });
+  S.integer("faults.seed", "4", 0, 4294967295L, "jitter seed", [](Scenario& s, long x) { s.faults.seed = static_cast<unsigned>(x); });
   S.number("localization.max_distance", "m", "0.05", 0.0, 1.0, true, false, "reject camera points farther from the robot",
            [](Scenario& s) -> double& { return s.localization.max_distance; });
   S.integer("log.decimation", "1", 1, 1000, "log every k-th control cycle", [](Scenario& s, long x) { s.log_decimation = static_cast<int>(x); });
@@ -437,6 +468,13 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   if (h.t_release <= h.t_extra_push)
     throw ConfigError("human.t_release: must be after human.t_extra_push = " + std::to_string(h.t_extra_push) +
                       " s (got " + std::to_string(h.t_release) + ")");
+  if (h.t_extra_push + (h.extra_pushes - 1) * h.extra_push_interval >= h.t_release)
+    throw ConfigError("human.extra_pushes: the last extra push starts at " +
+                      std::to_string(h.t_extra_push + (h.extra_pushes - 1) * h.extra_push_interval) +
+                      " s, after human.t_release = " + std::to_string(h.t_release) + " s");
+  if (s.reference.F_d > s.controller.max_desired_force)
+    throw ConfigError("reference.F_d: must be in (0, " + std::to_string(s.controller.max_desired_force) +
+                      "] N, the cap controller.max_desired_force (got " + std::to_string(s.reference.F_d) + ")");
   if (s.duration <= h.t_release)
     throw ConfigError("duration: must be longer than human.t_release = " + std::to_string(h.t_release) + " s (got " +
                       std::to_string(s.duration) + ")");

@@ -23,6 +23,8 @@ const char* toString(StopReason r) {
     case StopReason::kOverSpeed: return "over_speed";
     case StopReason::kOverForce: return "over_force";
     case StopReason::kNonFinite: return "non_finite";
+    case StopReason::kJointLimit: return "joint_limit";
+    case StopReason::kCameraTimeout: return "camera_timeout";
   }
   return "unknown";
 }
@@ -42,6 +44,9 @@ void SupervisorParams::validate() const {
   requireRange("supervisor.dt", dt, 0.0, 0.1, true, "s");
   requireRange("supervisor.max_contact_speed", max_contact_speed, 0.0, 10.0, true, "m/s");
   requireRange("supervisor.max_force", max_force, engage_force, 1e4, true, "N");
+  requireRange("supervisor.min_joint_margin", min_joint_margin, 0.0, 1.0, false, "rad");
+  requireRange("supervisor.max_joint_speed_ratio", max_joint_speed_ratio, 0.0, 1.0, true);
+  requireRange("supervisor.camera_timeout", camera_timeout, 0.0, 60.0, true, "s");
 }
 
 Supervisor::Supervisor(SupervisorParams params) : params_(params) { params_.validate(); }
@@ -92,6 +97,14 @@ Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
       }
       if (!(in.contact_speed <= p.max_contact_speed)) {
         enter(s, Mode::kStopping, StopReason::kOverSpeed);
+        break;
+      }
+      if (!(in.joint_margin >= p.min_joint_margin) || !(in.joint_speed_ratio <= p.max_joint_speed_ratio)) {
+        enter(s, Mode::kStopping, StopReason::kJointLimit);
+        break;
+      }
+      if (!(in.contact_age <= p.camera_timeout)) {
+        enter(s, Mode::kStopping, StopReason::kCameraTimeout);
         break;
       }
       if (!s.release_armed) {

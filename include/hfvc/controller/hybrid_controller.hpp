@@ -68,6 +68,9 @@ struct HybridControllerState {
   Eigen::Matrix3d R_prev = Eigen::Matrix3d::Identity();
   bool has_R_prev = false;
   Eigen::VectorXd q_N;       ///< n null-space posture reference [rad] (sized by reset())
+  /// Anti-windup by conditional integration: when set (the caller clipped last cycle's torque
+  /// at the actuator limits), compute() does not integrate the velocity error this cycle.
+  bool hold_integral = false;
 };
 
 /// What the law computed this cycle (for logs and tests).

@@ -92,6 +92,9 @@ class MujocoPlant {
   void setContact(const ContactPoint& c, ContactForceLaw law);
   /// Applies tau_cmd [N m] (without gravity: the plant adds g_robot) for one control period.
   void step(const Eigen::VectorXd& tau_cmd);
+  /// The same over an actual period [s] that differs from control_dt (jitter injection): the
+  /// physics runs for `period`, the sensors still assume control_dt, as the robot would.
+  void step(const Eigen::VectorXd& tau_cmd, double period);
 
   const RobotReadings& readings() const { return read_; }
   const PlantTruth& truth() const { return truth_; }

@@ -27,6 +27,8 @@ struct CameraParams {
   double lateral_noise_px = 0.8;      ///< [px]
   double focal_px = 525.0;            ///< [px] (640 x 480)
   double detect_distance = 0.005;     ///< [m] the hand is "touching" within this gap
+  double dropout_start = 0.0;         ///< [s] start of a localization dropout (fault injection), >= 0
+  double dropout_duration = 0.0;      ///< [s] no frames are captured for this long, >= 0 (0: none)
   unsigned seed = 3;
   void validate() const;
 };

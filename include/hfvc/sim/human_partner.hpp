@@ -33,6 +33,8 @@ struct HumanParams {
   double t_extra_push = 10.0;        ///< [s] start of the sudden extra push
   double extra_push_depth = 0.03;    ///< [m] added indentation, [0, 0.2]
   double extra_push_time = 0.15;     ///< [s]
+  int extra_pushes = 1;              ///< number of extra pushes, each extra_push_depth deeper, [1, 10]
+  double extra_push_interval = 0.5;  ///< [s] between the starts of successive extra pushes, (0, 100]
   double t_release = 11.0;           ///< [s] start of the release (> t_extra_push)
   double release_time = 0.05;        ///< [s] duration of the withdrawal
   double release_distance = 0.1;     ///< [m] how far the hand withdraws past the surface

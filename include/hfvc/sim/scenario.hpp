@@ -27,6 +27,15 @@ struct ReferenceParams {
   double period = 10.0;                              ///< [s] (circle)
 };
 
+/// Faults injected by the runner (the fault matrix, docs/safety.md). Defaults: none.
+struct FaultParams {
+  double period_jitter = 0.0;  ///< actual control period = dt (1 + U(-j, j)), [0, 0.5)
+  int miss_every = 0;          ///< every k-th cycle the controller is not run and the robot
+                               ///< keeps the previous torque, [0, 1e6] (0: never)
+  double nan_dq_at = -1.0;     ///< [s] dq_1 is NaN for the cycle at this time (< 0: never)
+  unsigned seed = 4;           ///< jitter seed
+};
+
 struct Scenario {
   std::string name = "scenario";
   std::string urdf;           ///< absolute path, resolved at load
@@ -40,6 +49,7 @@ struct Scenario {
   HumanParams human;
   CameraParams camera;
   LocalizerParams localization;
+  FaultParams faults;
   int log_decimation = 1;
 };
 

@@ -4,6 +4,8 @@
 //   kEngaged ──|F_hat| < release_ratio·F_d for release_time (once armed)──────────► kStopping
 //   kEngaged ──law unusable (singular contact, contact lost)───────────────────────► kStopping
 //   kEngaged ──|x_c'| > max_contact_speed, or |F_hat| > max_force──────────────────► kStopping
+//   kEngaged ──a joint within min_joint_margin of a limit, or faster than
+//              max_joint_speed_ratio of its limit; or no camera fix for camera_timeout──► kStopping
 //   kStopping ──contact and joints at rest for rest_time, or after max_brake_time──► kHold
 //   kHold ──|F_hat| < engage_force for rearm_time (the person has let go)──────────► kIdle
 //   any ──non-finite input─────────────────────────────────────────────────────────► kFault
@@ -27,6 +29,8 @@ enum class StopReason {
   kOverSpeed = 3,    ///< the contact point moved faster than max_contact_speed
   kOverForce = 4,    ///< |F_hat| exceeded max_force
   kNonFinite = 5,    ///< a non-finite measurement (kFault)
+  kJointLimit = 6,   ///< a joint came within min_joint_margin of a limit or exceeded its speed share
+  kCameraTimeout = 7,  ///< no camera localization for camera_timeout
 };
 const char* toString(StopReason r);
 
@@ -50,6 +54,13 @@ struct SupervisorParams {
   /// [N] estimated-force safety threshold while engaged, (0, 1e4]; above it the arm stops
   /// at once (it removes its force command and brakes). Must exceed engage_force.
   double max_force = 80.0;
+  /// [rad] while engaged, a joint closer than this to a position limit stops the arm, [0, 1]
+  double min_joint_margin = 0.05;
+  /// while engaged, a joint faster than this fraction of its velocity limit stops the arm, (0, 1]
+  double max_joint_speed_ratio = 0.8;
+  /// [s] while engaged, the latched contact point is kept while the camera has no fix; after
+  /// this long without one the arm stops, (0, 60]. Also the oldest fix that may engage.
+  double camera_timeout = 2.0;
   double dt = 1e-3;              ///< [s] supervisor period, (0, 0.1]
   void validate() const;
 };
@@ -62,6 +73,9 @@ struct SupervisorInput {
   bool law_ok = true;          ///< the hybrid law computed a torque this cycle
   double contact_speed = 0.0;  ///< |x_c'| [m/s]
   double joint_speed = 0.0;    ///< max_i |dq_i| [rad/s]
+  double joint_margin = 1e9;   ///< min_i distance of q_i to its nearer limit [rad]
+  double joint_speed_ratio = 0.0;  ///< max_i |dq_i| / dq_max,i
+  double contact_age = 0.0;    ///< [s] since the camera last located the contact
   bool inputs_finite = true;   ///< all measurements finite
 };
 

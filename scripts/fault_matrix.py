@@ -1,0 +1,221 @@
+#!/usr/bin/env python3
+"""The fault matrix: runs every row of experiments/faults.yaml, checks it, prints the table and,
+with --doc, writes docs/safety.md.
+
+usage: fault_matrix.py HFVC OUT_DIR [--short] [--doc PATH]
+  HFVC     the hfvc binary
+  OUT_DIR  one run folder per row is left here (log.npy, summary.json)
+  --short  only the rows marked short: true (CI)
+Exits 1 if a row fails its checks, 2 on a usage or run error.
+"""
+import argparse
+import datetime
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+MODES = ["idle", "engaged", "stopping", "hold", "fault"]
+STOP_REASONS = ["none", "released", "law_unusable", "over_speed", "over_force", "non_finite", "joint_limit",
+                "camera_timeout"]
+BLOCKERS = ["none", "observer_not_ready", "no_contact", "contact_stale", "ill_conditioned", "no_frame",
+            "near_joint_limit"]
+REST_SPEED = 0.005     # m/s: "at rest", as the rest_time_after_release metric
+REST_LIMIT = 0.5       # s: every stop brings the contact point to rest within this
+FORCE_MARGIN = 1.10    # the true force stays below the safety threshold + 10 %
+YIELD_LIMIT = 0.050    # s: beyond the threshold, the robot leaves engagement within this
+
+
+def slug(name):
+    return "".join(c if c.isalnum() else "_" for c in name.lower()).strip("_")
+
+
+def run_row(hfvc, row, out):
+    cmd = [hfvc, "run", str(ROOT / "experiments" / f"{row['scenario']}.yaml"), "--out", str(out), "--no-plots"]
+    for k, v in (row.get("set") or {}).items():
+        cmd += ["--set", f"{k}={v}"]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise RuntimeError(f"{row['name']}: {' '.join(cmd)} failed:\n{p.stderr}")
+    return json.loads((out / "summary.json").read_text()), np.load(out / "log.npy")
+
+
+def scenario_value(row, key, default):
+    """A scenario parameter as the row sets it, else from the scenario file, else the default."""
+    sets = row.get("set") or {}
+    if key in sets:
+        return float(sets[key])
+    node = yaml.safe_load((ROOT / "experiments" / f"{row['scenario']}.yaml").read_text())
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return default
+        node = node[part]
+    return float(node)
+
+
+def evaluate(row, summary, log, bounds):
+    t, state = log["t"], log["state"].astype(int)
+    speed = np.sqrt(log["xc_dot_x"] ** 2 + log["xc_dot_y"] ** 2 + log["xc_dot_z"] ** 2)
+    force = log["F_norm"]
+    max_force = scenario_value(row, "controller.supervisor.max_force", 80.0)
+    t_release = summary["events"]["t_release"]
+    res = {"checks": [], "max_force": float(force.max()), "max_tau_ratio": float(log["tau_ratio"].max())}
+
+    # stops: entries into stopping or fault
+    stopping = np.isin(state, (2, 4))
+    starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
+    stops = []
+    for i in starts:
+        later_engaged = np.flatnonzero(state[i:] == 1)
+        end = i + later_engaged[0] if len(later_engaged) else len(t)
+        fast = np.flatnonzero(speed[i:end] >= REST_SPEED)
+        rest = float(t[i + fast[-1]] - t[i]) if len(fast) else 0.0
+        reason = STOP_REASONS[int(log["stop_reason"][i])]
+        stops.append({"t": float(t[i]), "reason": reason, "rest": rest, "open_end": end == len(t)})
+    res["stops"] = stops
+    res["rest"] = max((s["rest"] for s in stops), default=0.0)
+
+    # checks that every row must pass
+    if res["max_tau_ratio"] > 1.0 + 1e-9:
+        res["checks"].append(f"torque beyond the limits (ratio {res['max_tau_ratio']:.3f})")
+    for s in stops:
+        if s["rest"] > REST_LIMIT:
+            res["checks"].append(f"not at rest {s['rest']:.3f} s after the {s['reason']} stop at {s['t']:.3f} s")
+    res["yield_delay"] = None
+    if row.get("over_threshold"):
+        cross = np.flatnonzero(force > max_force)
+        if len(cross) == 0:
+            res["checks"].append("the human's push never exceeded the safety threshold")
+        else:
+            i = cross[0]
+            after = np.flatnonzero(state[i:] != 1)
+            delay = 0.0 if state[i] != 1 else (float(t[i + after[0]] - t[i]) if len(after) else np.inf)
+            res["yield_delay"] = delay
+            if delay > YIELD_LIMIT:
+                res["checks"].append(f"still engaged {delay * 1e3:.0f} ms after the force crossed {max_force:.0f} N")
+    elif res["max_force"] > FORCE_MARGIN * max_force:
+        res["checks"].append(f"true force {res['max_force']:.1f} N above {FORCE_MARGIN * max_force:.0f} N")
+
+    # outcome
+    early = [s for s in stops if s["t"] < t_release]
+    engaged = bool((state == 1).any())
+    if early:
+        res["outcome"] = "safe stop"
+        res["why"] = early[0]["reason"]
+    elif not engaged:
+        blockers = log["engage_blocker"].astype(int)
+        pushing = (log["Fhat_norm"] > scenario_value(row, "controller.supervisor.engage_force", 5.0)) & (blockers > 0)
+        codes = blockers[pushing] if pushing.any() else blockers[blockers > 0]
+        res["outcome"] = "safe stop"
+        res["why"] = "refused to engage: " + (BLOCKERS[int(np.bincount(codes).argmax())] if len(codes) else "force below threshold")
+    else:
+        misses = []
+        for key, b in bounds.items():
+            m = summary["metrics"].get(key)
+            if m is None or m["value"] is None:
+                continue
+            v = m["value"]
+            ok = v <= b["value"] if b["op"] == "<=" else v >= b["value"]
+            if not ok:
+                misses.append(f"{key} = {v:.4g} (bound {b['op']} {b['value']})")
+        if misses:
+            res["outcome"] = "out of tolerance"
+            res["why"] = "; ".join(misses)
+            res["checks"].append("completed outside the realistic tolerances: " + "; ".join(misses))
+        else:
+            res["outcome"] = "completed"
+            res["why"] = "within the realistic tolerances"
+    res["ok"] = not res["checks"]
+    return res
+
+
+def table(rows, results):
+    lines = ["| fault | scenario | outcome | reason | max \\|F\\| [N] | at rest after stop [s] | max τ ratio | verdict |",
+             "|---|---|---|---|---|---|---|---|"]
+    for row, r in zip(rows, results):
+        why = r["why"]
+        if r["yield_delay"] is not None:
+            why += f" (left engagement {r['yield_delay'] * 1e3:.0f} ms after the true force crossed the threshold)"
+        lines.append(f"| {row['name']} | {row['scenario']} | {r['outcome']} | {why} | {r['max_force']:.1f} | "
+                     f"{r['rest']:.3f} | {r['max_tau_ratio']:.3f} | {'pass' if r['ok'] else 'FAIL: ' + '; '.join(r['checks'])} |")
+    return "\n".join(lines)
+
+
+DOC_HEAD = """# Safety: guards, limits and the fault matrix
+
+Generated by `./scripts/fault_matrix.sh` (rows: `experiments/faults.yaml`; checks:
+`scripts/fault_matrix.py`). Do not edit by hand. CI runs the rows marked `short`.
+
+## What protects the person and the arm
+
+| guard | where | default | on violation |
+|---|---|---|---|
+| non-finite or wrong-size input (q, q̇, τ, g, contact point, its age, the reference) | `Pipeline::update` | always | zero torque this cycle (the robot's own gravity compensation acts), `Mode::kFault`, reason `non_finite`; from the next valid cycle the posture found is held (joint PD) until `reset()` |
+| torque limits | `Pipeline::update` | the URDF's effort limits | the command (with the robot's gravity) is clipped, `torque_saturated`; the velocity integral is frozen while it saturates (anti-windup) |
+| contact-point speed cap | `supervisor.max_contact_speed` | 0.25 m/s (ISO 10218-1 reduced speed) | stop at once, `over_speed` |
+| estimated-force safety threshold | `supervisor.max_force` | 80 N | stop at once: the force command is removed and the arm brakes, then holds; `over_force` |
+| desired-force cap | `controller.max_desired_force` | 50 N (< 140 N, ISO/TS 15066 quasi-static, hand) | a larger `F_d` in a scenario is a configuration error; at run time it is replaced by the cap and `F_d_capped` is set |
+| joint position and speed limits | `supervisor.min_joint_margin`, `supervisor.max_joint_speed_ratio` | 0.05 rad, 80 % of the URDF velocity limit | stop, `joint_limit`; no engagement closer than the margin |
+| camera localization dropout | `supervisor.camera_timeout` | 2 s | the latched contact point is kept; after the timeout without a fix, stop, `camera_timeout`; a fix older than that cannot engage |
+| ill-conditioned estimator | `controller.min_engage_sigma` | 0.05 m | no engagement: `engage_blocker = ill_conditioned`; σ_min is in every output and log row |
+| singular contact while engaged | `control.min_inverse_inertia` | see `docs/parameters.md` | brake this cycle, stop, `law_unusable` |
+
+Every stop goes through `kStopping` (joint damping, `hold.K_brake`) to `kHold` (joint PD on the
+posture at the stop); the person must let go (`rearm_time`) before the arm can engage again.
+The log's `stop_reason` and `engage_blocker` columns carry the codes (`docs/simulation.md`).
+
+## The fault matrix
+
+Each row is one shipped scenario with one fault injected (`--set` keys: `camera.dropout_*`,
+`faults.*`, `human.*`, `plant.*`). Every row must pass all of:
+- no commanded torque beyond the limits (max τ ratio ≤ 1);
+- the contact point at rest (< 5 mm/s, and staying so) within 0.5 s of every stop;
+- where the human's own push stays below the safety threshold, the true force ≤ threshold + 10 % (88 N);
+- where it does not, the arm leaves engagement within 50 ms of the true force crossing the threshold;
+
+and end either *completed* (the realistic bounds of `experiments/acceptance.yaml`) or in a
+*safe stop* (a stop before the release, or a refusal to engage, with its reason).
+
+"""
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("hfvc")
+    ap.add_argument("out")
+    ap.add_argument("--short", action="store_true")
+    ap.add_argument("--doc")
+    a = ap.parse_args()
+    spec = yaml.safe_load((ROOT / "experiments" / "faults.yaml").read_text())
+    rows = [r for r in spec["rows"] if r.get("short") or not a.short]
+    acc = yaml.safe_load((ROOT / "experiments" / "acceptance.yaml").read_text())
+    bounds = acc["bounds"]
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for row in rows:
+        try:
+            summary, log = run_row(a.hfvc, row, out / slug(row["name"]))
+        except RuntimeError as e:
+            print(e, file=sys.stderr)
+            return 2
+        r = evaluate(row, summary, log, bounds)
+        results.append(r)
+        print(f"{'pass' if r['ok'] else 'FAIL'}  {row['name']}: {r['outcome']} ({r['why']})", flush=True)
+    text = table(rows, results)
+    print()
+    print(text)
+    failed = sum(not r["ok"] for r in results)
+    print(f"\n{len(results) - failed} of {len(results)} rows pass")
+    if a.doc:
+        Path(a.doc).write_text(DOC_HEAD + text + f"\n\n{len(results) - failed} of {len(results)} rows pass "
+                               f"({datetime.date.today().isoformat()}).\n")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The sanitizer job: builds the library and the boundary tests with AddressSanitizer and
+# UndefinedBehaviorSanitizer (HFVC_SANITIZE=ON) in build-sanitize/, then runs the fuzzers
+# (10^6 update() cycles, mutated scenario files) and the pipeline, supervisor and real-time
+# tests under them. Any sanitizer report fails the run. Called by .ci/run after the test command.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+"$ROOT/scripts/setup.sh" > /dev/null
+BUILD="${HFVC_SANITIZE_BUILD_DIR:-$ROOT/build-sanitize}"
+# the same dependencies as scripts/setup.sh's build, plus the sanitizers
+PY="$ROOT/.venv/bin/python"
+CMEEL_PREFIX="$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/cmeel.prefix"
+MUJOCO_DIR="$("$PY" -c 'import mujoco, os; print(os.path.dirname(mujoco.__file__))')"
+cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DHFVC_SANITIZE=ON -DHFVC_BUILD_BENCH=OFF \
+  -DCMAKE_PREFIX_PATH="$CMEEL_PREFIX" -DHFVC_MUJOCO_DIR="$MUJOCO_DIR" -DHFVC_PYTHON="$PY" > /dev/null
+targets=(test_fuzz test_pipeline test_supervisor test_realtime)
+cmake --build "$BUILD" --target "${targets[@]}"
+export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
+export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+for t in "${targets[@]}"; do
+  echo "== $t (ASan + UBSan)"
+  "$BUILD/tests/$t" --gtest_brief=1
+done
