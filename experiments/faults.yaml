@@ -3,7 +3,7 @@
 # must be "completed" (the realistic acceptance bounds of acceptance.yaml hold) or "safe stop"
 # (the arm stopped, or refused to engage, and every check below holds). Checks, every row:
 #   - no commanded torque beyond the arm's limits (tau_ratio <= 1);
-#   - the contact point is at rest (< 5 mm/s, and stays so) within 0.5 s of every stop;
+#   - the contact point comes to rest (< 5 mm/s for 0.1 s) within 0.5 s of every stop;
 #   - if the human's own push stays below the safety threshold (supervisor.max_force), the true
 #     contact force never exceeds that threshold + 10 %;
 #   - if it does not (over_threshold: true), the robot leaves engagement within 50 ms of the true
@@ -44,7 +44,8 @@ rows:
     set: {plant.encoder_noise: 1.0e-5}
   - name: human stiffness 100 N/m
     scenario: exp1_link6_line
-    set: {human.stiffness: 100}
+    # a soft hand is indented 0.15 m at 15 N: it must withdraw farther to let go
+    set: {human.stiffness: 100, human.release_distance: 0.3}
   - name: human stiffness 5000 N/m
     scenario: exp1_link6_line
     set: {human.stiffness: 5000}

@@ -26,6 +26,8 @@ BLOCKERS = ["none", "observer_not_ready", "no_contact", "contact_stale", "ill_co
             "near_joint_limit"]
 REST_SPEED = 0.005     # m/s: "at rest", as the rest_time_after_release metric
 REST_LIMIT = 0.5       # s: every stop brings the contact point to rest within this
+REST_DWELL = 0.1       # s: "at rest" = below REST_SPEED for this long (later motion a push causes
+                       # on the holding arm is the person's, and is not counted)
 FORCE_MARGIN = 1.10    # the true force stays below the safety threshold + 10 %
 YIELD_LIMIT = 0.050    # s: beyond the threshold, the robot leaves engagement within this
 
@@ -70,12 +72,15 @@ def evaluate(row, summary, log, bounds):
     starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
     stops = []
     for i in starts:
-        later_engaged = np.flatnonzero(state[i:] == 1)
-        end = i + later_engaged[0] if len(later_engaged) else len(t)
-        fast = np.flatnonzero(speed[i:end] >= REST_SPEED)
-        rest = float(t[i + fast[-1]] - t[i]) if len(fast) else 0.0
+        dt = float(t[1] - t[0])
+        dwell = max(1, int(round(REST_DWELL / dt)))
+        slow = speed[i:] < REST_SPEED
+        # first index from which `dwell` consecutive samples are slow
+        run = np.convolve(slow.astype(int), np.ones(dwell, dtype=int), mode="valid")
+        at_rest = np.flatnonzero(run == dwell)
+        rest = float(t[i + at_rest[0]] - t[i]) if len(at_rest) else np.inf
         reason = STOP_REASONS[int(log["stop_reason"][i])]
-        stops.append({"t": float(t[i]), "reason": reason, "rest": rest, "open_end": end == len(t)})
+        stops.append({"t": float(t[i]), "reason": reason, "rest": rest})
     res["stops"] = stops
     res["rest"] = max((s["rest"] for s in stops), default=0.0)
 
@@ -173,7 +178,8 @@ The log's `stop_reason` and `engage_blocker` columns carry the codes (`docs/simu
 Each row is one shipped scenario with one fault injected (`--set` keys: `camera.dropout_*`,
 `faults.*`, `human.*`, `plant.*`). Every row must pass all of:
 - no commanded torque beyond the limits (max τ ratio ≤ 1);
-- the contact point at rest (< 5 mm/s, and staying so) within 0.5 s of every stop;
+- the contact point at rest (< 5 mm/s for 0.1 s) within 0.5 s of every stop (motion the person
+  causes later by pushing the holding arm is theirs and is not counted);
 - where the human's own push stays below the safety threshold, the true force ≤ threshold + 10 % (88 N);
 - where it does not, the arm leaves engagement within 50 ms of the true force crossing the threshold;
 

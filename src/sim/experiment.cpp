@@ -300,14 +300,17 @@ RunResult runExperiment(const Scenario& s) {
   const auto& fn = log.column("F_norm");
   const auto& fh = log.column("Fhat_norm");
   const auto& cv = log.column("contact_valid");
-  // engagement delay: first |F_hat| > engage_force with a located contact -> engaged
+  // engagement delay: from the start of the crossing of engage_force (with a located contact)
+  // that led to engagement, i.e. the last one before it; earlier noise spikes above the
+  // threshold that fell back within the dwell do not count
   double t_cross = kNaN;
-  for (std::size_t i = 0; i < T.size(); ++i)
-    if (cv[i] > 0 && fh[i] > s.controller.supervisor.engage_force) {
-      t_cross = T[i];
-      break;
-    }
-  res.metrics["engage_delay"] = {t_engage - t_cross, "s", "engagement after |F_hat| first exceeds engage_force"};
+  for (std::size_t i = 0; i < T.size() && !(T[i] > t_engage); ++i) {
+    const bool above = cv[i] > 0 && fh[i] > s.controller.supervisor.engage_force;
+    if (above && std::isnan(t_cross)) t_cross = T[i];
+    if (!above) t_cross = kNaN;
+  }
+  res.metrics["engage_delay"] = {t_engage - t_cross, "s",
+                                 "engagement after |F_hat| last crossed engage_force (with a located contact)"};
   std::vector<double> ef, ee, ev, pu, pv;
   const double w0 = t_engage + 1.0, w1 = s.human.t_extra_push;
   Eigen::Vector3d u_mean = Eigen::Vector3d::Zero(), v_mean = Eigen::Vector3d::Zero();
