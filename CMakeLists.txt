@@ -75,6 +75,25 @@ if(HFVC_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
 
+# ---- install: the real-time library (hfvc::hfvc) as a CMake package ----
+# The simulation (MuJoCo plant, scenarios) is not installed: it is the project's test bench.
+# Downstream: find_package(hfvc CONFIG REQUIRED) and link hfvc::hfvc (examples/downstream/).
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+install(TARGETS hfvc EXPORT hfvcTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY include/hfvc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
+        PATTERN "plant" EXCLUDE PATTERN "sim" EXCLUDE)
+install(EXPORT hfvcTargets NAMESPACE hfvc:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hfvc)
+configure_package_config_file(cmake/hfvcConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/hfvcConfig.cmake
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hfvc)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/hfvcConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/hfvcConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/hfvcConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hfvc)
+
 option(HFVC_BUILD_BENCH "Build the Google Benchmark suite (bench/)" ON)
 if(HFVC_BUILD_BENCH)
   add_subdirectory(bench)

@@ -11,7 +11,9 @@ BUILD="${HFVC_SANITIZE_BUILD_DIR:-$ROOT/build-sanitize}"
 PY="$ROOT/.venv/bin/python"
 CMEEL_PREFIX="$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/cmeel.prefix"
 MUJOCO_DIR="$("$PY" -c 'import mujoco, os; print(os.path.dirname(mujoco.__file__))')"
-cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DHFVC_SANITIZE=ON -DHFVC_BUILD_BENCH=OFF \
+# -O1 with line tables only: full debug info made the Pinocchio units take minutes each
+cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="-O1 -g1" \
+  -DHFVC_SANITIZE=ON -DHFVC_BUILD_BENCH=OFF \
   -DCMAKE_PREFIX_PATH="$CMEEL_PREFIX" -DHFVC_MUJOCO_DIR="$MUJOCO_DIR" -DHFVC_PYTHON="$PY" > /dev/null
 targets=(test_fuzz test_pipeline test_supervisor test_realtime)
 cmake --build "$BUILD" --target "${targets[@]}"

@@ -36,3 +36,8 @@ add_test(NAME fault_matrix_short
          COMMAND ${HFVC_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/fault_matrix.py $<TARGET_FILE:hfvc_cli>
                  ${CMAKE_BINARY_DIR}/fault_matrix_short --short)
 set_tests_properties(fault_matrix_short PROPERTIES TIMEOUT 600)
+
+# The installed CMake package: cmake --install, then examples/downstream built against it with
+# find_package(hfvc CONFIG) and run.
+add_test(NAME downstream_package COMMAND ${PROJECT_SOURCE_DIR}/scripts/test_downstream.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(downstream_package PROPERTIES TIMEOUT 600)

@@ -13,6 +13,7 @@
 #include <iterator>
 #include <fstream>
 #include <set>
+#include <sstream>
 #include <unistd.h>
 
 using namespace hfvc;
@@ -70,6 +71,96 @@ TEST(Scenario, ErrorsNameTheKeyAndTheAllowedRange) {
   EXPECT_EQ(loadError("robot:\n  q0: [0, 3, 0, 0, 0, 0, 0]\n").rfind("robot.q0[1]:", 0), 0u);
   EXPECT_EQ(loadError("", {{"controller.observer.K_I", ".nan"}}).rfind("controller.observer.K_I[0]: must be in (0, 10000]", 0), 0u);
   EXPECT_EQ(loadError("[1, 2]").rfind("scenario:", 0), 0u);
+}
+
+// Every key of the scenario schema, with values it must refuse: the wrong type, NaN, a value
+// beyond its documented range, a list of the wrong length. Each must give a ConfigError whose
+// message starts with that key (or key[i]) and says what it got. Built from scenarioSchema(), so
+// a new key is covered the day it is added.
+struct BadValue {
+  std::string key, value;
+};
+void PrintTo(const BadValue& b, std::ostream* os) { *os << b.key << "=" << b.value; }
+
+std::vector<BadValue> badScenarioValues() {
+  std::vector<BadValue> v;
+  auto beyond = [](const std::string& range) -> std::string {
+    // "(lo, hi]", "[lo, hi] each": a value past hi, else below lo
+    const auto a = range.find_first_of("(["), c = range.find(','), b = range.find_first_of(")]");
+    if (a == std::string::npos || c == std::string::npos || b == std::string::npos) return "";
+    const double lo = std::stod(range.substr(a + 1, c - a - 1)), hi = std::stod(range.substr(c + 1, b - c - 1));
+    std::ostringstream os;
+    os.precision(17);
+    if (std::isfinite(hi) && hi < 1e11) os << (hi > 0 ? 2.0 * hi + 1.0 : hi + 1.0);
+    else if (std::isfinite(lo)) os << lo - 1.0;
+    else return "";
+    return os.str();
+  };
+  for (const ParamSpec& p : scenarioSchema()) {
+    const std::string& t = p.type;
+    if (t == "number" || t == "integer") {
+      v.push_back({p.key, "abc"});
+      v.push_back({p.key, t == "number" ? ".nan" : "1.5"});
+      if (const std::string b = beyond(p.range); !b.empty()) v.push_back({p.key, b});
+    } else if (t == "bool") {
+      v.push_back({p.key, "maybe"});
+    } else if (t == "string") {
+      if (p.range.find(" | ") != std::string::npos) v.push_back({p.key, "bogus"});
+      if (p.range == "an existing file") v.push_back({p.key, "/no/such/robot.urdf"});
+    } else if (t.rfind("vector", 0) == 0) {
+      v.push_back({p.key, "[1, 2, 3, 4, 5, 6, 7, 8, 9]"});
+      v.push_back({p.key, "[abc]"});
+      if (const std::string b = beyond(p.range); !b.empty()) {
+        const int len = t == "vector[2]" ? 2 : t == "vector[3]" ? 3 : 7;
+        std::string list = "[";
+        for (int i = 0; i < len; ++i) list += (i ? ", " : "") + b;
+        v.push_back({p.key, list + "]"});
+      }
+    } else if (t == "list of links") {
+      v.push_back({p.key, "[99]"});
+      v.push_back({p.key, "3"});
+    }
+  }
+  return v;
+}
+
+struct InvalidScenarioValue : ::testing::TestWithParam<BadValue> {};
+
+TEST_P(InvalidScenarioValue, IsRejectedNamingItsKey) {
+  const std::string msg = [&] {
+    try {
+      loadScenario(kRoot + "/experiments/exp1_link6_line.yaml", {{GetParam().key, GetParam().value}}, kRoot);
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  }();
+  ASSERT_FALSE(msg.empty()) << GetParam().key << " = " << GetParam().value << " was accepted";
+  const std::string& k = GetParam().key;
+  EXPECT_TRUE(msg.rfind(k + ":", 0) == 0 || msg.rfind(k + "[", 0) == 0) << msg;
+  EXPECT_NE(msg.find("got"), std::string::npos) << msg;
+}
+
+INSTANTIATE_TEST_SUITE_P(EveryScenarioKey, InvalidScenarioValue, ::testing::ValuesIn(badScenarioValues()),
+                         [](const ::testing::TestParamInfo<BadValue>& info) {
+                           std::string name = info.param.key + "_" + std::to_string(info.index);
+                           for (char& c : name)
+                             if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+                           return name;
+                         });
+
+TEST(Scenario, UnknownKeysAreRejectedWhereverTheyAre) {
+  for (const char* k : {"controller.control.k_ff", "plant.substep", "faults.nan_dq", "camera.dropout", "bogus"}) {
+    const std::string msg = [&] {
+      try {
+        loadScenario(kRoot + "/experiments/exp1_link6_line.yaml", {{k, "1"}}, kRoot);
+      } catch (const ConfigError& e) {
+        return std::string(e.what());
+      }
+      return std::string();
+    }();
+    EXPECT_EQ(msg.rfind(std::string(k) + ": unknown key", 0), 0u) << msg;
+  }
 }
 
 TEST(Scenario, SetReachesAnyKeyIncludingLists) {
