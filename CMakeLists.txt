@@ -98,3 +98,8 @@ option(HFVC_BUILD_BENCH "Build the Google Benchmark suite (bench/)" ON)
 if(HFVC_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+
+# ---- examples (examples/README.md) ----
+add_executable(example_closed_loop examples/closed_loop.cpp)
+target_link_libraries(example_closed_loop PRIVATE hfvc_sim)
+set_target_properties(example_closed_loop PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/examples)

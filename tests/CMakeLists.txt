@@ -41,3 +41,6 @@ set_tests_properties(fault_matrix_short PROPERTIES TIMEOUT 600)
 # find_package(hfvc CONFIG) and run.
 add_test(NAME downstream_package COMMAND ${PROJECT_SOURCE_DIR}/scripts/test_downstream.sh ${CMAKE_BINARY_DIR})
 set_tests_properties(downstream_package PROPERTIES TIMEOUT 600)
+
+# The closed-loop example runs to completion and exits 0 (it engaged and held still at the end).
+add_test(NAME example_closed_loop COMMAND $<TARGET_FILE:example_closed_loop> ${PROJECT_SOURCE_DIR}/models/lwr4.urdf)
