@@ -19,6 +19,11 @@ find_package(pinocchio 4.1.0 REQUIRED CONFIG)
 if(HFVC_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+  # Eigen assumes malloc is not 16-byte aligned under ASan (__SANITIZE_ADDRESS__) and switches
+  # to its own aligned allocator, while the prebuilt libpinocchio (no ASan) uses plain malloc:
+  # memory allocated on one side and freed on the other is then a false heap-buffer-overflow.
+  # glibc's and ASan's malloc both return 16-byte aligned blocks, so keep Eigen's normal path.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 add_library(hfvc

@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # The main job: set-up (idempotent), build, run the paper's two experiments in their realistic
-# and ideal variants, print the metrics table, and leave logs and figures under out/.
+# and ideal variants and experiment 1 on a second arm (Franka Panda), print the metrics table,
+# and leave logs and figures under out/.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/setup.sh"
 BUILD="${HFVC_BUILD_DIR:-$ROOT/build}"
 OUT="${HFVC_OUT_DIR:-$ROOT/out}"
 dirs=()
-for s in exp1_link6_line exp1_link6_line_ideal exp2_link7_circle exp2_link7_circle_ideal; do
+for s in exp1_link6_line exp1_link6_line_ideal exp2_link7_circle exp2_link7_circle_ideal panda_link6_line; do
   "$BUILD/hfvc" run "$ROOT/experiments/$s.yaml" --out "$OUT/$s" > /dev/null
   dirs+=("$OUT/$s")
 done
