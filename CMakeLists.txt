@@ -10,6 +10,19 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 option(HFVC_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(HFVC_BUILD_PYTHON "Build the Python module (python/, via scikit-build-core: pyproject.toml)" OFF)
+if(HFVC_BUILD_PYTHON)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)  # the static libraries go into a shared module
+  find_package(Python 3.11 COMPONENTS Interpreter Development.Module REQUIRED)
+  # under pip the cmeel prefix and MuJoCo come from the same environment's packages
+  if(NOT HFVC_MUJOCO_DIR)
+    execute_process(COMMAND ${Python_EXECUTABLE} -c "import mujoco, os; print(os.path.dirname(mujoco.__file__))"
+                    OUTPUT_VARIABLE HFVC_MUJOCO_DIR OUTPUT_STRIP_TRAILING_WHITESPACE COMMAND_ERROR_IS_FATAL ANY)
+  endif()
+  execute_process(COMMAND ${Python_EXECUTABLE} -c "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+                  OUTPUT_VARIABLE _hfvc_purelib OUTPUT_STRIP_TRAILING_WHITESPACE COMMAND_ERROR_IS_FATAL ANY)
+  list(APPEND CMAKE_PREFIX_PATH "${_hfvc_purelib}/cmeel.prefix")
+endif()
 option(HFVC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
 # Pinocchio (and the Eigen, Boost, urdfdom it needs) come from the PyPI cmeel prefix:
@@ -85,6 +98,7 @@ endif()
 # Downstream: find_package(hfvc CONFIG REQUIRED) and link hfvc::hfvc (examples/downstream/).
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
+if(NOT SKBUILD)
 install(TARGETS hfvc EXPORT hfvcTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
@@ -98,6 +112,20 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/hfvcConfigVersion.c
                                  COMPATIBILITY SameMinorVersion)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/hfvcConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/hfvcConfigVersion.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hfvc)
+endif()
+
+# ---- Python module (python/src/hfvc_module.cpp), installed by pip into the hfvc package ----
+if(HFVC_BUILD_PYTHON)
+  execute_process(COMMAND ${Python_EXECUTABLE} -m nanobind --cmake_dir
+                  OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE COMMAND_ERROR_IS_FATAL ANY)
+  find_package(nanobind CONFIG REQUIRED)
+  nanobind_add_module(_hfvc python/src/hfvc_module.cpp)
+  target_link_libraries(_hfvc PRIVATE hfvc_sim)
+  # libmujoco and Pinocchio's shared libraries stay in the environment's packages
+  get_filename_component(_hfvc_pin_lib "${_hfvc_purelib}/cmeel.prefix/lib" ABSOLUTE)
+  set_target_properties(_hfvc PROPERTIES INSTALL_RPATH "${HFVC_MUJOCO_DIR};${_hfvc_pin_lib}")
+  install(TARGETS _hfvc LIBRARY DESTINATION hfvc COMPONENT python)
+endif()
 
 option(HFVC_BUILD_BENCH "Build the Google Benchmark suite (bench/)" ON)
 if(HFVC_BUILD_BENCH)

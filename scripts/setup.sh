@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Idempotent set-up for hfvc: Debian build tools, the project-local .venv with the
 # pinned PyPI packages (Pinocchio, Eigen, yaml-cpp, MuJoCo via cmeel / the mujoco wheel),
-# then a CMake configure + build in build/. Quick when nothing changed.
+# then a CMake configure + build in build/, then the Python bindings installed into .venv with
+# one pip command (scikit-build-core, pyproject.toml). Quick when nothing changed.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -44,3 +45,14 @@ if [ ! -f "$BUILD_DIR/CMakeCache.txt" ]; then
 fi
 log "building"
 cmake --build "$BUILD_DIR" -j"$(nproc)"
+
+# 4. The Python bindings (python/): one pip command, rebuilt only when a source changed. The
+# scikit-build-core build folder (build/python-*) is kept, so a rebuild is incremental.
+src_sha="$(find src include python apps cmake CMakeLists.txt pyproject.toml -type f -not -name '*.pyc' -print0 |
+           sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
+py_stamp=".venv/.hfvc-bindings-sha256"
+if [ ! -f "$py_stamp" ] || [ "$(cat "$py_stamp")" != "$src_sha" ]; then
+  log "installing the Python bindings (pip install --no-build-isolation .)"
+  $PY -m pip install -q --disable-pip-version-check --no-build-isolation --no-deps "$ROOT"
+  echo "$src_sha" > "$py_stamp"
+fi

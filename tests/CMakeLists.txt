@@ -44,3 +44,8 @@ set_tests_properties(downstream_package PROPERTIES TIMEOUT 600)
 
 # The closed-loop example runs to completion and exits 0 (it engaged and held still at the end).
 add_test(NAME example_closed_loop COMMAND $<TARGET_FILE:example_closed_loop> ${PROJECT_SOURCE_DIR}/models/lwr4.urdf)
+
+# The Python bindings (installed into .venv by scripts/setup.sh) against the CLI and the C++ stages.
+add_test(NAME pytest_bindings
+         COMMAND ${HFVC_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/python)
+set_tests_properties(pytest_bindings PROPERTIES ENVIRONMENT "HFVC_CLI=$<TARGET_FILE:hfvc_cli>" TIMEOUT 600)

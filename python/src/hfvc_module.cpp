@@ -1,0 +1,241 @@
+// hfvc Python bindings (nanobind): the chain's stages with NumPy arrays in and out, the whole
+// pipeline, and the scenario runner. Arrays are copied at the boundary (Eigen <-> NumPy);
+// nothing here is meant for a hard real-time loop: that is the C++ library's job.
+//
+// Units and frames are the C++ library's (docs/conventions.md): rad, rad/s, N m, N, m, world
+// frame = robot base. Errors: hfvc::ConfigError and std::invalid_argument become ValueError.
+#include "hfvc/common/validation.hpp"
+#include "hfvc/estimator/force_estimator.hpp"
+#include "hfvc/frame/task_frame.hpp"
+#include "hfvc/model/robot_model.hpp"
+#include "hfvc/pipeline.hpp"
+#include "hfvc/sim/experiment.hpp"
+#include "hfvc/sim/scenario.hpp"
+
+#include <nanobind/eigen/dense.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/map.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/pair.h>
+#include <nanobind/stl/shared_ptr.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include <memory>
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using namespace hfvc;
+
+namespace {
+
+using Vec = Eigen::VectorXd;
+using Mat = Eigen::MatrixXd;
+
+std::vector<std::pair<std::string, std::string>> overrides(const std::map<std::string, std::string>& sets) {
+  return {sets.begin(), sets.end()};
+}
+
+void requireSize(const char* what, Eigen::Index got, int n) {
+  if (got != n)
+    throw std::invalid_argument(std::string(what) + ": must have " + std::to_string(n) + " entries (got " +
+                                std::to_string(got) + ")");
+}
+
+// A pipeline with its own Measurements/ControlReference, for per-cycle calls from Python.
+struct PyPipeline {
+  std::shared_ptr<const RobotModel> model;
+  std::unique_ptr<Pipeline> pipe;
+  Measurements meas;
+  ControlReference ref;
+
+  PyPipeline(std::shared_ptr<const RobotModel> m, const PipelineParams& p)
+      : model(std::move(m)), pipe(std::make_unique<Pipeline>(*model, p)) {
+    meas.resize(model->n());
+  }
+
+  nb::dict update(const Vec& q, const Vec& dq, const Vec& tau_msr, const Vec& g_robot, int contact_link,
+                  const std::optional<Eigen::Vector3d>& contact_point, double contact_age, double F_d,
+                  const Eigen::Vector2d& nu_d, const Eigen::Vector2d& dnu_d) {
+    const int n = model->n();
+    requireSize("q", q.size(), n);
+    requireSize("dq", dq.size(), n);
+    requireSize("tau_msr", tau_msr.size(), n);
+    requireSize("g_robot", g_robot.size(), n);
+    meas.q = q;
+    meas.dq = dq;
+    meas.tau_msr = tau_msr;
+    meas.g_robot = g_robot;
+    meas.contact_valid = contact_point.has_value();
+    if (contact_point) meas.contact = ContactPoint{contact_link, *contact_point};
+    meas.contact_age = contact_age;
+    ref.F_d = F_d;
+    ref.nu_d = nu_d;
+    ref.dnu_d = dnu_d;
+    const PipelineOutput& o = pipe->update(meas, ref);
+    nb::dict d;
+    d["tau"] = Vec(o.tau);
+    d["mode"] = std::string(toString(o.mode));
+    d["stop_reason"] = std::string(toString(o.stop_reason));
+    d["engage_blocker"] = std::string(toString(o.engage_blocker));
+    d["F_hat"] = Eigen::Vector3d(o.force.F);
+    d["sigma"] = Eigen::Vector3d(o.force.sigma);
+    d["rank"] = o.force.rank;
+    d["R"] = Eigen::Matrix3d(o.R);
+    d["frame_status"] = static_cast<int>(o.frame_status);
+    d["x_c"] = Eigen::Vector3d(o.x_c);
+    d["xdot_c"] = Eigen::Vector3d(o.xdot_c);
+    d["nu"] = Eigen::Vector2d(o.control.nu);
+    d["residual"] = Vec(pipe->observerState().r);
+    d["torque_saturated"] = o.torque_saturated;
+    d["F_d"] = o.F_d;
+    return d;
+  }
+};
+
+}  // namespace
+
+NB_MODULE(_hfvc, m) {
+  m.doc() = "hfvc: hybrid force/velocity control for physical human-robot collaboration (C++ core)";
+  nb::register_exception_translator([](const std::exception_ptr& p, void*) {
+    try {
+      std::rethrow_exception(p);
+    } catch (const ConfigError& e) {
+      PyErr_SetString(PyExc_ValueError, e.what());
+    } catch (const std::invalid_argument& e) {
+      PyErr_SetString(PyExc_ValueError, e.what());
+    }
+  });
+
+  // ---- model ----
+  nb::class_<RobotModel>(m, "RobotModel", "The robot's constant description (Pinocchio model, limits, geometry).")
+      .def_static(
+          "from_urdf",
+          [](const std::string& path, const std::optional<Vec>& armature) {
+            return std::make_shared<RobotModel>(RobotModel::fromUrdf(path, armature.value_or(Vec())));
+          },
+          "urdf_path"_a, "armature"_a = nb::none(), "Loads a serial chain; armature [kg m^2] per joint.")
+      .def_prop_ro("n", &RobotModel::n)
+      .def_prop_ro("position_lower", [](const RobotModel& r) { return Vec(r.positionLower()); })
+      .def_prop_ro("position_upper", [](const RobotModel& r) { return Vec(r.positionUpper()); })
+      .def_prop_ro("velocity_limit", [](const RobotModel& r) { return Vec(r.velocityLimit()); })
+      .def_prop_ro("torque_limit", [](const RobotModel& r) { return Vec(r.torqueLimit()); })
+      .def("link_name", &RobotModel::linkName, "k"_a);
+
+  nb::class_<RobotData>(m, "RobotData", "Per-cycle buffers; filled by compute_dynamics and compute_contact_kinematics.")
+      .def("__init__", [](RobotData* d, const std::shared_ptr<RobotModel>& model) { new (d) RobotData(*model); },
+           "model"_a)
+      .def_prop_ro("M", [](const RobotData& d) { return Mat(d.M); })
+      .def_prop_ro("C", [](const RobotData& d) { return Mat(d.C); })
+      .def_prop_ro("g", [](const RobotData& d) { return Vec(d.g); })
+      .def_prop_ro("Cdq", [](const RobotData& d) { return Vec(d.Cdq); })
+      .def_prop_ro("CTdq", [](const RobotData& d) { return Vec(d.CTdq); })
+      .def_prop_ro("p", [](const RobotData& d) { return Vec(d.p); })
+      .def_prop_ro("J_c", [](const RobotData& d) { return Mat(d.J_c); })
+      .def_prop_ro("x_c", [](const RobotData& d) { return Eigen::Vector3d(d.x_c); })
+      .def_prop_ro("xdot_c", [](const RobotData& d) { return Eigen::Vector3d(d.xdot_c); })
+      .def_prop_ro("dJc_dq", [](const RobotData& d) { return Eigen::Vector3d(d.dJc_dq); });
+
+  m.def(
+      "compute_dynamics",
+      [](const std::shared_ptr<RobotModel>& model, RobotData& d, const Vec& q, const Vec& dq) {
+        requireSize("q", q.size(), model->n());
+        requireSize("dq", dq.size(), model->n());
+        computeDynamics(*model, d, q, dq);
+      },
+      "model"_a, "data"_a, "q"_a, "dq"_a, "M, C, g, C dq, C^T dq, p at (q [rad], dq [rad/s]) into data.");
+  m.def(
+      "compute_contact_kinematics",
+      [](const std::shared_ptr<RobotModel>& model, RobotData& d, int link, const Eigen::Vector3d& p_link) {
+        model->validateContact(ContactPoint{link, p_link}, 1.0);
+        computeContactKinematics(*model, d, ContactPoint{link, p_link});
+      },
+      "model"_a, "data"_a, "link"_a, "p_link"_a, "x_c, xdot_c, J_c, J_c' dq of a point of link k (1..n), after compute_dynamics.");
+
+  // ---- estimator ----
+  nb::class_<ForceEstimator>(m, "ForceEstimator", "F_hat = (J_c^T)^# r, eq. (9).")
+      .def(nb::init<int>(), "n"_a)
+      .def(
+          "estimate",
+          [](ForceEstimator& e, const Mat& J_c, const Vec& r) {
+            if (J_c.rows() != 3) throw std::invalid_argument("J_c: must be 3 x n (got " + std::to_string(J_c.rows()) + " rows)");
+            ForceEstimate out;
+            e.estimate(J_c, r, out);
+            nb::dict d;
+            d["F"] = Eigen::Vector3d(out.F);
+            d["sigma"] = Eigen::Vector3d(out.sigma);
+            d["rank"] = out.rank;
+            return d;
+          },
+          "J_c"_a, "r"_a);
+
+  // ---- frame (keeps its hysteresis state) ----
+  struct PyFrame {
+    TaskFrame frame;
+    TaskFrameState state;
+    Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  };
+  nb::class_<PyFrame>(m, "TaskFrame", "The contact task frame R_t = [u v w], w along F_hat; keeps its state.")
+      .def(nb::init<>())
+      .def(
+          "update",
+          [](PyFrame& f, const Eigen::Vector3d& F_hat) {
+            const FrameStatus s = f.frame.update(f.state, F_hat, f.R);
+            return std::make_pair(static_cast<int>(s), Eigen::Matrix3d(f.R));
+          },
+          "F_hat"_a, "Returns (status: 0 ok, 1 fallback, 2 no frame; R, world <- task).");
+
+  // ---- scenario, pipeline, runner ----
+  nb::class_<sim::Scenario>(m, "Scenario", "A loaded, validated scenario (YAML).")
+      .def_ro("name", &sim::Scenario::name)
+      .def_ro("urdf", &sim::Scenario::urdf)
+      .def_ro("duration", &sim::Scenario::duration)
+      .def_prop_ro("armature", [](const sim::Scenario& s) { return Vec(s.armature); });
+  m.def(
+      "load_scenario",
+      [](const std::string& path, const std::map<std::string, std::string>& sets, const std::string& root) {
+        return sim::loadScenario(path, overrides(sets), root);
+      },
+      "path"_a, "sets"_a = std::map<std::string, std::string>{}, "repo_root"_a = std::string("."),
+      "Loads and validates a scenario; `sets` as the CLI's --set key=value.");
+
+  nb::class_<PyPipeline>(m, "Pipeline", "The whole chain, one update() per control period.")
+      .def(
+          "__init__",
+          [](PyPipeline* p, const std::shared_ptr<RobotModel>& model, const std::optional<sim::Scenario>& s) {
+            new (p) PyPipeline(model, s ? s->controller : PipelineParams::defaults(model->n()));
+          },
+          "model"_a, "scenario"_a = nb::none(), "Controller parameters from a scenario, else the library defaults.")
+      .def("update", &PyPipeline::update, "q"_a, "dq"_a, "tau_msr"_a, "g_robot"_a, "contact_link"_a = 0,
+           "contact_point"_a = nb::none(), "contact_age"_a = 0.0, "F_d"_a = 15.0,
+           "nu_d"_a = Eigen::Vector2d::Zero(), "dnu_d"_a = Eigen::Vector2d::Zero(),
+           "One cycle; returns a dict (tau, mode, stop_reason, engage_blocker, F_hat, sigma, rank, R, ...).")
+      .def("reset", [](PyPipeline& p) { p.pipe->reset(); });
+
+  m.def(
+      "run_scenario",
+      [](const sim::Scenario& s) {
+        sim::RunResult r;
+        {
+          nb::gil_scoped_release release;
+          r = sim::runExperiment(s);
+        }
+        nb::dict log;
+        for (std::size_t i = 0; i < r.log.names.size(); ++i) {
+          const auto& c = r.log.columns[i];
+          log[r.log.names[i].c_str()] = Vec(Eigen::Map<const Vec>(c.data(), static_cast<Eigen::Index>(c.size())));
+        }
+        nb::dict metrics, events;
+        for (const auto& [k, v] : r.metrics) metrics[k.c_str()] = v.value;
+        for (const auto& [k, v] : r.events) events[k.c_str()] = v;
+        nb::dict out;
+        out["log"] = log;
+        out["metrics"] = metrics;
+        out["events"] = events;
+        out["wall_time"] = r.wall_time;
+        out["name"] = r.scenario_name;
+        return out;
+      },
+      "scenario"_a, "Runs the closed-loop simulation; returns {log: {column: array}, metrics, events, wall_time}.");
+}
