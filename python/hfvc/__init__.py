@@ -1,8 +1,8 @@
 """hfvc: hybrid force/velocity control for physical human-robot collaboration.
 
 The C++ library's stages with NumPy arrays in and out (RobotModel, RobotData,
-compute_dynamics, compute_contact_kinematics, ForceEstimator, TaskFrame, Pipeline) and the
-scenario runner:
+compute_dynamics, compute_contact_kinematics, ResidualObserver, ForceEstimator, TaskFrame,
+HybridController, Supervisor, and the whole Pipeline) and the scenario runner:
 
     import hfvc
     result = hfvc.run("experiments/exp1_link6_line.yaml", {"controller.control.k_f": "4"})
@@ -14,7 +14,10 @@ from pathlib import Path
 
 from ._hfvc import (  # noqa: F401
     ForceEstimator,
+    HybridController,
     Pipeline,
+    ResidualObserver,
+    Supervisor,
     RobotData,
     RobotModel,
     Scenario,

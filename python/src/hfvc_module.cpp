@@ -7,8 +7,11 @@
 #include "hfvc/common/validation.hpp"
 #include "hfvc/estimator/force_estimator.hpp"
 #include "hfvc/frame/task_frame.hpp"
+#include "hfvc/controller/hybrid_controller.hpp"
 #include "hfvc/model/robot_model.hpp"
+#include "hfvc/observer/residual_observer.hpp"
 #include "hfvc/pipeline.hpp"
+#include "hfvc/supervisor/supervisor.hpp"
 #include "hfvc/sim/experiment.hpp"
 #include "hfvc/sim/scenario.hpp"
 
@@ -153,6 +156,27 @@ NB_MODULE(_hfvc, m) {
       },
       "model"_a, "data"_a, "link"_a, "p_link"_a, "x_c, xdot_c, J_c, J_c' dq of a point of link k (1..n), after compute_dynamics.");
 
+  // ---- observer (keeps its state) ----
+  struct PyObserver {
+    ResidualObserver obs;
+    ResidualObserverState state;
+    PyObserver(int n, const Vec& K_I, double dt) : obs(n, ResidualObserverParams{K_I, dt}), state(obs.makeState()) {}
+  };
+  nb::class_<PyObserver>(m, "ResidualObserver", "The momentum residual r, eq. (7); keeps its state.")
+      .def(nb::init<int, const Vec&, double>(), "n"_a, "K_I"_a, "dt"_a = 1e-3, "K_I [1/s] per joint, dt [s].")
+      .def(
+          "update",
+          [](PyObserver& o, const Vec& p, const Vec& tau, const Vec& beta) {
+            requireSize("p", p.size(), o.obs.n());
+            requireSize("tau", tau.size(), o.obs.n());
+            requireSize("beta", beta.size(), o.obs.n());
+            o.obs.update(o.state, p, tau, beta);
+            return Vec(o.state.r);
+          },
+          "p"_a, "tau"_a, "beta"_a, "One sample: p = M dq, tau over the last sample, beta = C^T dq - g. Returns r.")
+      .def("reset", [](PyObserver& o) { o.obs.reset(o.state); })
+      .def_prop_ro("r", [](const PyObserver& o) { return Vec(o.state.r); });
+
   // ---- estimator ----
   nb::class_<ForceEstimator>(m, "ForceEstimator", "F_hat = (J_c^T)^# r, eq. (9).")
       .def(nb::init<int>(), "n"_a)
@@ -185,6 +209,72 @@ NB_MODULE(_hfvc, m) {
             return std::make_pair(static_cast<int>(s), Eigen::Matrix3d(f.R));
           },
           "F_hat"_a, "Returns (status: 0 ok, 1 fallback, 2 no frame; R, world <- task).");
+
+  // ---- controller (keeps its state) ----
+  struct PyController {
+    HybridController ctrl;
+    HybridControllerState state;
+    HybridControllerDiagnostics diag;
+    Vec tau;
+    PyController(int n, const HybridControllerParams& p) : ctrl(n, p), tau(Vec::Zero(n)) { ctrl.reset(state, Vec::Zero(n)); }
+  };
+  nb::class_<PyController>(m, "HybridController", "The hybrid force/velocity law, eqs. (16)-(23) corrected.")
+      .def(
+          "__init__",
+          [](PyController* c, int n, const std::optional<sim::Scenario>& s) {
+            HybridControllerParams p = s ? s->controller.control : PipelineParams::defaults(n).control;
+            if (s) {
+              p.dt = s->controller.dt;
+              p.include_gravity = !s->controller.robot_compensates_gravity;
+            }
+            new (c) PyController(n, p);
+          },
+          "n"_a, "scenario"_a = nb::none(), "Gains from a scenario's controller.control, else the defaults.")
+      .def("reset", [](PyController& c, const Vec& q) { c.ctrl.reset(c.state, q); }, "q"_a,
+           "Clears the integral; q is the null-space posture reference.")
+      .def(
+          "compute",
+          [](PyController& c, const RobotData& d, const Vec& q, const Vec& dq, const Eigen::Matrix3d& R,
+             const Eigen::Vector3d& F_hat, double F_d, const Eigen::Vector2d& nu_d,
+             const Eigen::Vector2d& dnu_d) -> std::optional<Vec> {
+            ControlReference ref;
+            ref.F_d = F_d;
+            ref.nu_d = nu_d;
+            ref.dnu_d = dnu_d;
+            if (!c.ctrl.compute(d, q, dq, R, F_hat, ref, c.state, c.tau, c.diag)) return std::nullopt;
+            return Vec(c.tau);
+          },
+          "data"_a, "q"_a, "dq"_a, "R"_a, "F_hat"_a, "F_d"_a, "nu_d"_a, "dnu_d"_a,
+          "The joint torque [N m], or None if the contact is singular. data: after compute_dynamics and "
+          "compute_contact_kinematics at (q, dq).");
+
+  // ---- supervisor (keeps its state) ----
+  struct PySupervisor {
+    Supervisor sup;
+    SupervisorState state;
+  };
+  nb::class_<PySupervisor>(m, "Supervisor", "Engage / stop / hold logic, with the safety limits.")
+      .def(nb::init<>())
+      .def(
+          "step",
+          [](PySupervisor& s, double force, double F_d, bool can_engage, bool law_ok, double contact_speed,
+             double joint_speed, double joint_margin, double joint_speed_ratio, double contact_age) {
+            SupervisorInput in;
+            in.force = force;
+            in.F_d = F_d;
+            in.can_engage = can_engage;
+            in.law_ok = law_ok;
+            in.contact_speed = contact_speed;
+            in.joint_speed = joint_speed;
+            in.joint_margin = joint_margin;
+            in.joint_speed_ratio = joint_speed_ratio;
+            in.contact_age = contact_age;
+            return std::make_pair(std::string(toString(s.sup.step(s.state, in))), std::string(toString(s.state.stop_reason)));
+          },
+          "force"_a, "F_d"_a = 15.0, "can_engage"_a = true, "law_ok"_a = true, "contact_speed"_a = 0.0,
+          "joint_speed"_a = 0.0, "joint_margin"_a = 1e9, "joint_speed_ratio"_a = 0.0, "contact_age"_a = 0.0,
+          "One period (1 ms by default). Returns (mode, stop_reason).")
+      .def("reset", [](PySupervisor& s) { s.sup.reset(s.state); });
 
   // ---- scenario, pipeline, runner ----
   nb::class_<sim::Scenario>(m, "Scenario", "A loaded, validated scenario (YAML).")

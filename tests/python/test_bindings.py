@@ -80,3 +80,30 @@ def test_bad_input_raises_value_error_naming_it():
     # a NaN is not an exception: the pipeline goes to its fault state, with a zero torque
     out = pipe.update(np.full(7, np.nan), np.zeros(7), np.zeros(7), np.zeros(7))
     assert out["mode"] == "fault" and not np.any(out["tau"])
+
+
+def test_the_stages_compose_into_the_pipelines_chain():
+    """Observer -> estimator -> frame -> controller from Python, on the model at rest with a push:
+    the residual converges to J_c^T F, the estimate to F, and the controller gives a finite torque;
+    the supervisor engages above 5 N."""
+    model = hfvc.RobotModel.from_urdf(str(ROOT / "models" / "lwr4.urdf"))
+    data = hfvc.RobotData(model)
+    zero = np.zeros(7)
+    hfvc.compute_dynamics(model, data, Q0, zero)
+    hfvc.compute_contact_kinematics(model, data, 6, np.array([0.0, -0.065, 0.04]))
+    push = np.array([0.0, 12.0, 0.0])
+    obs = hfvc.ResidualObserver(7, np.full(7, 50.0))
+    for _ in range(600):  # 0.6 s at 50/s: e^-30
+        r = obs.update(data.p, data.g - data.J_c.T @ push, data.CTdq - data.g)
+    np.testing.assert_allclose(r, data.J_c.T @ push, atol=1e-9)  # the external torque J_c^T F
+    F = hfvc.ForceEstimator(7).estimate(data.J_c, r)["F"]
+    np.testing.assert_allclose(F, push, atol=1e-8)
+    status, R = hfvc.TaskFrame().update(F)
+    np.testing.assert_allclose(R[:, 2], push / np.linalg.norm(push), atol=1e-12)
+    ctrl = hfvc.HybridController(7, hfvc.load(EXP1))
+    ctrl.reset(Q0)
+    tau = ctrl.compute(data, Q0, zero, R, F, 15.0, np.zeros(2), np.zeros(2))
+    assert tau is not None and np.all(np.isfinite(tau))
+    sup = hfvc.Supervisor()
+    modes = [sup.step(force=12.0)[0] for _ in range(5)]
+    assert modes[-1] == "engaged"
