@@ -71,9 +71,8 @@ def evaluate(row, summary, log, bounds):
     stopping = np.isin(state, (2, 4))
     starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
     stops = []
+    dwell = max(1, int(round(REST_DWELL / float(t[1] - t[0]))))
     for i in starts:
-        dt = float(t[1] - t[0])
-        dwell = max(1, int(round(REST_DWELL / dt)))
         slow = speed[i:] < REST_SPEED
         # first index from which `dwell` consecutive samples are slow
         run = np.convolve(slow.astype(int), np.ones(dwell, dtype=int), mode="valid")

@@ -40,12 +40,6 @@ std::vector<std::pair<std::string, std::string>> overrides(const std::map<std::s
   return {sets.begin(), sets.end()};
 }
 
-void requireSize(const char* what, Eigen::Index got, int n) {
-  if (got != n)
-    throw std::invalid_argument(std::string(what) + ": must have " + std::to_string(n) + " entries (got " +
-                                std::to_string(got) + ")");
-}
-
 // A pipeline with its own Measurements/ControlReference, for per-cycle calls from Python.
 struct PyPipeline {
   std::shared_ptr<const RobotModel> model;

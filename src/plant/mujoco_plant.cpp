@@ -168,24 +168,33 @@ void MujocoPlant::step(const Eigen::VectorXd& tau_cmd) {
 
 void MujocoPlant::stepRK4() {
   for (int s = 0; s < params_.substeps; ++s) {
-    mju_zero(d_->qfrc_applied, n_);
-    for (int i = 0; i < n_; ++i) d_->qfrc_applied[i] = truth_.tau_motor[i];
-    truth_.contact_force.setZero();
-    if (law_) {
+    if (law_) {  // mj_step's own evaluation comes after the forces are set
       mj_kinematics(m_, d_);
       mj_comPos(m_, d_);
-      Eigen::Vector3d x, xd;
-      contactKinematics(x, xd);
-      truth_.contact_force = law_(truth_.t, x, xd);
-      const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
-      mj_applyFT(m_, d_, truth_.contact_force.data(), zero.data(), x.data(), contact_.link, d_->qfrc_applied);
     }
+    applyForces();
     mj_step(m_, d_);
     truth_.t += m_->opt.timestep;
-    // link-side torque = motor torque minus joint friction (passive + friction-loss forces)
-    for (int i = 0; i < n_; ++i) tau_sum_[i] += truth_.tau_motor[i] + d_->qfrc_passive[i] + d_->qfrc_constraint[i];
+    accumulateLinkTorque();
   }
   mj_forward(m_, d_);
+}
+
+void MujocoPlant::applyForces() {
+  for (int i = 0; i < n_; ++i) d_->qfrc_applied[i] = truth_.tau_motor[i];
+  truth_.contact_force.setZero();
+  if (!law_) return;
+  Eigen::Vector3d x, xd;
+  contactKinematics(x, xd);
+  truth_.contact_force = law_(truth_.t, x, xd);
+  const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
+  mj_applyFT(m_, d_, truth_.contact_force.data(), zero.data(), x.data(), contact_.link, d_->qfrc_applied);
+}
+
+void MujocoPlant::accumulateLinkTorque() {
+  // link-side torque = motor torque minus joint friction (passive: viscous, at the start of the
+  // step; constraint: friction loss as solved for the step)
+  for (int i = 0; i < n_; ++i) tau_sum_[i] += truth_.tau_motor[i] + d_->qfrc_passive[i] + d_->qfrc_constraint[i];
 }
 
 // Invariant: on entry d_ holds mj_step1's results (kinematics, passive and bias forces) for the
@@ -194,20 +203,10 @@ void MujocoPlant::stepRK4() {
 // the new state.
 void MujocoPlant::stepEuler() {
   for (int s = 0; s < params_.substeps; ++s) {
-    for (int i = 0; i < n_; ++i) d_->qfrc_applied[i] = truth_.tau_motor[i];
-    truth_.contact_force.setZero();
-    if (law_) {
-      Eigen::Vector3d x, xd;
-      contactKinematics(x, xd);
-      truth_.contact_force = law_(truth_.t, x, xd);
-      const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
-      mj_applyFT(m_, d_, truth_.contact_force.data(), zero.data(), x.data(), contact_.link, d_->qfrc_applied);
-    }
+    applyForces();
     mj_step2(m_, d_);
     truth_.t += m_->opt.timestep;
-    // link-side torque = motor torque minus joint friction (viscous at the start of the step,
-    // friction loss as solved for the step)
-    for (int i = 0; i < n_; ++i) tau_sum_[i] += truth_.tau_motor[i] + d_->qfrc_passive[i] + d_->qfrc_constraint[i];
+    accumulateLinkTorque();
     mj_step1(m_, d_);
   }
 }

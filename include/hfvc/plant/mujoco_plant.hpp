@@ -108,6 +108,10 @@ class MujocoPlant {
   void measure();
   void stepRK4();
   void stepEuler();
+  /// qfrc_applied = motor torque + the human's force at the contact, from d_'s kinematics.
+  void applyForces();
+  /// Adds this physics step's link-side joint torque to tau_sum_.
+  void accumulateLinkTorque();
   void contactKinematics(Eigen::Vector3d& x, Eigen::Vector3d& xd);
 
   int n_;
