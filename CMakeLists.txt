@@ -44,6 +44,7 @@ add_library(hfvc
   src/observer/residual_observer.cpp
   src/estimator/force_estimator.cpp
   src/frame/task_frame.cpp
+  src/controller/contact_stiffness.cpp
   src/controller/hybrid_controller.cpp
   src/supervisor/supervisor.cpp
   src/localization/contact_localizer.cpp

@@ -48,7 +48,10 @@ rows:
     set: {human.stiffness: 100, human.release_distance: 0.3}
   - name: human stiffness 5000 N/m
     scenario: exp1_link6_line
+    # the force gain follows the estimated stiffness (docs/method.md#stiffness); without it
+    # the force loop limit-cycles here (3.6 N RMS)
     set: {human.stiffness: 5000}
+    short: true
   - name: push within 1 deg of world x
     scenario: exp2_link7_circle
     set: {human.direction: "[-1.0, 0.012, 0.012]", human.direction_wander: 0.0}

@@ -58,7 +58,9 @@ namespace {
 PipelineParams synced(PipelineParams p, int n) {
   p.observer.dt = p.control.dt = p.supervisor.dt = p.dt;
   p.control.include_gravity = !p.robot_compensates_gravity;
-  p.validate(n);
+  p.validate(n);  // K_I is checked here, before it is copied
+  // |F_hat| lags the contact force by the residual's filter; the stiffness fit lags y_f' alike
+  p.control.stiffness.observer_rate = p.observer.K_I.minCoeff();
   return p;
 }
 }  // namespace

@@ -12,6 +12,7 @@ set(HFVC_TESTS
   test_estimator
   test_frame
   test_controller
+  test_contact_stiffness
   test_supervisor
   test_pipeline
   test_params

@@ -197,6 +197,36 @@ TEST(Experiment, IdealExperimentOneMeetsItsBounds) {
     EXPECT_NO_THROW(r.log.column(c)) << c;
 }
 
+// A 5000 N/m hand (10x the design stiffness): with the paper's fixed k_f the force loop
+// limit-cycles (the linear loop is unstable, test_contact_stiffness.cpp); with the stiffness-aware
+// gain it meets the realistic 1.5 N bound. What is left is mostly the hand's 0.3 mm, 9 Hz tremor,
+// 1.06 N RMS at this stiffness, above what the 50 rad/s residual lets the loop follow.
+TEST(Experiment, StiffHandIsWithinToleranceOnlyWithTheStiffnessAwareGain) {
+  const auto run = [&](const char* enabled) {
+    const Scenario s = loadScenario(kRoot + "/experiments/exp1_link6_line.yaml",
+                                    {{"human.stiffness", "5000"}, {"controller.control.stiffness.enabled", enabled}},
+                                    kRoot);
+    return runExperiment(s);
+  };
+  const RunResult on = run("true"), off = run("false");
+  EXPECT_EQ(on.metrics.at("disengaged_in_window").value, 0.0);
+  EXPECT_LT(on.metrics.at("rms_force_error").value, 1.5);
+  EXPECT_GT(off.metrics.at("rms_force_error").value, 1.5);
+  // the estimate went above the design stiffness and the gain came down; it never uses the
+  // hand's true stiffness, only the robot's own signals
+  const auto& K_hat = on.log.column("K_hat");
+  const auto& scale = on.log.column("k_f_scale");
+  double K_max = 0, scale_min = 1;
+  for (std::size_t i = 0; i < K_hat.size(); ++i) {
+    if (std::isnan(K_hat[i])) continue;
+    K_max = std::max(K_max, K_hat[i]);
+    scale_min = std::min(scale_min, scale[i]);
+  }
+  EXPECT_GT(K_max, 1500.0);
+  EXPECT_LT(K_max, 10000.0);
+  EXPECT_LT(scale_min, 0.1);
+}
+
 // log.npy: the NumPy format's header (magic, version 1.0, little-endian length, padded to 64
 // bytes, one '<f8' field per column in order, the shape) and the records, bit for bit.
 TEST(Log, NpyFileIsTheColumnsBitForBit) {

@@ -84,6 +84,8 @@ struct PyPipeline {
     d["x_c"] = Eigen::Vector3d(o.x_c);
     d["xdot_c"] = Eigen::Vector3d(o.xdot_c);
     d["nu"] = Eigen::Vector2d(o.control.nu);
+    d["K_hat"] = o.control.K_hat;          // estimated contact stiffness [N/m] (engaged only)
+    d["k_f_scale"] = o.control.k_f_scale;  // force-gain scale in (0, 1]
     d["residual"] = Vec(pipe->observerState().r);
     d["torque_saturated"] = o.torque_saturated;
     d["F_d"] = o.F_d;

@@ -19,11 +19,15 @@ void HybridControllerParams::validate(int n) const {
   requireRange("control.integral_limit", integral_limit, 0.0, 10.0, true, "m");
   requireRange("control.min_inverse_inertia", min_inverse_inertia, 0.0, 1e3, true, "1/kg");
   requireRange("control.dt", dt, 0.0, 0.1, true, "s");
+  ContactStiffnessParams st = stiffness;
+  st.dt = dt;
+  st.validate();
 }
 
 HybridController::HybridController(int n, HybridControllerParams params)
     : n_(n), params_(std::move(params)), X_(n, 3), Jpinv_(n, 3), q0_(n), a_(n) {
   params_.validate(n);
+  params_.stiffness.dt = params_.dt;
   if (params_.K_PN.size() == 0) params_.K_PN = Eigen::VectorXd::Zero(n);
 }
 
@@ -31,6 +35,7 @@ void HybridController::reset(HybridControllerState& s, const Eigen::Ref<const Ei
   s.e_nu.setZero();
   s.has_R_prev = false;
   s.hold_integral = false;
+  resetContactStiffness(params_.stiffness, s.stiffness);
   if (s.q_N.size() != n_) s.q_N.resize(n_);
   s.q_N = q;
 }
@@ -74,7 +79,9 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
 
   // Force loop along -w (into the human): stable sign, see header.
   const double yf_dot = -diag.tx_dot.z();
-  const double v_target = params_.k_f * diag.e_f / params_.k_df;
+  diag.k_f_scale = updateContactStiffness(params_.stiffness, s.stiffness, yf_dot, f);
+  diag.K_hat = s.stiffness.K_hat;
+  const double v_target = diag.k_f_scale * params_.k_f * diag.e_f / params_.k_df;
   const double v_f = std::min(std::max(v_target, -params_.max_force_speed), params_.max_force_speed);
   diag.force_speed_limited = v_f != v_target;
   const double yf_acc = params_.k_df * (v_f - yf_dot);

@@ -164,7 +164,8 @@ RunResult runExperiment(const Scenario& s) {
   C.addXyz("v");
   C.addXyz("xc_dot");
   for (const char* c : {"nu_true_u", "nu_true_v", "rank", "sigma_min", "contact_valid", "contact_link", "frame_status",
-                        "saturated", "tau_ratio", "q_margin", "stop_reason", "engage_blocker", "F_d_capped"})
+                        "saturated", "tau_ratio", "q_margin", "stop_reason", "engage_blocker", "F_d_capped",
+                        "K_hat", "k_f_scale"})
     C.add(c);
   C.addVec("q_true", n);
   log.columns.assign(log.names.size(), {});
@@ -279,6 +280,8 @@ RunResult runExperiment(const Scenario& s) {
       row.push_back(static_cast<double>(static_cast<int>(out.stop_reason)));
       row.push_back(static_cast<double>(static_cast<int>(out.engage_blocker)));
       row.push_back(out.F_d_capped ? 1.0 : 0.0);
+      row.push_back(engaged ? out.control.K_hat : kNaN);
+      row.push_back(engaged ? out.control.k_f_scale : kNaN);
       for (int i = 0; i < n; ++i) row.push_back(tr.q[i]);
       for (std::size_t i = 0; i < row.size(); ++i) log.columns[i].push_back(row[i]);
     }

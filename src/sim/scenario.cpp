@@ -191,6 +191,21 @@ Schema buildSchema() {
            [](Scenario& s) -> double& { return s.controller.control.max_force_speed; });
   S.number("controller.control.integral_limit", "m", "0.05", 0.0, 10.0, true, false, "anti-windup clamp of int(nu_d - nu)",
            [](Scenario& s) -> double& { return s.controller.control.integral_limit; });
+  S.boolean("controller.control.stiffness.enabled", "true",
+            "scale k_f down when the estimated contact stiffness exceeds design_stiffness (extension)",
+            [](Scenario& s) -> bool& { return s.controller.control.stiffness.enabled; });
+  S.number("controller.control.stiffness.design_stiffness", "N/m", "500", 0.0, 1e6, true, false,
+           "contact stiffness k_f was tuned for; above it k_f is scaled by (K_d / K_hat)^2",
+           [](Scenario& s) -> double& { return s.controller.control.stiffness.design_stiffness; });
+  S.number("controller.control.stiffness.highpass", "rad/s", "6", 0.0, 1e3, true, false,
+           "high-pass on y_f and |F_hat| before the stiffness fit",
+           [](Scenario& s) -> double& { return s.controller.control.stiffness.highpass; });
+  S.number("controller.control.stiffness.window", "s", "0.5", 0.0, 100.0, true, false,
+           "forgetting time constant of the stiffness fit",
+           [](Scenario& s) -> double& { return s.controller.control.stiffness.window; });
+  S.number("controller.control.stiffness.min_excitation", "m", "0.0002", 0.0, 0.1, true, false,
+           "RMS of the high-passed y_f needed to update the stiffness estimate",
+           [](Scenario& s) -> double& { return s.controller.control.stiffness.min_excitation; });
   S.boolean("controller.control.use_frame_rate", "false", "include the Rdot_t term (the paper neglects it)",
             [](Scenario& s) -> bool& { return s.controller.control.use_frame_rate; });
   S.boolean("controller.robot_compensates_gravity", "true", "the robot adds g(q) to the command (LWR4 FRI)",

@@ -13,7 +13,8 @@
 // a_c = [nu'_u, nu'_v, a_z] in the task frame [u v w], w along F_hat:
 //   velocity PI (20):  nu' = nud' + K_nu (nud - nu) + K_i e_nu,  e_nu = int (nud - nu) dt
 //   force loop (19):   y_f is the displacement INTO the human, along -w (y_f' = -w.x_c'):
-//                      y_f'' = k_df (sat(k_f/k_df (F_d - |F_hat|)) - y_f'),   a_z = -y_f''
+//                      y_f'' = k_df (sat(s k_f/k_df (F_d - |F_hat|)) - y_f'),   a_z = -y_f''
+//                      s in (0, 1] scales k_f down against a stiff hand (contact_stiffness.hpp)
 //                      which is the printed k_f e_f - k_df y_f' while |k_f e_f / k_df| is
 //                      below max_force_speed. The saturation (an extension) bounds the
 //                      speed at which the robot closes on, or backs away from, the person:
@@ -26,6 +27,7 @@
 // compliant hand (docs/method.md#force-loop-sign); the sign above is the stable one.
 #pragma once
 
+#include "hfvc/controller/contact_stiffness.hpp"
 #include "hfvc/model/robot_model.hpp"
 
 #include <Eigen/Cholesky>
@@ -52,7 +54,10 @@ struct HybridControllerParams {
   /// Refuse to compute when the smallest eigenvalue of J_c M^-1 J_c^T is below this
   /// [1/kg], (0, 1e3]: the contact is at a (near-)singular configuration.
   double min_inverse_inertia = 1e-4;
-  double dt = 1e-3;               ///< control period [s] (integral, Rdot), (0, 0.1]
+  /// Stiffness-aware force gain (an extension): k_f is scaled down when the estimated contact
+  /// stiffness exceeds the design value (contact_stiffness.hpp, docs/method.md#stiffness).
+  ContactStiffnessParams stiffness;
+  double dt = 1e-3;               ///< control period [s] (integral, Rdot, stiffness), (0, 0.1]
   void validate(int n) const;
 };
 
@@ -71,6 +76,7 @@ struct HybridControllerState {
   /// Anti-windup by conditional integration: when set (the caller clipped last cycle's torque
   /// at the actuator limits), compute() does not integrate the velocity error this cycle.
   bool hold_integral = false;
+  ContactStiffnessState stiffness;  ///< the online stiffness estimate (reset by reset())
 };
 
 /// What the law computed this cycle (for logs and tests).
@@ -82,6 +88,8 @@ struct HybridControllerDiagnostics {
   double lambda_min = 0.0;   ///< smallest eigenvalue of J_c M^-1 J_c^T [1/kg]
   bool windup = false;       ///< the integral hit its clamp this cycle
   bool force_speed_limited = false;  ///< the force loop's speed target was saturated
+  double K_hat = 0.0;        ///< estimated contact stiffness along w [N/m]
+  double k_f_scale = 1.0;    ///< k_f used = k_f * k_f_scale, in (0, 1]
 };
 
 class HybridController {

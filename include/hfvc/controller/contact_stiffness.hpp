@@ -1,0 +1,75 @@
+// hfvc — controller stage: online contact-stiffness estimate and the force-gain schedule that
+// keeps the force loop stable against a stiff hand (an extension; docs/method.md#stiffness).
+//
+// Why. Against a hand of stiffness K and damping D, with |F_hat| lagging the contact force by
+// the residual's first-order filter (rate K_I), the force loop (19) is
+//   s^3/K_I + (1 + k_df/K_I) s^2 + (k_df + k_f D) s + k_f K = 0,
+// stable (Routh) iff  k_f K < (K_I + k_df)(k_df + k_f D).  With the paper's k_f = 5.3, k_df = 18.5
+// and K_I = 50 this holds to K ~ 920 N/m at D = 10 N s/m: the 500 N/m design point has a margin
+// of 1.8, a 5000 N/m hand does not (a 9 Hz limit cycle was measured).
+//
+// What. y_f is the contact point's displacement into the person (along -w). Each cycle:
+//   v_lag  <- a v_lag + (1 - a) y_f'                a = exp(-K_I dt): y_f' lagged as F_hat is
+//   y_1    <- b y_1 + v_lag dt                      b = exp(-omega_hp dt): high-passed y_f
+//   y_hp   <- b y_hp + (y_1,k - y_1,k-1)            and high-passed again (second order)
+//   f_1, f_hp: the same two high-passes on |F_hat|
+// The second order matters: while the velocity loop slides the point along u, a frame tilted
+// by a degree from the hand's normal makes the force loop ramp y_f at constant force; a single
+// high-pass turns that ramp into a constant y_hp with no force change, and K_hat came out at
+// 0.3-0.4 K on a 5000 N/m hand. Twice high-passed, a ramp gives nothing (0.9-1.1 K measured).
+//   S_yf   <- l S_yf + y_hp f_hp,  S_yy <- l S_yy + y_hp^2     l = exp(-dt / window)
+//   K_hat   = S_yf / S_yy, clamped to [0, 100 K_d], updated only while the excitation
+//             sqrt((1 - l) S_yy) (the windowed RMS of y_hp) is at least min_excitation;
+//             otherwise it holds. reset() sets K_hat = K_d.
+// The force gain is k_f * s with s = min(1, (K_d / K_hat)^2): unchanged up to the design
+// stiffness, then the loop gain k_f s K_hat = k_f K_d (K_d / K_hat) falls as the hand stiffens.
+// With x = K / K_d >= 1 the Routh bound becomes G0 x^2 - k_f K_d x + (K_I + k_df) k_f D > 0,
+// G0 = (K_I + k_df) k_df: it holds for every K >= K_d when D >= k_f K_d^2 / (4 (K_I + k_df)^2 k_df)
+// (3.8 N s/m here, which is the damping the design point itself needs), and for every
+// K > k_f K_d / G0 K_d (2.1 K_d here) even with D = 0 (tests/test_controller.cpp, Stiffness*).
+// The human's own motion enters S_yf as noise; a push the robot backs away from gives K_hat < 0,
+// clamped to 0, which leaves the gain at k_f. Everything uses only the robot's own signals.
+#pragma once
+
+namespace hfvc {
+
+struct ContactStiffnessParams {
+  bool enabled = true;               ///< false: k_f is used as given (the paper's law)
+  double design_stiffness = 500.0;   ///< K_d: the contact stiffness k_f was tuned for [N/m], (0, 1e6]
+  /// Rate of the lag of |F_hat| behind the contact force [1/s], (0, 1e4]. The Pipeline copies
+  /// the residual observer's smallest gain K_I into it; set it yourself when calling the
+  /// controller directly.
+  double observer_rate = 50.0;
+  double highpass = 6.0;             ///< omega_hp: removes slow drift of y_f and |F_hat| [rad/s], (0, 1e3]
+  double window = 0.5;               ///< forgetting time constant of the fit [s], (0, 100]
+  double min_excitation = 2e-4;      ///< windowed RMS of y_hp needed to update K_hat [m], (0, 0.1]
+  double dt = 1e-3;                  ///< control period [s], copied from the controller
+  void validate() const;             ///< throws ConfigError naming the key and its range
+};
+
+/// Filter memories of the estimate (one per engagement; reset by resetContactStiffness).
+struct ContactStiffnessState {
+  double v_lag = 0.0;    ///< y_f' lagged like F_hat [m/s]
+  double y_1 = 0.0;      ///< y_f high-passed once [m]
+  double y_hp = 0.0;     ///< y_f high-passed twice [m]
+  double f_1 = 0.0;      ///< |F_hat| high-passed once [N]
+  double f_hp = 0.0;     ///< |F_hat| high-passed twice [N]
+  double f_prev = 0.0;   ///< last |F_hat| [N]
+  double S_yf = 0.0;     ///< windowed sum of y_hp f_hp [m N]
+  double S_yy = 0.0;     ///< windowed sum of y_hp^2 [m^2]
+  double K_hat = 0.0;    ///< current estimate [N/m]
+  bool started = false;  ///< f_prev holds a sample
+};
+
+/// Sets K_hat = K_d and clears the filters.
+void resetContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s);
+
+/// One cycle: y_f' = displacement rate into the person [m/s], f = |F_hat| [N]. Updates s in
+/// place; returns the gain scale min(1, (K_d / K_hat)^2) in (0, 1] (1 when disabled).
+/// No allocation, no throw; non-finite inputs leave s unchanged.
+double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s, double yf_dot, double f);
+
+/// The gain scale for a given estimate: min(1, (K_d / K_hat)^2).
+double forceGainScale(const ContactStiffnessParams& p, double K_hat);
+
+}  // namespace hfvc

@@ -1,0 +1,188 @@
+// Controller stage, stiffness-aware force gain (contact_stiffness.hpp, docs/method.md#stiffness):
+// the estimate recovers a known stiffness through the observer's lag and despite a ramp the force
+// does not see, holds without excitation, and the schedule keeps the linear force loop stable
+// where the fixed gain is not.
+#include "hfvc/controller/contact_stiffness.hpp"
+#include "hfvc/controller/hybrid_controller.hpp"
+#include "hfvc/common/validation.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+
+#include <cmath>
+#include <random>
+
+using namespace hfvc;
+
+namespace {
+
+constexpr double kDt = 1e-3;
+
+// Drives the estimator with y_f(t) = A sin(2 pi f t) + ramp t, and |F_hat| = F0 + K (y_f - ramp t)
+// passed through the residual's first-order lag (rate K_I), plus white noise: the spring sees
+// the oscillation but not the ramp (the point sliding along a tilted hand surface).
+struct Drive {
+  double K = 3000, A = 1e-3, freq = 3.0, ramp = 0.0, noise = 0.0, K_I = 50.0;
+  double run(const ContactStiffnessParams& p, ContactStiffnessState& s, double T, unsigned seed = 4) const {
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> n01;
+    const double a = std::exp(-K_I * kDt);
+    double f_lag = 0.0, scale = 1.0;
+    for (int k = 0; k < std::lround(T / kDt); ++k) {
+      const double t = k * kDt;
+      const double w = 2 * M_PI * freq;
+      const double yd = A * w * std::cos(w * t) + ramp;
+      f_lag = a * f_lag + (1 - a) * K * A * std::sin(w * t);
+      scale = updateContactStiffness(p, s, yd, 15.0 + f_lag + noise * n01(rng));
+    }
+    return scale;
+  }
+};
+
+ContactStiffnessParams defaults() {
+  ContactStiffnessParams p;
+  p.dt = kDt;
+  return p;
+}
+
+}  // namespace
+
+TEST(ContactStiffness, RecoversAKnownStiffnessThroughTheObserverLag) {
+  for (double K : {200.0, 1000.0, 5000.0}) {
+    for (double freq : {1.5, 4.0, 9.0}) {
+      ContactStiffnessState s;
+      const auto p = defaults();
+      resetContactStiffness(p, s);
+      Drive d;
+      d.K = K;
+      d.freq = freq;
+      d.noise = 0.05;  // N, white, as the residual's noise on a still arm
+      d.run(p, s, 3.0);
+      // the lag is modelled exactly and the window holds >= 4 periods: 3 % covers the noise and
+      // the discretisation
+      EXPECT_NEAR(s.K_hat, K, 0.03 * K) << "K " << K << " f " << freq;
+    }
+  }
+}
+
+// The ramp is the reason for the second high-pass (header): a single one turns it into a
+// constant offset of y_hp with no force change, which biased K_hat low by 2.5-3x in closed loop.
+TEST(ContactStiffness, ARampTheForceDoesNotSeeDoesNotBiasTheEstimate) {
+  ContactStiffnessState s;
+  const auto p = defaults();
+  resetContactStiffness(p, s);
+  Drive d;
+  d.K = 5000;
+  d.ramp = 5e-3;  // m/s along w: a 0.1 m/s slide along a hand surface tilted by 3 deg
+  d.run(p, s, 3.0);
+  EXPECT_NEAR(s.K_hat, 5000, 0.05 * 5000);
+}
+
+TEST(ContactStiffness, HoldsWithoutExcitationAndStartsAtTheDesignValue) {
+  auto p = defaults();
+  ContactStiffnessState s;
+  resetContactStiffness(p, s);
+  EXPECT_EQ(s.K_hat, p.design_stiffness);
+  Drive d;
+  d.A = 0.2 * p.min_excitation;  // far below the excitation gate, with noise on the force
+  d.K = 5000;
+  d.noise = 0.5;
+  EXPECT_EQ(d.run(p, s, 2.0), 1.0);
+  EXPECT_EQ(s.K_hat, p.design_stiffness);  // never updated
+
+  // estimate, then let the motion stop: while the window still holds the motion K_hat barely
+  // moves, and once its RMS is below the gate K_hat is frozen
+  d.A = 1e-3;
+  d.noise = 0.0;
+  d.run(p, s, 2.0);
+  const double K_learned = s.K_hat;
+  EXPECT_NEAR(K_learned, 5000, 150);
+  for (int k = 0; k < 5000; ++k) updateContactStiffness(p, s, 0.0, 15.0);
+  EXPECT_NEAR(s.K_hat, K_learned, 0.01 * K_learned);
+  EXPECT_LT(std::sqrt((1 - std::exp(-kDt / p.window)) * s.S_yy), p.min_excitation);
+  const double K_frozen = s.K_hat;
+  for (int k = 0; k < 5000; ++k) updateContactStiffness(p, s, 0.0, 15.0);
+  EXPECT_EQ(s.K_hat, K_frozen);
+}
+
+TEST(ContactStiffness, ScheduleIsOneUpToTheDesignStiffnessThenFallsAsItsInverseSquare) {
+  auto p = defaults();
+  EXPECT_EQ(forceGainScale(p, 0.0), 1.0);
+  EXPECT_EQ(forceGainScale(p, p.design_stiffness), 1.0);
+  EXPECT_DOUBLE_EQ(forceGainScale(p, 2 * p.design_stiffness), 0.25);
+  EXPECT_DOUBLE_EQ(forceGainScale(p, 10 * p.design_stiffness), 0.01);
+  p.enabled = false;
+  EXPECT_EQ(forceGainScale(p, 10 * p.design_stiffness), 1.0);
+  ContactStiffnessState s;
+  resetContactStiffness(p, s);
+  Drive d;
+  d.K = 5000;
+  EXPECT_EQ(d.run(p, s, 2.0), 1.0);
+}
+
+// A person pushing while the robot backs away correlates force up with y_f down: the estimate
+// is clamped at 0 and the gain stays k_f (the schedule only ever lowers it).
+TEST(ContactStiffness, NegativeCorrelationIsClampedAndNonFiniteInputIsIgnored) {
+  const auto p = defaults();
+  ContactStiffnessState s;
+  resetContactStiffness(p, s);
+  Drive d;
+  d.K = -2000;
+  EXPECT_EQ(d.run(p, s, 2.0), 1.0);
+  EXPECT_EQ(s.K_hat, 0.0);
+  const ContactStiffnessState before = s;
+  EXPECT_EQ(updateContactStiffness(p, s, std::nan(""), 15.0), 1.0);
+  EXPECT_EQ(updateContactStiffness(p, s, 0.01, INFINITY), 1.0);
+  EXPECT_EQ(s.S_yy, before.S_yy);
+  EXPECT_EQ(s.f_prev, before.f_prev);
+}
+
+TEST(ContactStiffness, ParametersOutOfRangeNameTheKey) {
+  const auto bad = [](auto mutate, const char* key) {
+    auto p = defaults();
+    mutate(p);
+    try {
+      p.validate();
+      ADD_FAILURE() << key << " accepted";
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
+    }
+  };
+  bad([](auto& p) { p.design_stiffness = 0; }, "control.stiffness.design_stiffness");
+  bad([](auto& p) { p.observer_rate = -1; }, "control.stiffness.observer_rate");
+  bad([](auto& p) { p.highpass = NAN; }, "control.stiffness.highpass");
+  bad([](auto& p) { p.window = 0; }, "control.stiffness.window");
+  bad([](auto& p) { p.min_excitation = 1; }, "control.stiffness.min_excitation");
+}
+
+// The linear force loop of the header against a hand (K, D), with |F_hat| lagging by K_I:
+//   s^3/K_I + (1 + k_df/K_I) s^2 + (k_df + k_f D) s + k_f K = 0.
+// Its roots are computed numerically (companion matrix), independently of the Routh bound that
+// the header derives.
+namespace {
+double maxRealRoot(double k_f, double k_df, double K_I, double K, double D) {
+  const double a3 = 1.0 / K_I, a2 = 1.0 + k_df / K_I, a1 = k_df + k_f * D, a0 = k_f * K;
+  Eigen::Matrix3d C;
+  C << -a2 / a3, -a1 / a3, -a0 / a3, 1, 0, 0, 0, 1, 0;
+  return Eigen::EigenSolver<Eigen::Matrix3d>(C, false).eigenvalues().real().maxCoeff();
+}
+}  // namespace
+
+TEST(StiffnessSchedule, KeepsTheLinearForceLoopStableWhereTheFixedGainIsNot) {
+  const HybridControllerParams c;  // the paper's k_f, k_df
+  const ContactStiffnessParams p;  // K_d = 500 N/m, K_I = 50 1/s
+  const double K_I = p.observer_rate, K_d = p.design_stiffness;
+  // the failing fault-matrix row: 5000 N/m, 10 N s/m, fixed gain -> unstable
+  EXPECT_GT(maxRealRoot(c.k_f, c.k_df, K_I, 5000, 10), 0.0);
+  // the design point is stable with the simulated hand's damping, and needs D >= ~3.8 N s/m
+  EXPECT_LT(maxRealRoot(c.k_f, c.k_df, K_I, K_d, 10), 0.0);
+  const double D_min = c.k_f * K_d * K_d / (4 * (K_I + c.k_df) * (K_I + c.k_df) * c.k_df);
+  EXPECT_NEAR(D_min, 3.8, 0.05);
+  for (double x = 1.0; x <= 100.0; x *= 1.05) {
+    const double K = x * K_d, k = c.k_f * forceGainScale(p, K);
+    for (double D : {D_min * 1.01, 10.0, 50.0}) EXPECT_LT(maxRealRoot(k, c.k_df, K_I, K, D), 0.0) << K << " " << D;
+    // without any hand damping, for K > k_f K_d^2 / G0 (2.1 K_d)
+    if (x > c.k_f * K_d / ((K_I + c.k_df) * c.k_df) * 1.01) EXPECT_LT(maxRealRoot(k, c.k_df, K_I, K, 0.0), 0.0) << K;
+  }
+}
