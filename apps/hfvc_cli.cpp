@@ -78,11 +78,21 @@ bool parse(int argc, char** argv, Args& a) {
   return true;
 }
 
+// A '|' inside a cell (|F_hat|, "true | false") would end the Markdown cell: escape it.
+std::string cell(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    if (c == '|') out += '\\';
+    out += c;
+  }
+  return out;
+}
+
 void printParams() {
   std::cout << "| key | type | unit | default | range | description |\n|---|---|---|---|---|---|\n";
   for (const auto& p : sim::scenarioSchema())
-    std::cout << "| `" << p.key << "` | " << p.type << " | " << p.unit << " | `" << p.default_value << "` | " << p.range
-              << " | " << p.description << " |\n";
+    std::cout << "| `" << p.key << "` | " << p.type << " | " << p.unit << " | `" << p.default_value << "` | "
+              << cell(p.range) << " | " << cell(p.description) << " |\n";
 }
 
 }  // namespace
