@@ -136,6 +136,14 @@ TEST(ContactStiffness, NegativeCorrelationIsClampedAndNonFiniteInputIsIgnored) {
   EXPECT_EQ(updateContactStiffness(p, s, 0.01, INFINITY), 1.0);
   EXPECT_EQ(s.S_yy, before.S_yy);
   EXPECT_EQ(s.f_prev, before.f_prev);
+  // finite but absurd: the sums overflow, the fit restarts, K_hat and the scale stay finite
+  const double K = s.K_hat;
+  for (int k = 0; k < 10; ++k) {
+    const double scale = updateContactStiffness(p, s, 1e300, k % 2 ? 1e300 : -1e300);
+    EXPECT_TRUE(scale > 0.0 && scale <= 1.0) << scale;
+  }
+  EXPECT_TRUE(std::isfinite(s.S_yy) && std::isfinite(s.S_yf));
+  EXPECT_EQ(s.K_hat, K);
 }
 
 TEST(ContactStiffness, ParametersOutOfRangeNameTheKey) {

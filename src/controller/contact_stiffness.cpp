@@ -47,6 +47,12 @@ double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessS
   s.f_prev = f;
   s.S_yf = l * s.S_yf + s.y_hp * s.f_hp;
   s.S_yy = l * s.S_yy + s.y_hp * s.y_hp;
+  if (!std::isfinite(s.S_yf) || !std::isfinite(s.S_yy)) {  // overflow on absurd input: restart the fit
+    const double K = s.K_hat;
+    resetContactStiffness(p, s);
+    s.K_hat = K;
+    return forceGainScale(p, s.K_hat);
+  }
   const double rms = std::sqrt((1.0 - l) * s.S_yy);
   if (rms >= p.min_excitation)
     s.K_hat = std::clamp(s.S_yf / s.S_yy, 0.0, 100.0 * p.design_stiffness);

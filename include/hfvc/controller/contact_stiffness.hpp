@@ -66,7 +66,8 @@ void resetContactStiffness(const ContactStiffnessParams& p, ContactStiffnessStat
 
 /// One cycle: y_f' = displacement rate into the person [m/s], f = |F_hat| [N]. Updates s in
 /// place; returns the gain scale min(1, (K_d / K_hat)^2) in (0, 1] (1 when disabled).
-/// No allocation, no throw; non-finite inputs leave s unchanged.
+/// No allocation, no throw; non-finite inputs leave s unchanged, and if the sums overflow (finite
+/// but absurd input) the filters restart with K_hat kept.
 double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s, double yf_dot, double f);
 
 /// The gain scale for a given estimate: min(1, (K_d / K_hat)^2).
