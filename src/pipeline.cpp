@@ -23,12 +23,21 @@ PipelineParams PipelineParams::defaults(int n) {
   return p;
 }
 
+HybridControllerParams PipelineParams::controllerParams() const {
+  HybridControllerParams c = control;
+  c.dt = dt;
+  c.include_gravity = !robot_compensates_gravity;
+  // |F_hat| lags the contact force by the residual's filter; the stiffness fit lags y_f' alike
+  if (observer.K_I.size() > 0) c.stiffness.observer_rate = observer.K_I.minCoeff();
+  return c;
+}
+
 void PipelineParams::validate(int n) const {
   requireRange("dt", dt, 0.0, 0.1, true, "s");
-  observer.validate(n);
+  observer.validate(n);  // first: controllerParams() reads K_I
   estimator.validate();
   frame.validate();
-  control.validate(n);
+  controllerParams().validate(n);
   supervisor.validate();
   hold.validate(n);
   requireRange("tare_time", tare_time, 0.0, 60.0, false, "s");
@@ -56,11 +65,9 @@ void Measurements::resize(int n) {
 
 namespace {
 PipelineParams synced(PipelineParams p, int n) {
-  p.observer.dt = p.control.dt = p.supervisor.dt = p.dt;
-  p.control.include_gravity = !p.robot_compensates_gravity;
-  p.validate(n);  // K_I is checked here, before it is copied
-  // |F_hat| lags the contact force by the residual's filter; the stiffness fit lags y_f' alike
-  p.control.stiffness.observer_rate = p.observer.K_I.minCoeff();
+  p.observer.dt = p.supervisor.dt = p.dt;
+  p.validate(n);
+  p.control = p.controllerParams();
   return p;
 }
 }  // namespace

@@ -5,6 +5,7 @@
 #include "hfvc/controller/contact_stiffness.hpp"
 #include "hfvc/controller/hybrid_controller.hpp"
 #include "hfvc/common/validation.hpp"
+#include "hfvc/pipeline.hpp"
 
 #include <gtest/gtest.h>
 
@@ -24,6 +25,7 @@ constexpr double kDt = 1e-3;
 // the oscillation but not the ramp (the point sliding along a tilted hand surface).
 struct Drive {
   double K = 3000, A = 1e-3, freq = 3.0, ramp = 0.0, noise = 0.0, K_I = 50.0;
+  double e_f_offset = 0.0;  // added to F_d - |F_hat| (F_d = 15 N)
   double run(const ContactStiffnessParams& p, ContactStiffnessState& s, double T, unsigned seed = 4) const {
     std::mt19937 rng(seed);
     std::normal_distribution<double> n01;
@@ -34,7 +36,8 @@ struct Drive {
       const double w = 2 * M_PI * freq;
       const double yd = A * w * std::cos(w * t) + ramp;
       f_lag = a * f_lag + (1 - a) * K * A * std::sin(w * t);
-      scale = updateContactStiffness(p, s, yd, 15.0 + f_lag + noise * n01(rng));
+      const double f = 15.0 + f_lag + noise * n01(rng);
+      scale = updateContactStiffness(p, s, yd, f, e_f_offset + 15.0 - f);
     }
     return scale;
   }
@@ -43,6 +46,7 @@ struct Drive {
 ContactStiffnessParams defaults() {
   ContactStiffnessParams p;
   p.dt = kDt;
+  p.observer_rate = 50.0;  // the Drive's lag
   return p;
 }
 
@@ -59,9 +63,15 @@ TEST(ContactStiffness, RecoversAKnownStiffnessThroughTheObserverLag) {
       d.freq = freq;
       d.noise = 0.05;  // N, white, as the residual's noise on a still arm
       d.run(p, s, 3.0);
-      // the lag is modelled exactly and the window holds >= 4 periods: 3 % covers the noise and
-      // the discretisation
-      EXPECT_NEAR(s.K_hat, K, 0.03 * K) << "K " << K << " f " << freq;
+      // without noise the error is 0.04 %; with it, over 40 seeds, the spread at the worst case
+      // (K = 200: 0.2 N of signal against 0.05 N of noise, at 9 Hz) is 1.7 % (1 sigma): 6 % is
+      // 3.5 sigma there and much more elsewhere
+      EXPECT_NEAR(s.K_fit, K, 0.06 * K) << "K " << K << " f " << freq;
+      // the gain's estimate: the fit, within attack_time, for a stiff hand; decaying from K_d
+      // for a soft one (it also holds the decayed peak of the first window's fit: 10 % covers
+      // that)
+      const double expected = std::max(s.K_fit, p.design_stiffness * std::exp(-3.0 / p.release_time));
+      EXPECT_NEAR(s.K_hat, expected, 0.1 * expected) << K;
     }
   }
 }
@@ -89,7 +99,7 @@ TEST(ContactStiffness, HoldsWithoutExcitationAndStartsAtTheDesignValue) {
   d.K = 5000;
   d.noise = 0.5;
   EXPECT_EQ(d.run(p, s, 2.0), 1.0);
-  EXPECT_EQ(s.K_hat, p.design_stiffness);  // never updated
+  EXPECT_EQ(s.K_fit, p.design_stiffness);  // never updated
 
   // estimate, then let the motion stop: while the window still holds the motion K_hat barely
   // moves, and once its RMS is below the gate K_hat is frozen
@@ -98,12 +108,30 @@ TEST(ContactStiffness, HoldsWithoutExcitationAndStartsAtTheDesignValue) {
   d.run(p, s, 2.0);
   const double K_learned = s.K_hat;
   EXPECT_NEAR(K_learned, 5000, 150);
-  for (int k = 0; k < 5000; ++k) updateContactStiffness(p, s, 0.0, 15.0);
-  EXPECT_NEAR(s.K_hat, K_learned, 0.01 * K_learned);
+  for (int k = 0; k < 5000; ++k) updateContactStiffness(p, s, 0.0, 15.0, 0.0);
+  EXPECT_NEAR(s.K_fit, K_learned, 0.01 * K_learned);
   EXPECT_LT(std::sqrt((1 - std::exp(-kDt / p.window)) * s.S_yy), p.min_excitation);
-  const double K_frozen = s.K_hat;
-  for (int k = 0; k < 5000; ++k) updateContactStiffness(p, s, 0.0, 15.0);
-  EXPECT_EQ(s.K_hat, K_frozen);
+  const double K_frozen = s.K_fit;
+  for (int k = 0; k < 5000; ++k) updateContactStiffness(p, s, 0.0, 15.0, 0.0);
+  EXPECT_EQ(s.K_fit, K_frozen);
+}
+
+// Engagement, a push and a release are large-signal events: while |e_f| > max_force_error the
+// sums are frozen, so they never enter the fit.
+TEST(ContactStiffness, TheFitIsFrozenWhileTheForceErrorIsLarge) {
+  const auto p = defaults();
+  ContactStiffnessState s;
+  resetContactStiffness(p, s);
+  Drive d;
+  d.K = 5000;
+  d.A = 0.5e-3;  // +-2.5 N about F_d
+  d.e_f_offset = p.max_force_error + 3.0;
+  EXPECT_EQ(d.run(p, s, 2.0), 1.0);
+  EXPECT_EQ(s.S_yy, 0.0);
+  EXPECT_EQ(s.K_fit, p.design_stiffness);
+  d.e_f_offset = 0.0;
+  d.run(p, s, 2.0);
+  EXPECT_NEAR(s.K_fit, 5000, 150);
 }
 
 TEST(ContactStiffness, ScheduleIsOneUpToTheDesignStiffnessThenFallsAsItsInverseSquare) {
@@ -121,25 +149,49 @@ TEST(ContactStiffness, ScheduleIsOneUpToTheDesignStiffnessThenFallsAsItsInverseS
   EXPECT_EQ(d.run(p, s, 2.0), 1.0);
 }
 
-// A person pushing while the robot backs away correlates force up with y_f down: the estimate
-// is clamped at 0 and the gain stays k_f (the schedule only ever lowers it).
-TEST(ContactStiffness, NegativeCorrelationIsClampedAndNonFiniteInputIsIgnored) {
+// A person pushing while the robot backs away correlates force up with y_f down: the fit is
+// clamped at 0, and the estimate the gain uses falls back only at release_time.
+TEST(ContactStiffness, ANegativeFitIsClampedAndReleasedSlowly) {
+  const auto p = defaults();
+  ContactStiffnessState s;
+  resetContactStiffness(p, s);
+  Drive d;
+  d.K = 5000;
+  d.run(p, s, 2.0);
+  const double K_stiff = s.K_hat;
+  EXPECT_NEAR(K_stiff, 5000, 150);
+  d.K = -2000;
+  d.run(p, s, 1.0);
+  EXPECT_EQ(s.K_fit, 0.0);
+  // the fit hit 0 within the first window; since then K_hat only decays: after 1 s it is at
+  // least exp(-1 s / release_time) of its value
+  EXPECT_GE(s.K_hat, K_stiff * std::exp(-1.0 / p.release_time) * 0.999);
+  EXPECT_LE(s.K_hat, K_stiff);
+  EXPECT_LT(forceGainScale(p, s.K_hat), 0.02);  // the gain stays low
+  // with nothing stiff in sight it does fall back to the design value
+  for (int k = 0; k < 60000; ++k) updateContactStiffness(p, s, 0.0, 15.0, 0.0);
+  EXPECT_LT(s.K_hat, p.design_stiffness);
+}
+
+TEST(ContactStiffness, NegativeCorrelationFromTheStartLeavesTheGainAndNonFiniteInputIsIgnored) {
   const auto p = defaults();
   ContactStiffnessState s;
   resetContactStiffness(p, s);
   Drive d;
   d.K = -2000;
   EXPECT_EQ(d.run(p, s, 2.0), 1.0);
-  EXPECT_EQ(s.K_hat, 0.0);
+  EXPECT_EQ(s.K_fit, 0.0);
+  EXPECT_LE(s.K_hat, p.design_stiffness);
   const ContactStiffnessState before = s;
-  EXPECT_EQ(updateContactStiffness(p, s, std::nan(""), 15.0), 1.0);
-  EXPECT_EQ(updateContactStiffness(p, s, 0.01, INFINITY), 1.0);
+  EXPECT_EQ(updateContactStiffness(p, s, std::nan(""), 15.0, 0.0), 1.0);
+  EXPECT_EQ(updateContactStiffness(p, s, 0.01, 15.0, std::nan("")), 1.0);
+  EXPECT_EQ(updateContactStiffness(p, s, 0.01, INFINITY, 0.0), 1.0);
   EXPECT_EQ(s.S_yy, before.S_yy);
   EXPECT_EQ(s.f_prev, before.f_prev);
   // finite but absurd: the sums overflow, the fit restarts, K_hat and the scale stay finite
   const double K = s.K_hat;
   for (int k = 0; k < 10; ++k) {
-    const double scale = updateContactStiffness(p, s, 1e300, k % 2 ? 1e300 : -1e300);
+    const double scale = updateContactStiffness(p, s, 1e300, k % 2 ? 1e300 : -1e300, 0.0);
     EXPECT_TRUE(scale > 0.0 && scale <= 1.0) << scale;
   }
   EXPECT_TRUE(std::isfinite(s.S_yy) && std::isfinite(s.S_yf));
@@ -162,25 +214,52 @@ TEST(ContactStiffness, ParametersOutOfRangeNameTheKey) {
   bad([](auto& p) { p.highpass = NAN; }, "control.stiffness.highpass");
   bad([](auto& p) { p.window = 0; }, "control.stiffness.window");
   bad([](auto& p) { p.min_excitation = 1; }, "control.stiffness.min_excitation");
+  bad([](auto& p) { p.release_time = 0; }, "control.stiffness.release_time");
+  bad([](auto& p) { p.observer_rate = 0; }, "control.stiffness.observer_rate");  // unset
+  auto off = defaults();
+  off.enabled = false;
+  off.observer_rate = 0;  // not needed when off
+  EXPECT_NO_THROW(off.validate());
 }
 
-// The linear force loop of the header against a hand (K, D), with |F_hat| lagging by K_I:
-//   s^3/K_I + (1 + k_df/K_I) s^2 + (k_df + k_f D) s + k_f K = 0.
-// Its roots are computed numerically (companion matrix), independently of the Routh bound that
-// the header derives.
+// The Pipeline fills in the lag from its own observer (its smallest gain), so a scenario never
+// sets it and cannot get it wrong.
+TEST(ContactStiffness, ThePipelineCopiesTheObserverGain) {
+  PipelineParams pp = PipelineParams::defaults(7);
+  pp.observer.K_I = Eigen::VectorXd::Constant(7, 100.0);
+  pp.observer.K_I[3] = 80.0;
+  EXPECT_EQ(pp.controllerParams().stiffness.observer_rate, 80.0);
+  EXPECT_EQ(pp.controllerParams().dt, pp.dt);
+  EXPECT_EQ(pp.control.stiffness.observer_rate, 0.0);  // unset until then
+  EXPECT_NO_THROW(pp.validate(7));
+  HybridControllerParams bare = pp.control;  // used directly, without the pipeline's fields
+  try {
+    HybridController c(7, bare);
+    ADD_FAILURE() << "an unset observer_rate was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("control.stiffness.observer_rate"), std::string::npos) << e.what();
+  }
+}
+
+// The linearised force loop against a hand (K, D), built from the physical equations rather
+// than from the header's polynomial: state (y_f, y_f', F_hat),
+//   y_f'' = -k_f F_hat - k_df y_f'          (19), about the equilibrium
+//   F_hat' = K_I (K y_f + D y_f' - F_hat)   the residual's first-order lag of the hand's force.
+// Its eigenvalues are computed numerically, independently of the Routh bound the header derives.
 namespace {
 double maxRealRoot(double k_f, double k_df, double K_I, double K, double D) {
-  const double a3 = 1.0 / K_I, a2 = 1.0 + k_df / K_I, a1 = k_df + k_f * D, a0 = k_f * K;
-  Eigen::Matrix3d C;
-  C << -a2 / a3, -a1 / a3, -a0 / a3, 1, 0, 0, 0, 1, 0;
-  return Eigen::EigenSolver<Eigen::Matrix3d>(C, false).eigenvalues().real().maxCoeff();
+  Eigen::Matrix3d A;
+  A << 0, 1, 0,  //
+      0, -k_df, -k_f,  //
+      K_I * K, K_I * D, -K_I;
+  return Eigen::EigenSolver<Eigen::Matrix3d>(A, false).eigenvalues().real().maxCoeff();
 }
 }  // namespace
 
 TEST(StiffnessSchedule, KeepsTheLinearForceLoopStableWhereTheFixedGainIsNot) {
   const HybridControllerParams c;  // the paper's k_f, k_df
-  const ContactStiffnessParams p;  // K_d = 500 N/m, K_I = 50 1/s
-  const double K_I = p.observer_rate, K_d = p.design_stiffness;
+  const ContactStiffnessParams p;  // K_d = 500 N/m
+  const double K_I = 50.0, K_d = p.design_stiffness;  // the experiments' residual gain
   // the failing fault-matrix row: 5000 N/m, 10 N s/m, fixed gain -> unstable
   EXPECT_GT(maxRealRoot(c.k_f, c.k_df, K_I, 5000, 10), 0.0);
   // the design point is stable with the simulated hand's damping, and needs D >= ~3.8 N s/m
@@ -192,5 +271,13 @@ TEST(StiffnessSchedule, KeepsTheLinearForceLoopStableWhereTheFixedGainIsNot) {
     for (double D : {D_min * 1.01, 10.0, 50.0}) EXPECT_LT(maxRealRoot(k, c.k_df, K_I, K, D), 0.0) << K << " " << D;
     // without any hand damping, for K > k_f K_d^2 / G0 (2.1 K_d)
     if (x > c.k_f * K_d / ((K_I + c.k_df) * c.k_df) * 1.01) EXPECT_LT(maxRealRoot(k, c.k_df, K_I, K, 0.0), 0.0) << K;
+    // an estimate 30 % low (the closed-loop fit runs low, docs/method.md#stiffness) is still
+    // stable with the simulated hand's damping
+    EXPECT_LT(maxRealRoot(c.k_f * forceGainScale(p, 0.7 * K), c.k_df, K_I, K, 10.0), 0.0) << K;
   }
+  // and the margin is finite: 50 % low is unstable for some hands
+  bool unstable_somewhere = false;
+  for (double x = 1.0; x <= 10.0; x *= 1.05)
+    unstable_somewhere |= maxRealRoot(c.k_f * forceGainScale(p, 0.5 * x * K_d), c.k_df, K_I, x * K_d, 10.0) > 0.0;
+  EXPECT_TRUE(unstable_somewhere);
 }

@@ -26,6 +26,7 @@ struct ControllerTest : ::testing::Test {
     p.K_N = Eigen::VectorXd::Constant(7, 15.0);
     p.K_PN = Eigen::VectorXd::Constant(7, 10.0);  // the posture term must not disturb the task
     p.include_gravity = gravity;
+    p.stiffness.observer_rate = 50.0;  // no observer here: F_hat is exact, the fit sees no lag to match
     return p;
   }
   Eigen::VectorXd randomQ() {

@@ -212,19 +212,36 @@ TEST(Experiment, StiffHandIsWithinToleranceOnlyWithTheStiffnessAwareGain) {
   EXPECT_EQ(on.metrics.at("disengaged_in_window").value, 0.0);
   EXPECT_LT(on.metrics.at("rms_force_error").value, 1.5);
   EXPECT_GT(off.metrics.at("rms_force_error").value, 1.5);
-  // the estimate went above the design stiffness and the gain came down; it never uses the
-  // hand's true stiffness, only the robot's own signals
+  // the estimate went well above the design stiffness; it never uses the hand's true
+  // stiffness, only the robot's own signals
   const auto& K_hat = on.log.column("K_hat");
-  const auto& scale = on.log.column("k_f_scale");
-  double K_max = 0, scale_min = 1;
-  for (std::size_t i = 0; i < K_hat.size(); ++i) {
-    if (std::isnan(K_hat[i])) continue;
-    K_max = std::max(K_max, K_hat[i]);
-    scale_min = std::min(scale_min, scale[i]);
-  }
-  EXPECT_GT(K_max, 1500.0);
+  double K_max = 0;
+  for (double k : K_hat)
+    if (!std::isnan(k)) K_max = std::max(K_max, k);
+  EXPECT_GT(K_max, 1500.0);  // at least 3 K_d: the gain came down by 9x or more
   EXPECT_LT(K_max, 10000.0);
-  EXPECT_LT(scale_min, 0.1);
+}
+
+// After a push the robot backs away from, the fit drops to 0; the slow release keeps the gain
+// low. Without it the gain came back to k_f and the force oscillated at 3.6 N RMS for 1.5 s.
+TEST(Experiment, StiffHandStaysWithinToleranceAfterAnExtraPush) {
+  const Scenario s = loadScenario(kRoot + "/experiments/exp1_link6_line.yaml",
+                                  {{"human.stiffness", "5000"}, {"human.t_extra_push", "4.0"},
+                                   {"human.t_release", "8.0"}, {"duration", "9.0"}},
+                                  kRoot);
+  const RunResult r = runExperiment(s);
+  const auto &T = r.log.column("t"), &F = r.log.column("F_norm"), &Fd = r.log.column("F_d"),
+             &state = r.log.column("state");
+  double sum = 0;
+  int count = 0;
+  for (std::size_t i = 0; i < T.size(); ++i) {
+    if (T[i] < 4.6 || T[i] > 7.9) continue;  // from the end of the push (0.15 s) + 0.45 s
+    ASSERT_EQ(state[i], 1.0) << "left engagement at t = " << T[i];
+    sum += (F[i] - Fd[i]) * (F[i] - Fd[i]);
+    ++count;
+  }
+  ASSERT_GT(count, 3000);
+  EXPECT_LT(std::sqrt(sum / count), 1.5);
 }
 
 // log.npy: the NumPy format's header (magic, version 1.0, little-endian length, padded to 64

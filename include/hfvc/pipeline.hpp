@@ -73,6 +73,11 @@ struct PipelineParams {
   /// (PipelineOutput::engage_blocker = kIllConditioned).
   double min_engage_sigma = 0.05;
 
+  /// `control` with the fields the pipeline owns filled in: dt, include_gravity (from
+  /// robot_compensates_gravity) and stiffness.observer_rate (the smallest observer gain K_I).
+  /// Use it to run a HybridController on its own with the same gains as the pipeline.
+  HybridControllerParams controllerParams() const;
+
   /// Defaults of the paper's experiment 1 for an n-joint robot.
   static PipelineParams defaults(int n);
   void validate(int n) const;  ///< throws ConfigError naming the key and its range

@@ -218,12 +218,7 @@ NB_MODULE(_hfvc, m) {
       .def(
           "__init__",
           [](PyController* c, int n, const std::optional<sim::Scenario>& s) {
-            HybridControllerParams p = s ? s->controller.control : PipelineParams::defaults(n).control;
-            if (s) {
-              p.dt = s->controller.dt;
-              p.include_gravity = !s->controller.robot_compensates_gravity;
-            }
-            new (c) PyController(n, p);
+            new (c) PyController(n, (s ? s->controller : PipelineParams::defaults(n)).controllerParams());
           },
           "n"_a, "scenario"_a = nb::none(), "Gains from a scenario's controller.control, else the defaults.")
       .def("reset", [](PyController& c, const Vec& q) { c.ctrl.reset(c.state, q); }, "q"_a,

@@ -9,16 +9,27 @@ namespace hfvc {
 
 void ContactStiffnessParams::validate() const {
   requireRange("control.stiffness.design_stiffness", design_stiffness, 0.0, 1e6, true, "N/m");
-  requireRange("control.stiffness.observer_rate", observer_rate, 0.0, 1e4, true, "1/s");
+  if (enabled && observer_rate == 0.0)
+    throw ConfigError("control.stiffness.observer_rate: must be set to the residual observer's gain K_I, "
+                      "a finite number in (0, 10000] 1/s (got 0, unset; the Pipeline sets it)");
+  if (enabled) requireRange("control.stiffness.observer_rate", observer_rate, 0.0, 1e4, true, "1/s");
   requireRange("control.stiffness.highpass", highpass, 0.0, 1e3, true, "rad/s");
   requireRange("control.stiffness.window", window, 0.0, 100.0, true, "s");
   requireRange("control.stiffness.min_excitation", min_excitation, 0.0, 0.1, true, "m");
+  requireRange("control.stiffness.release_time", release_time, 0.0, 1e4, true, "s");
+  requireRange("control.stiffness.attack_time", attack_time, 0.0, 100.0, true, "s");
+  requireRange("control.stiffness.max_force_error", max_force_error, 0.0, 1e3, true, "N");
   requireRange("control.stiffness.dt", dt, 0.0, 0.1, true, "s");
 }
 
 void resetContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s) {
   s = ContactStiffnessState{};
-  s.K_hat = p.design_stiffness;
+  s.K_fit = s.K_hat = p.design_stiffness;
+  s.a = std::exp(-p.observer_rate * p.dt);
+  s.b = std::exp(-p.highpass * p.dt);
+  s.l = std::exp(-p.dt / p.window);
+  s.r = std::exp(-p.dt / p.release_time);
+  s.r_attack = std::exp(-p.dt / p.attack_time);
 }
 
 double forceGainScale(const ContactStiffnessParams& p, double K_hat) {
@@ -27,35 +38,40 @@ double forceGainScale(const ContactStiffnessParams& p, double K_hat) {
   return r * r;
 }
 
-double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s, double yf_dot, double f) {
+double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s, double yf_dot, double f,
+                              double e_f) {
   if (!p.enabled) return 1.0;
-  if (!std::isfinite(yf_dot) || !std::isfinite(f)) return forceGainScale(p, s.K_hat);
-  if (!s.started) {
+  if (!std::isfinite(yf_dot) || !std::isfinite(f) || !std::isfinite(e_f)) return forceGainScale(p, s.K_hat);
+  if (!s.started) {  // the observer's lag has been running before engagement: start it in step
     s.f_prev = f;
+    s.v_lag = yf_dot;
     s.started = true;
   }
-  const double a = std::exp(-p.observer_rate * p.dt);
-  const double b = std::exp(-p.highpass * p.dt);
-  const double l = std::exp(-p.dt / p.window);
-  s.v_lag = a * s.v_lag + (1.0 - a) * yf_dot;
-  const double y_1 = b * s.y_1 + s.v_lag * p.dt;
-  const double f_1 = b * s.f_1 + (f - s.f_prev);
-  s.y_hp = b * s.y_hp + (y_1 - s.y_1);
-  s.f_hp = b * s.f_hp + (f_1 - s.f_1);
+  s.v_lag = s.a * s.v_lag + (1.0 - s.a) * yf_dot;
+  const double y_1 = s.b * s.y_1 + s.v_lag * p.dt;
+  const double f_1 = s.b * s.f_1 + (f - s.f_prev);
+  s.y_hp = s.b * s.y_hp + (y_1 - s.y_1);
+  s.f_hp = s.b * s.f_hp + (f_1 - s.f_1);
   s.y_1 = y_1;
   s.f_1 = f_1;
   s.f_prev = f;
-  s.S_yf = l * s.S_yf + s.y_hp * s.f_hp;
-  s.S_yy = l * s.S_yy + s.y_hp * s.y_hp;
+  // large-signal events (engagement, a push, a release) are not the loop's small-signal
+  // stiffness: the sums are frozen while the force error is large
+  if (std::abs(e_f) > p.max_force_error) return forceGainScale(p, s.K_hat);
+  s.S_yf = s.l * s.S_yf + s.y_hp * s.f_hp;
+  s.S_yy = s.l * s.S_yy + s.y_hp * s.y_hp;
   if (!std::isfinite(s.S_yf) || !std::isfinite(s.S_yy)) {  // overflow on absurd input: restart the fit
-    const double K = s.K_hat;
+    const double K_fit = s.K_fit, K_hat = s.K_hat;
     resetContactStiffness(p, s);
-    s.K_hat = K;
+    s.K_fit = K_fit;
+    s.K_hat = K_hat;
     return forceGainScale(p, s.K_hat);
   }
-  const double rms = std::sqrt((1.0 - l) * s.S_yy);
-  if (rms >= p.min_excitation)
-    s.K_hat = std::clamp(s.S_yf / s.S_yy, 0.0, 100.0 * p.design_stiffness);
+  if (std::sqrt((1.0 - s.l) * s.S_yy) >= p.min_excitation)
+    s.K_fit = std::clamp(s.S_yf / s.S_yy, 0.0, 100.0 * p.design_stiffness);
+  // attack_time up (a stiff hand lowers the gain within ~0.2 s, brief spikes of the fit do
+  // not), release_time down (a fit that drops, as after a push, raises the gain only slowly)
+  s.K_hat = s.K_fit > s.K_hat ? s.K_hat + (1.0 - s.r_attack) * (s.K_fit - s.K_hat) : std::max(s.K_fit, s.r * s.K_hat);
   return forceGainScale(p, s.K_hat);
 }
 

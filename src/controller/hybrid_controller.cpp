@@ -4,6 +4,8 @@
 
 #include <Eigen/Eigenvalues>
 
+#include <limits>
+
 namespace hfvc {
 
 void HybridControllerParams::validate(int n) const {
@@ -79,8 +81,8 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
 
   // Force loop along -w (into the human): stable sign, see header.
   const double yf_dot = -diag.tx_dot.z();
-  diag.k_f_scale = updateContactStiffness(params_.stiffness, s.stiffness, yf_dot, f);
-  diag.K_hat = s.stiffness.K_hat;
+  diag.k_f_scale = updateContactStiffness(params_.stiffness, s.stiffness, yf_dot, f, diag.e_f);
+  diag.K_hat = params_.stiffness.enabled ? s.stiffness.K_hat : std::numeric_limits<double>::quiet_NaN();
   const double v_target = diag.k_f_scale * params_.k_f * diag.e_f / params_.k_df;
   const double v_f = std::min(std::max(v_target, -params_.max_force_speed), params_.max_force_speed);
   diag.force_speed_limited = v_f != v_target;

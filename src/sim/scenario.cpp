@@ -198,7 +198,7 @@ Schema buildSchema() {
            "contact stiffness k_f was tuned for; above it k_f is scaled by (K_d / K_hat)^2",
            [](Scenario& s) -> double& { return s.controller.control.stiffness.design_stiffness; });
   S.number("controller.control.stiffness.highpass", "rad/s", "6", 0.0, 1e3, true, false,
-           "high-pass on y_f and |F_hat| before the stiffness fit",
+           "high-pass (applied twice) on y_f and |F_hat| before the stiffness fit",
            [](Scenario& s) -> double& { return s.controller.control.stiffness.highpass; });
   S.number("controller.control.stiffness.window", "s", "0.5", 0.0, 100.0, true, false,
            "forgetting time constant of the stiffness fit",
@@ -206,6 +206,15 @@ Schema buildSchema() {
   S.number("controller.control.stiffness.min_excitation", "m", "0.0002", 0.0, 0.1, true, false,
            "RMS of the high-passed y_f needed to update the stiffness estimate",
            [](Scenario& s) -> double& { return s.controller.control.stiffness.min_excitation; });
+  S.number("controller.control.stiffness.release_time", "s", "10", 0.0, 1e4, true, false,
+           "time constant at which the stiffness estimate may fall back",
+           [](Scenario& s) -> double& { return s.controller.control.stiffness.release_time; });
+  S.number("controller.control.stiffness.attack_time", "s", "0.2", 0.0, 100.0, true, false,
+           "time constant at which the stiffness estimate follows a higher fit",
+           [](Scenario& s) -> double& { return s.controller.control.stiffness.attack_time; });
+  S.number("controller.control.stiffness.max_force_error", "N", "5", 0.0, 1e3, true, false,
+           "the stiffness fit is frozen while |F_d - |F_hat|| exceeds this (pushes, releases)",
+           [](Scenario& s) -> double& { return s.controller.control.stiffness.max_force_error; });
   S.boolean("controller.control.use_frame_rate", "false", "include the Rdot_t term (the paper neglects it)",
             [](Scenario& s) -> bool& { return s.controller.control.use_frame_rate; });
   S.boolean("controller.robot_compensates_gravity", "true", "the robot adds g(q) to the command (LWR4 FRI)",

@@ -16,19 +16,31 @@
 // The second order matters: while the velocity loop slides the point along u, a frame tilted
 // by a degree from the hand's normal makes the force loop ramp y_f at constant force; a single
 // high-pass turns that ramp into a constant y_hp with no force change, and K_hat came out at
-// 0.3-0.4 K on a 5000 N/m hand. Twice high-passed, a ramp gives nothing (0.9-1.1 K measured).
+// 0.3-0.4 K on a 5000 N/m hand. Twice high-passed, a ramp gives nothing (offline on the same
+// logs the median fit was 0.83-1.12 K over 100-5000 N/m). In closed loop the hand's own motion
+// still biases the fit low (0.57 K held at 5000 N/m); the schedule's margin covers it.
 //   S_yf   <- l S_yf + y_hp f_hp,  S_yy <- l S_yy + y_hp^2     l = exp(-dt / window)
-//   K_hat   = S_yf / S_yy, clamped to [0, 100 K_d], updated only while the excitation
+//             (the sums are frozen while |e_f| > max_force_error: engagement, pushes and
+//             releases are large-signal events the person drives, not the hand's stiffness)
+//   K_fit   = S_yf / S_yy, clamped to [0, 100 K_d], updated only while the excitation
 //             sqrt((1 - l) S_yy) (the windowed RMS of y_hp) is at least min_excitation;
-//             otherwise it holds. reset() sets K_hat = K_d.
+//             otherwise it holds.
+//   K_hat   = K_fit through an asymmetric first-order filter: attack_time (0.2 s) when the
+//             fit is higher, release_time (10 s) when it is lower (but not below the fit).
+//             reset() sets K_fit = K_hat = K_d.
 // The force gain is k_f * s with s = min(1, (K_d / K_hat)^2): unchanged up to the design
 // stiffness, then the loop gain k_f s K_hat = k_f K_d (K_d / K_hat) falls as the hand stiffens.
 // With x = K / K_d >= 1 the Routh bound becomes G0 x^2 - k_f K_d x + (K_I + k_df) k_f D > 0,
 // G0 = (K_I + k_df) k_df: it holds for every K >= K_d when D >= k_f K_d^2 / (4 (K_I + k_df)^2 k_df)
-// (3.8 N s/m here, which is the damping the design point itself needs), and for every
-// K > k_f K_d / G0 K_d (2.1 K_d here) even with D = 0 (tests/test_controller.cpp, Stiffness*).
-// The human's own motion enters S_yf as noise; a push the robot backs away from gives K_hat < 0,
-// clamped to 0, which leaves the gain at k_f. Everything uses only the robot's own signals.
+// (3.82 N s/m here; the design point itself needs 3.81), and for every K > k_f K_d / G0 K_d
+// (2.1 K_d here) even with D = 0 (tests/test_contact_stiffness.cpp, StiffnessSchedule.*).
+// Release: a person pushing while the robot backs away correlates force up with y_f down and
+// drives the fit to 0; without the slow release the gain came back to k_f after exp 1's extra
+// push on a 5000 N/m hand and the loop oscillated (3.6 N RMS) until the fit recovered.
+// Attack: a pure peak hold kept the fit's brief spikes (K_hat ~ 2000 on a 500 N/m hand).
+// Not modelled: the hand's mass M biases the fit by -M omega^2 (0.68 K for 0.5 kg at 9 Hz and
+// 5000 N/m); the simulated hand is massless.
+// Everything uses only the robot's own signals.
 #pragma once
 
 namespace hfvc {
@@ -36,18 +48,25 @@ namespace hfvc {
 struct ContactStiffnessParams {
   bool enabled = true;               ///< false: k_f is used as given (the paper's law)
   double design_stiffness = 500.0;   ///< K_d: the contact stiffness k_f was tuned for [N/m], (0, 1e6]
-  /// Rate of the lag of |F_hat| behind the contact force [1/s], (0, 1e4]. The Pipeline copies
-  /// the residual observer's smallest gain K_I into it; set it yourself when calling the
-  /// controller directly.
-  double observer_rate = 50.0;
+  /// Rate of the lag of |F_hat| behind the contact force [1/s], (0, 1e4]: the residual
+  /// observer's gain K_I (its smallest, if they differ). Required when enabled: 0 (the
+  /// default, unset) is rejected by validate(). The Pipeline copies it from its observer; set
+  /// it yourself when calling the controller directly. A wrong value biases K_hat at the
+  /// tremor frequency (K_I 25 against 50 gave 0.58 K).
+  double observer_rate = 0.0;
   double highpass = 6.0;             ///< omega_hp: removes slow drift of y_f and |F_hat| [rad/s], (0, 1e3]
   double window = 0.5;               ///< forgetting time constant of the fit [s], (0, 100]
-  double min_excitation = 2e-4;      ///< windowed RMS of y_hp needed to update K_hat [m], (0, 0.1]
+  double min_excitation = 2e-4;      ///< windowed RMS of y_hp needed to update K_fit [m], (0, 0.1]
+  double release_time = 10.0;        ///< time constant at which K_hat may fall back [s], (0, 1e4]
+  double attack_time = 0.2;          ///< time constant at which K_hat follows a higher fit [s], (0, 100]
+  /// The fit's sums are frozen while |F_d - |F_hat|| exceeds this [N], (0, 1e3].
+  double max_force_error = 5.0;
   double dt = 1e-3;                  ///< control period [s], copied from the controller
   void validate() const;             ///< throws ConfigError naming the key and its range
 };
 
-/// Filter memories of the estimate (one per engagement; reset by resetContactStiffness).
+/// Filter memories of the estimate (one per engagement; reset by resetContactStiffness, which
+/// must be called once before the first update).
 struct ContactStiffnessState {
   double v_lag = 0.0;    ///< y_f' lagged like F_hat [m/s]
   double y_1 = 0.0;      ///< y_f high-passed once [m]
@@ -57,18 +76,22 @@ struct ContactStiffnessState {
   double f_prev = 0.0;   ///< last |F_hat| [N]
   double S_yf = 0.0;     ///< windowed sum of y_hp f_hp [m N]
   double S_yy = 0.0;     ///< windowed sum of y_hp^2 [m^2]
-  double K_hat = 0.0;    ///< current estimate [N/m]
+  double K_fit = 0.0;    ///< least-squares fit, held without excitation [N/m]
+  double K_hat = 0.0;    ///< the estimate the gain uses: K_fit with a slow release [N/m]
   bool started = false;  ///< f_prev holds a sample
+  double a = 0, b = 0, l = 0, r = 0, r_attack = 0;  ///< filter coefficients, from the params by reset
 };
 
-/// Sets K_hat = K_d and clears the filters.
+/// Sets K_fit = K_hat = K_d, clears the filters and computes their coefficients from p.
 void resetContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s);
 
-/// One cycle: y_f' = displacement rate into the person [m/s], f = |F_hat| [N]. Updates s in
+/// One cycle: y_f' = displacement rate into the person [m/s], f = |F_hat| [N], e_f = F_d - f
+/// [N]. Updates s in
 /// place; returns the gain scale min(1, (K_d / K_hat)^2) in (0, 1] (1 when disabled).
 /// No allocation, no throw; non-finite inputs leave s unchanged, and if the sums overflow (finite
 /// but absurd input) the filters restart with K_hat kept.
-double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s, double yf_dot, double f);
+double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s, double yf_dot, double f,
+                              double e_f);
 
 /// The gain scale for a given estimate: min(1, (K_d / K_hat)^2).
 double forceGainScale(const ContactStiffnessParams& p, double K_hat);
