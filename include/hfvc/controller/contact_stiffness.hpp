@@ -18,7 +18,7 @@
 // high-pass turns that ramp into a constant y_hp with no force change, and K_hat came out at
 // 0.3-0.4 K on a 5000 N/m hand. Twice high-passed, a ramp gives nothing (offline on the same
 // logs the median fit was 0.83-1.12 K over 100-5000 N/m). In closed loop the hand's own motion
-// still biases the fit low (0.57 K held at 5000 N/m); the schedule's margin covers it.
+// still biases the fit low (0.6 K held at 5000 N/m); the schedule's margin covers it.
 //   S_yf   <- l S_yf + y_hp f_hp,  S_yy <- l S_yy + y_hp^2     l = exp(-dt / window)
 //             (the sums are frozen while |e_f| > max_force_error: engagement, pushes and
 //             releases are large-signal events the person drives, not the hand's stiffness)
@@ -52,7 +52,7 @@ struct ContactStiffnessParams {
   /// observer's gain K_I (its smallest, if they differ). Required when enabled: 0 (the
   /// default, unset) is rejected by validate(). The Pipeline copies it from its observer; set
   /// it yourself when calling the controller directly. A wrong value biases K_hat at the
-  /// tremor frequency (K_I 25 against 50 gave 0.58 K).
+  /// tremor frequency (in a review's offline port of the fit, K_I 25 against 50 gave 0.58 K).
   double observer_rate = 0.0;
   double highpass = 6.0;             ///< omega_hp: removes slow drift of y_f and |F_hat| [rad/s], (0, 1e3]
   double window = 0.5;               ///< forgetting time constant of the fit [s], (0, 100]
@@ -77,7 +77,7 @@ struct ContactStiffnessState {
   double S_yf = 0.0;     ///< windowed sum of y_hp f_hp [m N]
   double S_yy = 0.0;     ///< windowed sum of y_hp^2 [m^2]
   double K_fit = 0.0;    ///< least-squares fit, held without excitation [N/m]
-  double K_hat = 0.0;    ///< the estimate the gain uses: K_fit with a slow release [N/m]
+  double K_hat = 0.0;    ///< the estimate the gain uses: K_fit through the attack/release filter [N/m]
   bool started = false;  ///< f_prev holds a sample
   double a = 0, b = 0, l = 0, r = 0, r_attack = 0;  ///< filter coefficients, from the params by reset
 };
@@ -85,9 +85,8 @@ struct ContactStiffnessState {
 /// Sets K_fit = K_hat = K_d, clears the filters and computes their coefficients from p.
 void resetContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s);
 
-/// One cycle: y_f' = displacement rate into the person [m/s], f = |F_hat| [N], e_f = F_d - f
-/// [N]. Updates s in
-/// place; returns the gain scale min(1, (K_d / K_hat)^2) in (0, 1] (1 when disabled).
+/// One cycle: y_f' = displacement rate into the person [m/s], f = |F_hat| [N], e_f = F_d - f [N].
+/// Updates s in place; returns the gain scale min(1, (K_d / K_hat)^2) in (0, 1] (1 when disabled).
 /// No allocation, no throw; non-finite inputs leave s unchanged, and if the sums overflow (finite
 /// but absurd input) the filters restart with K_hat kept.
 double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s, double yf_dot, double f,
