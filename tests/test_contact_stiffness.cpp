@@ -45,9 +45,14 @@ struct Drive {
 
 ContactStiffnessParams defaults() {
   ContactStiffnessParams p;
-  p.dt = kDt;
   p.observer_rate = 50.0;  // the Drive's lag
   return p;
+}
+
+ContactStiffnessState fresh(const ContactStiffnessParams& p) {
+  ContactStiffnessState s;
+  resetContactStiffness(p, kDt, s);
+  return s;
 }
 
 }  // namespace
@@ -55,9 +60,8 @@ ContactStiffnessParams defaults() {
 TEST(ContactStiffness, RecoversAKnownStiffnessThroughTheObserverLag) {
   for (double K : {200.0, 1000.0, 5000.0}) {
     for (double freq : {1.5, 4.0, 9.0}) {
-      ContactStiffnessState s;
       const auto p = defaults();
-      resetContactStiffness(p, s);
+      ContactStiffnessState s = fresh(p);
       Drive d;
       d.K = K;
       d.freq = freq;
@@ -79,9 +83,8 @@ TEST(ContactStiffness, RecoversAKnownStiffnessThroughTheObserverLag) {
 // The ramp is the reason for the second high-pass (header): a single one turns it into a
 // constant offset of y_hp with no force change, which biased K_hat low by 2.5-3x in closed loop.
 TEST(ContactStiffness, ARampTheForceDoesNotSeeDoesNotBiasTheEstimate) {
-  ContactStiffnessState s;
   const auto p = defaults();
-  resetContactStiffness(p, s);
+  ContactStiffnessState s = fresh(p);
   Drive d;
   d.K = 5000;
   d.ramp = 5e-3;  // m/s along w: a 0.1 m/s slide along a hand surface tilted by 3 deg
@@ -91,8 +94,7 @@ TEST(ContactStiffness, ARampTheForceDoesNotSeeDoesNotBiasTheEstimate) {
 
 TEST(ContactStiffness, HoldsWithoutExcitationAndStartsAtTheDesignValue) {
   auto p = defaults();
-  ContactStiffnessState s;
-  resetContactStiffness(p, s);
+  ContactStiffnessState s = fresh(p);
   EXPECT_EQ(s.K_hat, p.design_stiffness);
   Drive d;
   d.A = 0.2 * p.min_excitation;  // far below the excitation gate, with noise on the force
@@ -120,8 +122,7 @@ TEST(ContactStiffness, HoldsWithoutExcitationAndStartsAtTheDesignValue) {
 // sums are frozen, so they never enter the fit.
 TEST(ContactStiffness, TheFitIsFrozenWhileTheForceErrorIsLarge) {
   const auto p = defaults();
-  ContactStiffnessState s;
-  resetContactStiffness(p, s);
+  ContactStiffnessState s = fresh(p);
   Drive d;
   d.K = 5000;
   d.A = 0.5e-3;  // +-2.5 N about F_d
@@ -142,8 +143,7 @@ TEST(ContactStiffness, ScheduleIsOneUpToTheDesignStiffnessThenFallsAsItsInverseS
   EXPECT_DOUBLE_EQ(forceGainScale(p, 10 * p.design_stiffness), 0.01);
   p.enabled = false;
   EXPECT_EQ(forceGainScale(p, 10 * p.design_stiffness), 1.0);
-  ContactStiffnessState s;
-  resetContactStiffness(p, s);
+  ContactStiffnessState s = fresh(p);
   Drive d;
   d.K = 5000;
   EXPECT_EQ(d.run(p, s, 2.0), 1.0);
@@ -153,8 +153,7 @@ TEST(ContactStiffness, ScheduleIsOneUpToTheDesignStiffnessThenFallsAsItsInverseS
 // clamped at 0, and the estimate the gain uses falls back only at release_time.
 TEST(ContactStiffness, ANegativeFitIsClampedAndReleasedSlowly) {
   const auto p = defaults();
-  ContactStiffnessState s;
-  resetContactStiffness(p, s);
+  ContactStiffnessState s = fresh(p);
   Drive d;
   d.K = 5000;
   d.run(p, s, 2.0);
@@ -175,8 +174,7 @@ TEST(ContactStiffness, ANegativeFitIsClampedAndReleasedSlowly) {
 
 TEST(ContactStiffness, NegativeCorrelationFromTheStartLeavesTheGainAndNonFiniteInputIsIgnored) {
   const auto p = defaults();
-  ContactStiffnessState s;
-  resetContactStiffness(p, s);
+  ContactStiffnessState s = fresh(p);
   Drive d;
   d.K = -2000;
   EXPECT_EQ(d.run(p, s, 2.0), 1.0);

@@ -9,27 +9,29 @@ namespace hfvc {
 
 void ContactStiffnessParams::validate() const {
   requireRange("control.stiffness.design_stiffness", design_stiffness, 0.0, 1e6, true, "N/m");
-  if (enabled && observer_rate == 0.0)
-    throw ConfigError("control.stiffness.observer_rate: must be set to the residual observer's gain K_I, "
-                      "a finite number in (0, 10000] 1/s (got 0, unset; the Pipeline sets it)");
-  if (enabled) requireRange("control.stiffness.observer_rate", observer_rate, 0.0, 1e4, true, "1/s");
+  if (enabled) {
+    if (observer_rate == 0.0)
+      throw ConfigError("control.stiffness.observer_rate: must be set to the residual observer's gain K_I, "
+                        "a finite number in (0, 10000] 1/s (got 0, unset; the Pipeline sets it)");
+    requireRange("control.stiffness.observer_rate", observer_rate, 0.0, 1e4, true, "1/s");
+  }
   requireRange("control.stiffness.highpass", highpass, 0.0, 1e3, true, "rad/s");
   requireRange("control.stiffness.window", window, 0.0, 100.0, true, "s");
   requireRange("control.stiffness.min_excitation", min_excitation, 0.0, 0.1, true, "m");
   requireRange("control.stiffness.release_time", release_time, 0.0, 1e4, true, "s");
   requireRange("control.stiffness.attack_time", attack_time, 0.0, 100.0, true, "s");
   requireRange("control.stiffness.max_force_error", max_force_error, 0.0, 1e3, true, "N");
-  requireRange("control.stiffness.dt", dt, 0.0, 0.1, true, "s");
 }
 
-void resetContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s) {
+void resetContactStiffness(const ContactStiffnessParams& p, double dt, ContactStiffnessState& s) {
   s = ContactStiffnessState{};
   s.K_fit = s.K_hat = p.design_stiffness;
-  s.a = std::exp(-p.observer_rate * p.dt);
-  s.b = std::exp(-p.highpass * p.dt);
-  s.l = std::exp(-p.dt / p.window);
-  s.r = std::exp(-p.dt / p.release_time);
-  s.r_attack = std::exp(-p.dt / p.attack_time);
+  s.dt = dt;
+  s.a = std::exp(-p.observer_rate * dt);
+  s.b = std::exp(-p.highpass * dt);
+  s.l = std::exp(-dt / p.window);
+  s.r = std::exp(-dt / p.release_time);
+  s.r_attack = std::exp(-dt / p.attack_time);
 }
 
 double forceGainScale(const ContactStiffnessParams& p, double K_hat) {
@@ -48,7 +50,7 @@ double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessS
     s.started = true;
   }
   s.v_lag = s.a * s.v_lag + (1.0 - s.a) * yf_dot;
-  const double y_1 = s.b * s.y_1 + s.v_lag * p.dt;
+  const double y_1 = s.b * s.y_1 + s.v_lag * s.dt;
   const double f_1 = s.b * s.f_1 + (f - s.f_prev);
   s.y_hp = s.b * s.y_hp + (y_1 - s.y_1);
   s.f_hp = s.b * s.f_hp + (f_1 - s.f_1);
@@ -62,7 +64,7 @@ double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessS
   s.S_yy = s.l * s.S_yy + s.y_hp * s.y_hp;
   if (!std::isfinite(s.S_yf) || !std::isfinite(s.S_yy)) {  // overflow on absurd input: restart the fit
     const double K_fit = s.K_fit, K_hat = s.K_hat;
-    resetContactStiffness(p, s);
+    resetContactStiffness(p, s.dt, s);
     s.K_fit = K_fit;
     s.K_hat = K_hat;
     return forceGainScale(p, s.K_hat);

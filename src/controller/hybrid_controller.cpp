@@ -21,15 +21,12 @@ void HybridControllerParams::validate(int n) const {
   requireRange("control.integral_limit", integral_limit, 0.0, 10.0, true, "m");
   requireRange("control.min_inverse_inertia", min_inverse_inertia, 0.0, 1e3, true, "1/kg");
   requireRange("control.dt", dt, 0.0, 0.1, true, "s");
-  ContactStiffnessParams st = stiffness;
-  st.dt = dt;
-  st.validate();
+  stiffness.validate();
 }
 
 HybridController::HybridController(int n, HybridControllerParams params)
     : n_(n), params_(std::move(params)), X_(n, 3), Jpinv_(n, 3), q0_(n), a_(n) {
   params_.validate(n);
-  params_.stiffness.dt = params_.dt;
   if (params_.K_PN.size() == 0) params_.K_PN = Eigen::VectorXd::Zero(n);
 }
 
@@ -37,7 +34,7 @@ void HybridController::reset(HybridControllerState& s, const Eigen::Ref<const Ei
   s.e_nu.setZero();
   s.has_R_prev = false;
   s.hold_integral = false;
-  resetContactStiffness(params_.stiffness, s.stiffness);
+  resetContactStiffness(params_.stiffness, params_.dt, s.stiffness);
   if (s.q_N.size() != n_) s.q_N.resize(n_);
   s.q_N = q;
 }

@@ -61,7 +61,6 @@ struct ContactStiffnessParams {
   double attack_time = 0.2;          ///< time constant at which K_hat follows a higher fit [s], (0, 100]
   /// The fit's sums are frozen while |F_d - |F_hat|| exceeds this [N], (0, 1e3].
   double max_force_error = 5.0;
-  double dt = 1e-3;                  ///< control period [s], copied from the controller
   void validate() const;             ///< throws ConfigError naming the key and its range
 };
 
@@ -79,11 +78,13 @@ struct ContactStiffnessState {
   double K_fit = 0.0;    ///< least-squares fit, held without excitation [N/m]
   double K_hat = 0.0;    ///< the estimate the gain uses: K_fit through the attack/release filter [N/m]
   bool started = false;  ///< f_prev holds a sample
-  double a = 0, b = 0, l = 0, r = 0, r_attack = 0;  ///< filter coefficients, from the params by reset
+  double dt = 0;                                   ///< control period [s], set by reset
+  double a = 0, b = 0, l = 0, r = 0, r_attack = 0;  ///< filter coefficients for dt, set by reset
 };
 
-/// Sets K_fit = K_hat = K_d, clears the filters and computes their coefficients from p.
-void resetContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s);
+/// Sets K_fit = K_hat = K_d, clears the filters and computes their coefficients from p for the
+/// control period dt [s] (the controller's, validated there).
+void resetContactStiffness(const ContactStiffnessParams& p, double dt, ContactStiffnessState& s);
 
 /// One cycle: y_f' = displacement rate into the person [m/s], f = |F_hat| [N], e_f = F_d - f [N].
 /// Updates s in place; returns the gain scale min(1, (K_d / K_hat)^2) in (0, 1] (1 when disabled).
