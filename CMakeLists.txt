@@ -71,16 +71,19 @@ set_target_properties(mujoco::mujoco PROPERTIES
   IMPORTED_LOCATION "${_hfvc_mujoco_lib}"
   INTERFACE_INCLUDE_DIRECTORIES "${HFVC_MUJOCO_DIR}/include")
 find_package(yaml-cpp 0.8 REQUIRED CONFIG)
+find_package(nlohmann_json 3.11 REQUIRED CONFIG)  # Debian: nlohmann-json3-dev
 
 add_library(hfvc_sim
   src/plant/mujoco_plant.cpp
   src/sim/human_partner.cpp
   src/sim/depth_camera.cpp
   src/sim/scenario.cpp
+  src/sim/log.cpp
   src/sim/experiment.cpp
+  src/sim/result_dir.cpp
 )
 target_include_directories(hfvc_sim PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
-target_link_libraries(hfvc_sim PUBLIC hfvc mujoco::mujoco yaml-cpp::yaml-cpp)
+target_link_libraries(hfvc_sim PUBLIC hfvc mujoco::mujoco yaml-cpp::yaml-cpp PRIVATE nlohmann_json::nlohmann_json)
 target_compile_options(hfvc_sim PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
 
 set(HFVC_PYTHON "" CACHE FILEPATH "Python of the project's .venv (for plots)")

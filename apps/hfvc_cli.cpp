@@ -8,14 +8,18 @@
 //   hfvc params
 //       prints the parameter reference (key, type, unit, default, range) as Markdown
 //
-// Exit codes: 0 ok, 1 run or plotting failed, 2 invalid command line or scenario.
+// Exit codes: 0 ok, 1 run or plotting failed or DIR may not be written, 2 invalid command line
+// or scenario. DIR is replaced only if it is an earlier hfvc result (docs/simulation.md#output-folder).
 #include "hfvc/common/validation.hpp"
 #include "hfvc/sim/experiment.hpp"
+#include "hfvc/sim/result_dir.hpp"
 
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
+#include <memory>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -95,6 +99,24 @@ void printParams() {
               << cell(p.range) << " | " << cell(p.description) << " |\n";
 }
 
+/// Refuses a run whose log would not fit on the disk of the output folder (with 10 % and
+/// 16 MiB to spare). The .npy log is exactly 8 bytes a value; CSV is at most 16 characters a value.
+void checkDiskSpace(const sim::Scenario& s, const std::string& log, const fs::path& dir) {
+  const double values = static_cast<double>(sim::logRows(s)) * static_cast<double>(sim::logColumnNames(s.q0.size()).size());
+  const double need = values * ((log != "csv" ? 8.0 : 0.0) + (log != "npy" ? 16.0 : 0.0)) * 1.1 + 16.0 * (1 << 20);
+  std::error_code ec;
+  const fs::space_info sp = fs::space(dir, ec);
+  if (ec) return;  // unknown: the writers report a full disk as an error
+  if (need > static_cast<double>(sp.available)) {
+    std::ostringstream os;
+    os.precision(3);
+    os << "the log of " << sim::logRows(s) << " rows would need about " << need / 1e9 << " GB, but "
+       << dir.parent_path().string() << " has " << static_cast<double>(sp.available) / 1e9
+       << " GB free; shorten duration, raise log_decimation, or choose --log npy";
+    throw std::runtime_error(os.str());
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -120,31 +142,38 @@ int main(int argc, char** argv) {
     std::cout << "ok: " << a.scenario << " (" << s.name << ", " << s.duration << " s)\n";
     return 0;
   }
-  // Write into a temporary folder and move it into place at the end: a failed run leaves no
-  // partial output under DIR.
-  const fs::path out(a.out);
-  const fs::path tmp = fs::path(out.string() + ".partial");
+  // The output folder: resolved, checked (never replaces what hfvc did not write) and written
+  // through a temporary sibling that is swapped into place at the end (docs/simulation.md).
+  std::unique_ptr<sim::ResultDir> out;
   try {
-    fs::remove_all(tmp);
-    fs::create_directories(tmp);
-    const sim::RunResult r = sim::runExperiment(s);
-    if (a.log != "csv") r.log.writeNpy((tmp / "log.npy").string());
-    if (a.log != "npy") r.log.writeCsv((tmp / "log.csv").string());
-    r.writeSummaryJson((tmp / "summary.json").string());
+    out = std::make_unique<sim::ResultDir>(a.out);
+    checkDiskSpace(s, a.log, out->staging());
+  } catch (const std::exception& e) {
+    std::cerr << "hfvc: " << e.what() << "\n";
+    return 1;
+  }
+  try {
+    // the log is streamed to disk while the run goes: memory does not grow with the duration
+    std::vector<std::unique_ptr<sim::LogSink>> files;
+    if (a.log != "csv") files.push_back(std::make_unique<sim::NpyLogWriter>((out->staging() / "log.npy").string()));
+    if (a.log != "npy") files.push_back(std::make_unique<sim::CsvLogWriter>((out->staging() / "log.csv").string()));
+    sim::RunOptions opt;
+    opt.keep_log = false;
+    for (auto& f : files) opt.sinks.push_back(f.get());
+    const sim::RunResult r = sim::runExperiment(s, opt);
+    r.writeSummaryJson((out->staging() / "summary.json").string());
     if (a.plots) {
       const std::string cmd = std::string("\"") + HFVC_PYTHON + "\" \"" + HFVC_SOURCE_DIR + "/scripts/plot_run.py\" \"" +
-                              tmp.string() + "\"";
+                              out->staging().string() + "\"";
       if (std::system(cmd.c_str()) != 0) throw std::runtime_error("plotting failed: " + cmd);
     }
-    fs::remove_all(out);
-    fs::rename(tmp, out);
+    out->commit();
     std::cout << s.name << ": simulated " << s.duration << " s in " << r.wall_time << " s ("
-              << s.duration / r.wall_time << "x real time); results in " << out.string() << "\n";
+              << s.duration / r.wall_time << "x real time); results in " << out->target().string() << "\n";
     for (const auto& [k, m] : r.metrics) std::cout << "  " << k << " = " << m.value << " " << m.unit << "\n";
   } catch (const std::exception& e) {
-    fs::remove_all(tmp);
     std::cerr << "hfvc: run failed: " << e.what() << "\n";
-    return 1;
+    return 1;  // ~ResultDir removes the temporary folder; DIR is as it was
   }
   return 0;
 }

@@ -11,9 +11,9 @@ BUILD_TYPE="${HFVC_BUILD_TYPE:-Release}"
 
 log() { printf '[setup] %s\n' "$*" >&2; }
 
-# 1. System packages from Debian (compiler, CMake, Ninja, GoogleTest, Google Benchmark).
+# 1. System packages from Debian (compiler, CMake, Ninja, GoogleTest, Google Benchmark, nlohmann-json).
 need=()
-for p in g++ cmake ninja-build libgtest-dev libbenchmark-dev; do
+for p in g++ cmake ninja-build libgtest-dev libbenchmark-dev nlohmann-json3-dev; do
   dpkg -s "$p" >/dev/null 2>&1 || need+=("$p")
 done
 if ((${#need[@]})); then

@@ -14,6 +14,12 @@ void HoldParams::validate(int n) const {
   requireRange("hold.K_brake", K_brake, 0.0, 1e4, true, "1/s");
 }
 
+void InputBounds::validate() const {
+  requireRange("input_bounds.position_margin", position_margin, 0.0, 10.0, false, "rad");
+  requireRange("input_bounds.velocity_factor", velocity_factor, 0.0, 100.0, true);
+  requireRange("input_bounds.torque_factor", torque_factor, 0.0, 100.0, true);
+}
+
 PipelineParams PipelineParams::defaults(int n) {
   PipelineParams p;
   p.observer.K_I = Eigen::VectorXd::Constant(n, 50.0);
@@ -44,6 +50,7 @@ void PipelineParams::validate(int n) const {
   requireRange("contact_max_distance", contact_max_distance, 0.0, 1.0, true, "m");
   requireRange("max_desired_force", max_desired_force, 0.0, supervisor.max_force - 1e-9, true, "N");
   requireRange("min_engage_sigma", min_engage_sigma, 0.0, 1.0, true, "m");
+  input_bounds.validate();
 }
 
 const char* toString(EngageBlocker b) {
@@ -95,31 +102,70 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params)
 }
 
 void Pipeline::reset() noexcept {
-  observer_.reset(obs_state_);
+  observer_.clear(obs_state_);  // the tare runs again on the next update()
   controller_.reset(ctrl_state_, q_hold_);
   supervisor_.reset(sup_state_);
   frame_state_ = TaskFrameState{};
   has_hold_ = false;
   history_ = 0;
   contact_age_ = 0.0;
+  tau_applied_prev_.setZero();
+  g_used_.setZero();
   Eigen::VectorXd tau = std::move(out_.tau);
   out_ = PipelineOutput{};
   out_.tau = std::move(tau);
   out_.tau.setZero();
 }
 
-bool Pipeline::inputsValid(const Measurements& m, const ControlReference& ref) const {
+namespace {
+/// the bound on |x| from a model limit (0 or infinite: no limit given)
+double bound(double factor, double limit) {
+  return limit > 0.0 && std::isfinite(limit) ? factor * limit : InputBounds::kUnboundedLimit;
+}
+}  // namespace
+
+StopReason Pipeline::checkInputs(const Measurements& m, const ControlReference& ref) const {
   const Eigen::Index n = model_.n();
-  if (m.q.size() != n || m.dq.size() != n) return false;
-  if (!m.q.allFinite() || !m.dq.allFinite()) return false;
-  if (params_.observer_torque == ObserverTorque::kMeasured && (m.tau_msr.size() != n || !m.tau_msr.allFinite()))
-    return false;
-  if (params_.use_robot_gravity && (m.g_robot.size() != n || !m.g_robot.allFinite())) return false;
-  if (m.contact_valid && (m.contact.link < 1 || m.contact.link > n || !m.contact.p_link.allFinite() ||
-                          !(m.contact_age >= 0.0) || !std::isfinite(m.contact_age)))
-    return false;
-  if (!(std::isfinite(ref.F_d) && ref.F_d > 0.0) || !ref.nu_d.allFinite() || !ref.dnu_d.allFinite()) return false;
-  return true;
+  const bool measured_tau = params_.observer_torque == ObserverTorque::kMeasured;
+  if (m.q.size() != n || m.dq.size() != n || (measured_tau && m.tau_msr.size() != n) ||
+      (params_.use_robot_gravity && m.g_robot.size() != n))
+    return StopReason::kImplausibleInput;
+  if (!m.q.allFinite() || !m.dq.allFinite() || (measured_tau && !m.tau_msr.allFinite()) ||
+      (params_.use_robot_gravity && !m.g_robot.allFinite()))
+    return StopReason::kNonFinite;
+  if (!(std::isfinite(ref.F_d) && ref.F_d > 0.0) || !ref.nu_d.allFinite() || !ref.dnu_d.allFinite())
+    return StopReason::kNonFinite;
+  const InputBounds& b = params_.input_bounds;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double tau_bound = bound(b.torque_factor, model_.torqueLimit()[i]);
+    if (m.q[i] < model_.positionLower()[i] - b.position_margin || m.q[i] > model_.positionUpper()[i] + b.position_margin ||
+        std::abs(m.dq[i]) > bound(b.velocity_factor, model_.velocityLimit()[i]) ||
+        (measured_tau && std::abs(m.tau_msr[i]) > tau_bound) ||
+        (params_.use_robot_gravity && std::abs(m.g_robot[i]) > tau_bound))
+      return StopReason::kImplausibleInput;
+  }
+  if (m.contact_valid) {
+    if (m.contact.link < 1 || m.contact.link > n || !m.contact.p_link.allFinite() || !(m.contact_age >= 0.0) ||
+        !std::isfinite(m.contact_age))
+      return StopReason::kInvalidContact;
+    // a point off the link's surface (when the model has its geometry)
+    const double d = model_.distanceToLinkSurface(m.contact.link, m.contact.p_link);
+    if (std::isfinite(d) && std::abs(d) > params_.contact_max_distance) return StopReason::kInvalidContact;
+  }
+  return StopReason::kNone;
+}
+
+const PipelineOutput& Pipeline::fault(StopReason why) noexcept {
+  supervisor_.fault(sup_state_, why);
+  out_.mode_changed = sup_state_.entered;
+  out_.mode = sup_state_.mode;
+  out_.stop_reason = sup_state_.stop_reason;
+  out_.tau.setZero();
+  out_.torque_saturated = false;
+  tau_applied_prev_.setZero();
+  if (params_.robot_compensates_gravity && g_used_.allFinite()) tau_applied_prev_ = g_used_;
+  has_hold_ = false;  // kFault holds the posture of the next valid cycle
+  return out_;
 }
 
 void Pipeline::holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq) {
@@ -139,19 +185,8 @@ void Pipeline::brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& dq) {
 const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlReference& ref) noexcept {
   out_.mode_changed = false;
   out_.torque_saturated = false;
-  ++cycles_;
 
-  if (!inputsValid(meas, ref)) {
-    SupervisorInput in;
-    in.inputs_finite = false;
-    supervisor_.step(sup_state_, in);
-    out_.mode_changed = sup_state_.entered;
-    out_.mode = sup_state_.mode;
-    out_.stop_reason = sup_state_.stop_reason;
-    out_.tau.setZero();
-    has_hold_ = false;  // kFault holds the posture of the next valid cycle
-    return out_;
-  }
+  if (const StopReason why = checkInputs(meas, ref); why != StopReason::kNone) return fault(why);
   const auto& q = meas.q;
   const auto& dq = meas.dq;
 
@@ -171,10 +206,10 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
     tau_in_ = meas.tau_msr;  // torque over (t_{k-1}, t_k]
   else
     tau_in_ = tau_applied_prev_;
-  if (params_.tare_time > 0.0 && !tare_started_) {
+  // the start-up tare; again after reset(), or after the observer refused a sample (it then
+  // forgets its bias)
+  if (params_.tare_time > 0.0 && !obs_state_.tared && obs_state_.tare_remaining == 0)
     observer_.startTare(obs_state_, std::max(1, static_cast<int>(std::lround(params_.tare_time / params_.dt))));
-    tare_started_ = true;
-  }
   if (params_.observer_velocity == ObserverVelocity::kMeasured) {
     beta_ = data_.CTdq - g_used_;
     observer_.update(obs_state_, data_.p, tau_in_, beta_);
@@ -298,7 +333,9 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
   out_.mode = sup_state_.mode;
   out_.stop_reason = sup_state_.stop_reason;
 
-  // ---- torque limits: the total joint torque (with the robot's gravity term) stays inside ----
+  // ---- torque limits: the total joint torque (with the robot's gravity term) stays inside;
+  // a non-finite torque is a fault, never a number to clip ----
+  if (!out_.tau.allFinite()) return fault(StopReason::kNonFiniteTorque);
   const Eigen::VectorXd& lim = model_.torqueLimit();
   const bool add_g = params_.robot_compensates_gravity;
   for (Eigen::Index i = 0; i < out_.tau.size(); ++i) {

@@ -20,6 +20,7 @@ set(HFVC_TESTS
   test_plant
   test_experiments
   test_fuzz
+  test_result_dir
 )
 foreach(t IN LISTS HFVC_TESTS)
   add_executable(${t} ${t}.cpp)

@@ -145,35 +145,6 @@ TEST_F(ControllerTest, ForceLoopPushesTowardTheHumanWhenTheForceIsTooLow) {
   }
 }
 
-TEST_F(ControllerTest, FrameRateTermIsAddedWhenEnabled) {
-  HybridControllerParams p = params();
-  p.use_frame_rate = true;
-  HybridController ctrl(7, p);
-  const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.1, 0.6, 0.1, -1.2, 0.2, 0.8, 0.0).finished();
-  const Eigen::VectorXd dq = (Eigen::VectorXd(7) << 0.1, -0.2, 0.1, 0.3, -0.1, 0.2, 0.1).finished();
-  computeDynamics(model, data, q, dq);
-  computeContactKinematics(model, data, {7, Eigen::Vector3d(0.045, 0.0, 0.02)});
-  TaskFrameState fs;
-  Eigen::Matrix3d R0, R1;
-  const Eigen::Vector3d F0 = Eigen::Vector3d(10, 2, 1), F1 = Eigen::Vector3d(10, 2.05, 0.98);
-  frame.update(fs, F0, R0);
-  frame.update(fs, F1, R1);
-  HybridControllerState s;
-  ctrl.reset(s, q);
-  HybridControllerDiagnostics diag;
-  Eigen::VectorXd tau(7);
-  ControlReference ref;
-  ASSERT_TRUE(ctrl.compute(data, q, dq, R0, F0, ref, s, tau, diag));
-  ASSERT_TRUE(ctrl.compute(data, q, dq, R1, F1, ref, s, tau, diag));
-  const Eigen::VectorXd ddq = pinocchio::aba(model.pinocchio(), plant.data_, q, dq,
-                                             Eigen::VectorXd(tau + data.J_c.transpose() * F1));
-  const Eigen::Vector3d xdd = data.J_c * ddq + data.dJc_dq;
-  const Eigen::Matrix3d Rdot = (R1 - R0) / p.dt;
-  // x'' = R tx'' + Rdot tx'  with  tx'' = a_c
-  EXPECT_LT((xdd - (R1 * diag.a_c + Rdot * diag.tx_dot)).norm(), 1e-8 * (1.0 + xdd.norm()));
-  EXPECT_GT((Rdot * diag.tx_dot).norm(), 1e-6);  // the term is not trivially zero here
-}
-
 TEST_F(ControllerTest, VelocityIntegralIsClampedAgainstWindup) {
   HybridControllerParams p = params();
   p.integral_limit = 0.01;

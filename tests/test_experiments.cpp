@@ -70,8 +70,35 @@ TEST(Scenario, ErrorsNameTheKeyAndTheAllowedRange) {
   EXPECT_EQ(loadError("reference:\n  nu_d: [0.1]\n").rfind("reference.nu_d: must be a list of 2 numbers", 0), 0u);
   EXPECT_EQ(loadError("plant:\n  true_velocity: maybe\n").rfind("plant.true_velocity: must be true or false", 0), 0u);
   EXPECT_EQ(loadError("robot:\n  q0: [0, 3, 0, 0, 0, 0, 0]\n").rfind("robot.q0[1]:", 0), 0u);
-  EXPECT_EQ(loadError("", {{"controller.observer.K_I", ".nan"}}).rfind("controller.observer.K_I[0]: must be in (0, 10000]", 0), 0u);
+  EXPECT_EQ(loadError("name: t\n", {{"controller.observer.K_I", ".nan"}}).rfind("controller.observer.K_I[0]: must be in (0, 10000]", 0), 0u);
   EXPECT_EQ(loadError("[1, 2]").rfind("scenario:", 0), 0u);
+}
+
+// Mistakes that YAML itself accepts silently are errors naming the key and the lines.
+TEST(Scenario, DuplicateAndConflictingKeysAreErrorsWithTheirLines) {
+  EXPECT_EQ(loadError("duration: 10\nname: a\nduration: 12\n"), "duration: given twice, on line 1 and on line 3");
+  EXPECT_EQ(loadError("reference:\n  F_d: 10\n  F_d: 12\n"), "reference.F_d: given twice, on line 2 and on line 3");
+  // a dotted top-level key would silently override the nested one
+  EXPECT_EQ(loadError("reference:\n  nu_d: [0.01, 0.02]\nreference.nu_d: [0.02, 0.04]\n"),
+            "reference.nu_d: given twice, on line 2 and on line 3");
+  EXPECT_EQ(loadError("reference: 5\nreference.F_d: 10\n").rfind("reference.F_d: conflicts with reference (line 1)", 0), 0u);
+  EXPECT_EQ(loadError("name: ok\nhuman: {}\n"), "");  // an empty section is no key
+}
+
+TEST(Scenario, AnEmptyFileIsAnError) {
+  for (const char* text : {"", "\n", "# only a comment\n", "{}\n", "~\n"})
+    EXPECT_NE(loadError(text).find("is empty"), std::string::npos) << "'" << text << "': " << loadError(text);
+}
+
+TEST(Scenario, NameMustBeText) {
+  EXPECT_EQ(loadError("name: [a, b]\n"), "name: must be a text (got [a, b])");
+  EXPECT_EQ(loadError("name: {a: 1}\n").rfind("name.a: unknown key", 0), 0u);
+  EXPECT_EQ(loadError("name: 'a\"b'\n"), "");
+}
+
+TEST(Scenario, RemovedKeysSayWhy) {
+  EXPECT_EQ(loadError("controller:\n  control:\n    use_frame_rate: true\n")
+                .rfind("controller.control.use_frame_rate: removed", 0), 0u);
 }
 
 // Every key of the scenario schema, with values it must refuse: the wrong type, NaN, a value

@@ -4,6 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <string>
+#include <tuple>
+
 #include <atomic>
 #include <cstdlib>
 #include <new>
@@ -46,15 +49,15 @@ TEST(RealTimeInstrument, CountingAllocatorSeesAllocations) {  // the instrument 
   EXPECT_GE(g_allocations.load(), 1);
 }
 
-class RealTime : public ::testing::TestWithParam<ObserverVelocity> {};
+class RealTime : public ::testing::TestWithParam<std::tuple<ObserverVelocity, ObserverTorque>> {};
 
 TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   PipelineParams p = PipelineParams::defaults(7);
-  p.observer_velocity = GetParam();
+  p.observer_velocity = std::get<0>(GetParam());
+  p.observer_torque = std::get<1>(GetParam());
   // Exercise every branch of the law. (With the central-difference residual AND the Rdot term
   // this rig went unstable after ~0.4 s engaged: an open finding, see the notes.)
-  p.control.use_frame_rate = GetParam() == ObserverVelocity::kMeasured;
   // joint 6 at -0.4: the law turns it by ~1.5 rad in 2.5 s engaged (see test_pipeline.cpp, kQ0Loop)
   const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, -0.4, 0.0).finished();
   test::Rig rig(model, p, q0);
@@ -97,5 +100,10 @@ TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
   EXPECT_GT(cycles[static_cast<int>(Mode::kFault)], 0);
 }
 
-INSTANTIATE_TEST_SUITE_P(BothResidualVelocities, RealTime,
-                         ::testing::Values(ObserverVelocity::kMeasured, ObserverVelocity::kCentralDifference));
+INSTANTIATE_TEST_SUITE_P(EveryResidualInput, RealTime,
+                         ::testing::Combine(::testing::Values(ObserverVelocity::kMeasured, ObserverVelocity::kCentralDifference),
+                                            ::testing::Values(ObserverTorque::kMeasured, ObserverTorque::kCommanded)),
+                         [](const auto& info) {
+                           return std::string(std::get<0>(info.param) == ObserverVelocity::kMeasured ? "measured_dq" : "central_dq") +
+                                  (std::get<1>(info.param) == ObserverTorque::kMeasured ? "_measured_tau" : "_commanded_tau");
+                         });

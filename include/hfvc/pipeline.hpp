@@ -45,6 +45,17 @@ struct HoldParams {
   void validate(int n) const;
 };
 
+/// Plausibility bounds on the measurements (docs/safety.md#input-guard). A sample outside them is
+/// invalid input, exactly like a NaN: no real arm reports it, so it is a sensor or bus fault.
+/// Limits the model does not give (0 or infinite in the URDF) are replaced by kUnboundedLimit.
+struct InputBounds {
+  static constexpr double kUnboundedLimit = 1e4;
+  double position_margin = 0.5;  ///< [rad] q_i within [q_min,i - margin, q_max,i + margin], [0, 10]
+  double velocity_factor = 3.0;  ///< |dq_i| <= factor dq_max,i, (0, 100]
+  double torque_factor = 3.0;    ///< |tau_msr,i| and |g_robot,i| <= factor tau_max,i, (0, 100]
+  void validate() const;
+};
+
 struct PipelineParams {
   double dt = 1e-3;  ///< control period [s], (0, 0.1]; copied into every stage
   ResidualObserverParams observer;
@@ -62,7 +73,8 @@ struct PipelineParams {
   bool robot_compensates_gravity = true;
   /// Bias taring at start-up, at rest before contact [s], [0, 60]. 0: no taring.
   double tare_time = 0.2;
-  /// A located contact must lie within this distance of the link surface [m], (0, 1].
+  /// [m] a located contact must lie within this distance of the link's collision surface, (0, 1];
+  /// a farther one is invalid input (kFault, StopReason::kInvalidContact).
   double contact_max_distance = 0.05;
   /// [N] cap on the desired force F_d, (0, supervisor.max_force). A larger ControlReference::F_d
   /// is replaced by the cap and PipelineOutput::F_d_capped says so. The default is well below
@@ -72,6 +84,7 @@ struct PipelineParams {
   /// force estimate amplifies the residual's noise by 1/sigma_min, and engagement is refused
   /// (PipelineOutput::engage_blocker = kIllConditioned).
   double min_engage_sigma = 0.05;
+  InputBounds input_bounds;
 
   /// `control` with the fields the pipeline owns filled in: dt, include_gravity (from
   /// robot_compensates_gravity) and stiffness.observer_rate (the smallest observer gain K_I).
@@ -138,14 +151,18 @@ class Pipeline {
   /// outlive the pipeline.
   Pipeline(const RobotModel& model, PipelineParams params);
 
-  /// Runs the whole chain for one period. No allocation; never throws. On a wrong size or a
-  /// non-finite value the pipeline enters Mode::kFault and commands zero torque for that cycle
-  /// (the robot's own gravity compensation still acts); from the next valid cycle on, kFault
-  /// holds the posture it finds (joint PD, HoldParams) until reset().
+  /// Runs the whole chain for one period. No allocation; never throws. On invalid input (a wrong
+  /// size, a non-finite value, a value outside PipelineParams::input_bounds, an invalid contact)
+  /// or a non-finite computed torque, the pipeline enters Mode::kFault with the reason and
+  /// commands zero torque for that cycle (the robot's own gravity compensation still acts); from
+  /// the next valid cycle on, kFault holds the posture it finds (joint PD, HoldParams) until
+  /// reset(). The torque it returns is always finite and within the torque limits.
   const PipelineOutput& update(const Measurements& meas, const ControlReference& ref) noexcept;
 
-  /// Back to idle: restarts the observer integral (keeps its bias), clears the latched
-  /// contact and the controller's integral. The next update() captures the hold posture.
+  /// Back to the state after construction: the observer integral and its bias are cleared and
+  /// the start-up tare runs again (so call it with the arm at rest and untouched), the latched
+  /// contact, the controller's integral and the supervisor (kFault included) are cleared. The
+  /// next update() captures the hold posture. No allocation.
   void reset() noexcept;
 
   const PipelineParams& params() const { return params_; }
@@ -157,7 +174,9 @@ class Pipeline {
  private:
   void holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq);
   void brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& dq);
-  bool inputsValid(const Measurements& meas, const ControlReference& ref) const;
+  /// StopReason::kNone if the inputs are valid, else why not (non-finite, implausible, contact).
+  StopReason checkInputs(const Measurements& meas, const ControlReference& ref) const;
+  const PipelineOutput& fault(StopReason why) noexcept;  ///< zero torque, kFault
 
   const RobotModel& model_;
   PipelineParams params_;
@@ -186,8 +205,6 @@ class Pipeline {
   double contact_age_ = 0.0;  ///< [s] age of the camera fix (see Measurements::contact_age)
   ContactPoint latched_;
   bool has_hold_ = false;
-  bool tare_started_ = false;
-  long cycles_ = 0;
 };
 
 }  // namespace hfvc

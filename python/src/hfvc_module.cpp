@@ -36,6 +36,81 @@ namespace {
 using Vec = Eigen::VectorXd;
 using Mat = Eigen::MatrixXd;
 
+// ---- argument checks: every array argument is checked for dtype, shape and finiteness before
+// any C++ code touches it; a failure is a ValueError naming the argument, the expected shape
+// and the actual one. Anything numpy.asarray takes (lists, any strides, transposed views) is
+// accepted and copied.
+[[noreturn]] void argError(const std::string& msg) { throw std::invalid_argument(msg); }
+
+std::string shapeText(const std::vector<Eigen::Index>& shape) {
+  std::string t = "(";
+  for (std::size_t i = 0; i < shape.size(); ++i) t += std::to_string(shape[i]) + (shape.size() == 1 ? "," : i + 1 < shape.size() ? ", " : "");
+  return t + ")";
+}
+
+/// arg as a C-contiguous float64 array of exactly `shape`, all finite.
+nb::ndarray<const double, nb::c_contig, nb::device::cpu> arrayArg(const char* name, nb::handle arg,
+                                                                   const std::vector<Eigen::Index>& shape) {
+  const nb::module_ np = nb::module_::import_("numpy");
+  nb::object a;
+  try {
+    a = np.attr("asarray")(arg);
+  } catch (const nb::python_error& e) {
+    argError(std::string(name) + ": expected a float array of shape " + shapeText(shape) + " (not convertible: " + e.what() + ")");
+  }
+  const std::string kind = nb::cast<std::string>(a.attr("dtype").attr("kind"));
+  if (kind != "f" && kind != "i" && kind != "u")
+    argError(std::string(name) + ": expected a float array of shape " + shapeText(shape) + " (got dtype " +
+             nb::cast<std::string>(nb::str(a.attr("dtype"))) + ")");
+  const auto got_t = nb::cast<std::vector<Eigen::Index>>(a.attr("shape"));
+  if (got_t != shape)
+    argError(std::string(name) + ": expected shape " + shapeText(shape) + " (got " + shapeText(got_t) + ")");
+  nb::object c = np.attr("ascontiguousarray")(a, "dtype"_a = np.attr("float64"));
+  auto arr = nb::cast<nb::ndarray<const double, nb::c_contig, nb::device::cpu>>(c);
+  for (std::size_t i = 0; i < arr.size(); ++i)
+    if (!std::isfinite(arr.data()[i]))
+      argError(std::string(name) + ": must be finite (got " + std::to_string(arr.data()[i]) + " at flat index " +
+               std::to_string(i) + ")");
+  return arr;
+}
+
+Vec vecArg(const char* name, nb::handle arg, Eigen::Index n) {
+  const auto a = arrayArg(name, arg, {n});
+  return Eigen::Map<const Vec>(a.data(), n);
+}
+
+Mat matArg(const char* name, nb::handle arg, Eigen::Index rows, Eigen::Index cols) {
+  const auto a = arrayArg(name, arg, {rows, cols});
+  return Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(a.data(), rows, cols);
+}
+
+double finiteArg(const char* name, double x) {
+  if (!std::isfinite(x)) argError(std::string(name) + ": must be a finite number (got " + std::to_string(x) + ")");
+  return x;
+}
+
+void requireData(const RobotModel& model, const RobotData& d) {
+  if (d.M.rows() != model.n() || static_cast<int>(d.pin.oMi.size()) != model.pinocchio().njoints ||
+      static_cast<int>(d.pin.oMf.size()) != model.pinocchio().nframes)
+    argError("data: was made for another robot (" + std::to_string(d.M.rows()) + " joints) than model (" +
+             std::to_string(model.n()) + " joints); make it with RobotData(model)");
+}
+
+void requireJoints(const char* what, int expected, Eigen::Index got) {
+  if (got != expected)
+    argError(std::string(what) + ": made for " + std::to_string(expected) + " joints, given data for " + std::to_string(got));
+}
+
+int checkedN(int n, int lo) {
+  if (n < lo || n > 1000) argError("n: must be in [" + std::to_string(lo) + ", 1000] joints (got " + std::to_string(n) + ")");
+  return n;
+}
+
+void requireLink(int link, int n) {
+  if (link < 1 || link > n)
+    argError("contact_link: must be in [1, " + std::to_string(n) + "] (got " + std::to_string(link) + ")");
+}
+
 std::vector<std::pair<std::string, std::string>> overrides(const std::map<std::string, std::string>& sets) {
   return {sets.begin(), sets.end()};
 }
@@ -52,24 +127,24 @@ struct PyPipeline {
     meas.resize(model->n());
   }
 
-  nb::dict update(const Vec& q, const Vec& dq, const Vec& tau_msr, const Vec& g_robot, int contact_link,
-                  const std::optional<Eigen::Vector3d>& contact_point, double contact_age, double F_d,
-                  const Eigen::Vector2d& nu_d, const Eigen::Vector2d& dnu_d) {
+  nb::dict update(nb::handle q, nb::handle dq, nb::handle tau_msr, nb::handle g_robot, int contact_link,
+                  nb::handle contact_point, double contact_age, double F_d, nb::handle nu_d, nb::handle dnu_d) {
     const int n = model->n();
-    requireSize("q", q.size(), n);
-    requireSize("dq", dq.size(), n);
-    requireSize("tau_msr", tau_msr.size(), n);
-    requireSize("g_robot", g_robot.size(), n);
-    meas.q = q;
-    meas.dq = dq;
-    meas.tau_msr = tau_msr;
-    meas.g_robot = g_robot;
-    meas.contact_valid = contact_point.has_value();
-    if (contact_point) meas.contact = ContactPoint{contact_link, *contact_point};
-    meas.contact_age = contact_age;
-    ref.F_d = F_d;
-    ref.nu_d = nu_d;
-    ref.dnu_d = dnu_d;
+    meas.q = vecArg("q", q, n);
+    meas.dq = vecArg("dq", dq, n);
+    meas.tau_msr = vecArg("tau_msr", tau_msr, n);
+    meas.g_robot = vecArg("g_robot", g_robot, n);
+    meas.contact_valid = !contact_point.is_none();
+    if (meas.contact_valid) {
+      requireLink(contact_link, n);
+      meas.contact = ContactPoint{contact_link, vecArg("contact_point", contact_point, 3)};
+    }
+    meas.contact_age = finiteArg("contact_age", contact_age);
+    if (contact_age < 0) argError("contact_age: must be >= 0 s (got " + std::to_string(contact_age) + ")");
+    ref.F_d = finiteArg("F_d", F_d);
+    if (F_d <= 0) argError("F_d: must be > 0 N (got " + std::to_string(F_d) + ")");
+    ref.nu_d = vecArg("nu_d", nu_d, 2);
+    ref.dnu_d = vecArg("dnu_d", dnu_d, 2);
     const PipelineOutput& o = pipe->update(meas, ref);
     nb::dict d;
     d["tau"] = Vec(o.tau);
@@ -111,8 +186,10 @@ NB_MODULE(_hfvc, m) {
   nb::class_<RobotModel>(m, "RobotModel", "The robot's constant description (Pinocchio model, limits, geometry).")
       .def_static(
           "from_urdf",
-          [](const std::string& path, const std::optional<Vec>& armature) {
-            return std::make_shared<RobotModel>(RobotModel::fromUrdf(path, armature.value_or(Vec())));
+          [](const std::string& path, nb::handle armature) {
+            if (armature.is_none()) return std::make_shared<RobotModel>(RobotModel::fromUrdf(path));
+            const int n = RobotModel::fromUrdf(path).n();
+            return std::make_shared<RobotModel>(RobotModel::fromUrdf(path, vecArg("armature", armature, n)));
           },
           "urdf_path"_a, "armature"_a = nb::none(), "Loads a serial chain; armature [kg m^2] per joint.")
       .def_prop_ro("n", &RobotModel::n)
@@ -138,17 +215,20 @@ NB_MODULE(_hfvc, m) {
 
   m.def(
       "compute_dynamics",
-      [](const std::shared_ptr<RobotModel>& model, RobotData& d, const Vec& q, const Vec& dq) {
-        requireSize("q", q.size(), model->n());
-        requireSize("dq", dq.size(), model->n());
-        computeDynamics(*model, d, q, dq);
+      [](const std::shared_ptr<RobotModel>& model, RobotData& d, nb::handle q, nb::handle dq) {
+        requireData(*model, d);
+        const Vec qv = vecArg("q", q, model->n()), dqv = vecArg("dq", dq, model->n());
+        computeDynamics(*model, d, qv, dqv);
       },
       "model"_a, "data"_a, "q"_a, "dq"_a, "M, C, g, C dq, C^T dq, p at (q [rad], dq [rad/s]) into data.");
   m.def(
       "compute_contact_kinematics",
-      [](const std::shared_ptr<RobotModel>& model, RobotData& d, int link, const Eigen::Vector3d& p_link) {
-        model->validateContact(ContactPoint{link, p_link}, 1.0);
-        computeContactKinematics(*model, d, ContactPoint{link, p_link});
+      [](const std::shared_ptr<RobotModel>& model, RobotData& d, int link, nb::handle p_link) {
+        requireData(*model, d);
+        requireLink(link, model->n());
+        const ContactPoint c{link, vecArg("p_link", p_link, 3)};
+        model->validateContact(c, 1.0);
+        computeContactKinematics(*model, d, c);
       },
       "model"_a, "data"_a, "link"_a, "p_link"_a, "x_c, xdot_c, J_c, J_c' dq of a point of link k (1..n), after compute_dynamics.");
 
@@ -159,14 +239,18 @@ NB_MODULE(_hfvc, m) {
     PyObserver(int n, const Vec& K_I, double dt) : obs(n, ResidualObserverParams{K_I, dt}), state(obs.makeState()) {}
   };
   nb::class_<PyObserver>(m, "ResidualObserver", "The momentum residual r, eq. (7); keeps its state.")
-      .def(nb::init<int, const Vec&, double>(), "n"_a, "K_I"_a, "dt"_a = 1e-3, "K_I [1/s] per joint, dt [s].")
+      .def(
+          "__init__",
+          [](PyObserver* o, int n, nb::handle K_I, double dt) {
+            new (o) PyObserver(checkedN(n, 1), vecArg("K_I", K_I, n), dt);
+          },
+          "n"_a, "K_I"_a, "dt"_a = 1e-3, "K_I [1/s] per joint, dt [s].")
       .def(
           "update",
-          [](PyObserver& o, const Vec& p, const Vec& tau, const Vec& beta) {
-            requireSize("p", p.size(), o.obs.n());
-            requireSize("tau", tau.size(), o.obs.n());
-            requireSize("beta", beta.size(), o.obs.n());
-            o.obs.update(o.state, p, tau, beta);
+          [](PyObserver& o, nb::handle p, nb::handle tau, nb::handle beta) {
+            const int n = o.obs.n();
+            const Vec pv = vecArg("p", p, n), tv = vecArg("tau", tau, n), bv = vecArg("beta", beta, n);
+            o.obs.update(o.state, pv, tv, bv);
             return Vec(o.state.r);
           },
           "p"_a, "tau"_a, "beta"_a, "One sample: p = M dq, tau over the last sample, beta = C^T dq - g. Returns r.")
@@ -175,13 +259,14 @@ NB_MODULE(_hfvc, m) {
 
   // ---- estimator ----
   nb::class_<ForceEstimator>(m, "ForceEstimator", "F_hat = (J_c^T)^# r, eq. (9).")
-      .def(nb::init<int>(), "n"_a)
+      .def("__init__", [](ForceEstimator* e, int n) { new (e) ForceEstimator(checkedN(n, 3)); }, "n"_a)
       .def(
           "estimate",
-          [](ForceEstimator& e, const Mat& J_c, const Vec& r) {
-            if (J_c.rows() != 3) throw std::invalid_argument("J_c: must be 3 x n (got " + std::to_string(J_c.rows()) + " rows)");
+          [](ForceEstimator& e, nb::handle J_c, nb::handle r) {
+            const Mat J = matArg("J_c", J_c, 3, e.n());
+            const Vec rv = vecArg("r", r, e.n());
             ForceEstimate out;
-            e.estimate(J_c, r, out);
+            e.estimate(J, rv, out);
             nb::dict d;
             d["F"] = Eigen::Vector3d(out.F);
             d["sigma"] = Eigen::Vector3d(out.sigma);
@@ -200,8 +285,9 @@ NB_MODULE(_hfvc, m) {
       .def(nb::init<>())
       .def(
           "update",
-          [](PyFrame& f, const Eigen::Vector3d& F_hat) {
-            const FrameStatus s = f.frame.update(f.state, F_hat, f.R);
+          [](PyFrame& f, nb::handle F_hat) {
+            const Eigen::Vector3d F = vecArg("F_hat", F_hat, 3);
+            const FrameStatus s = f.frame.update(f.state, F, f.R);
             return std::make_pair(static_cast<int>(s), Eigen::Matrix3d(f.R));
           },
           "F_hat"_a, "Returns (status: 0 ok, 1 fallback, 2 no frame; R, world <- task).");
@@ -218,21 +304,25 @@ NB_MODULE(_hfvc, m) {
       .def(
           "__init__",
           [](PyController* c, int n, const std::optional<sim::Scenario>& s) {
-            new (c) PyController(n, (s ? s->controller : PipelineParams::defaults(n)).controllerParams());
+            new (c) PyController(checkedN(n, 1), (s ? s->controller : PipelineParams::defaults(n)).controllerParams());
           },
           "n"_a, "scenario"_a = nb::none(), "Gains from a scenario's controller.control, else the defaults.")
-      .def("reset", [](PyController& c, const Vec& q) { c.ctrl.reset(c.state, q); }, "q"_a,
+      .def("reset", [](PyController& c, nb::handle q) { c.ctrl.reset(c.state, vecArg("q", q, c.ctrl.n())); }, "q"_a,
            "Clears the integral; q is the null-space posture reference.")
       .def(
           "compute",
-          [](PyController& c, const RobotData& d, const Vec& q, const Vec& dq, const Eigen::Matrix3d& R,
-             const Eigen::Vector3d& F_hat, double F_d, const Eigen::Vector2d& nu_d,
-             const Eigen::Vector2d& dnu_d) -> std::optional<Vec> {
+          [](PyController& c, const RobotData& d, nb::handle q, nb::handle dq, nb::handle R, nb::handle F_hat,
+             double F_d, nb::handle nu_d, nb::handle dnu_d) -> std::optional<Vec> {
+            const int n = c.ctrl.n();
+            requireJoints("HybridController", n, d.M.rows());
+            const Vec qv = vecArg("q", q, n), dqv = vecArg("dq", dq, n);
+            const Eigen::Matrix3d Rm = matArg("R", R, 3, 3);
+            const Eigen::Vector3d F = vecArg("F_hat", F_hat, 3);
             ControlReference ref;
-            ref.F_d = F_d;
-            ref.nu_d = nu_d;
-            ref.dnu_d = dnu_d;
-            if (!c.ctrl.compute(d, q, dq, R, F_hat, ref, c.state, c.tau, c.diag)) return std::nullopt;
+            ref.F_d = finiteArg("F_d", F_d);
+            ref.nu_d = vecArg("nu_d", nu_d, 2);
+            ref.dnu_d = vecArg("dnu_d", dnu_d, 2);
+            if (!c.ctrl.compute(d, qv, dqv, Rm, F, ref, c.state, c.tau, c.diag)) return std::nullopt;
             return Vec(c.tau);
           },
           "data"_a, "q"_a, "dq"_a, "R"_a, "F_hat"_a, "F_d"_a, "nu_d"_a, "dnu_d"_a,
@@ -260,7 +350,14 @@ NB_MODULE(_hfvc, m) {
             in.joint_margin = joint_margin;
             in.joint_speed_ratio = joint_speed_ratio;
             in.contact_age = contact_age;
-            return std::make_pair(std::string(toString(s.sup.step(s.state, in))), std::string(toString(s.state.stop_reason)));
+            for (const auto& [name, x] : {std::pair{"force", force}, {"F_d", F_d}, {"contact_speed", contact_speed},
+                                          {"joint_speed", joint_speed}, {"joint_margin", joint_margin},
+                                          {"joint_speed_ratio", joint_speed_ratio}, {"contact_age", contact_age}})
+              finiteArg(name, x);
+            // in this order: the mode first, then the stop reason the same step set
+            const std::string mode = toString(s.sup.step(s.state, in));
+            const std::string reason = toString(s.state.stop_reason);
+            return std::make_pair(mode, reason);
           },
           "force"_a, "F_d"_a = 15.0, "can_engage"_a = true, "law_ok"_a = true, "contact_speed"_a = 0.0,
           "joint_speed"_a = 0.0, "joint_margin"_a = 1e9, "joint_speed_ratio"_a = 0.0, "contact_age"_a = 0.0,

@@ -4,6 +4,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include <cmath>
 #include <limits>
 
 namespace hfvc {
@@ -25,14 +26,13 @@ void HybridControllerParams::validate(int n) const {
 }
 
 HybridController::HybridController(int n, HybridControllerParams params)
-    : n_(n), params_(std::move(params)), X_(n, 3), Jpinv_(n, 3), q0_(n), a_(n) {
+    : n_(n), params_(std::move(params)), X_(n, 3), Jpinv_(n, 3), q0_(n), a_(n), tau_(n) {
   params_.validate(n);
   if (params_.K_PN.size() == 0) params_.K_PN = Eigen::VectorXd::Zero(n);
 }
 
 void HybridController::reset(HybridControllerState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const {
   s.e_nu.setZero();
-  s.has_R_prev = false;
   s.hold_integral = false;
   resetContactStiffness(params_.stiffness, params_.dt, s.stiffness);
   if (s.q_N.size() != n_) s.q_N.resize(n_);
@@ -45,6 +45,14 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
                                HybridControllerState& s, Eigen::Ref<Eigen::VectorXd> tau,
                                HybridControllerDiagnostics& diag) {
   const auto& J = data.J_c;
+  const bool sizes = q.size() == n_ && dq.size() == n_ && tau.size() == n_ && J.cols() == n_ && data.M.rows() == n_ &&
+                     data.M.cols() == n_ && s.q_N.size() == n_;
+  if (!sizes || !q.allFinite() || !dq.allFinite() || !R.allFinite() || !F_hat.allFinite() || !std::isfinite(ref.F_d) ||
+      !ref.nu_d.allFinite() || !ref.dnu_d.allFinite() || !data.M.allFinite() || !J.allFinite() ||
+      !data.xdot_c.allFinite() || !data.dJc_dq.allFinite() || !data.Cdq.allFinite() ||
+      (params_.include_gravity && !data.g.allFinite()))
+    return false;
+  if (!s.e_nu.allFinite()) s.e_nu.setZero();
 
   // Natural inertia at the contact, M_d = (J M^-1 J^T)^-1, and J^# = M^-1 J^T M_d.
   X_ = J.transpose();
@@ -87,21 +95,23 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   diag.a_c << nu_acc, -yf_acc;
 
   // Cartesian acceleration of the contact point, world frame.
-  Eigen::Vector3d x_acc = R * diag.a_c - data.dJc_dq;
-  if (params_.use_frame_rate && s.has_R_prev)
-    x_acc += ((R - s.R_prev) / params_.dt) * diag.tx_dot;
-  s.R_prev = R;
-  s.has_R_prev = true;
+  // (R_t' tx_c' is neglected, as in the paper: docs/method.md#frame-rate)
+  const Eigen::Vector3d x_acc = R * diag.a_c - data.dJc_dq;
 
   // a = J^# (x_acc - J q0) + q0,  q0 = -K_N dq + K_PN (q_N - q)   (= J^# x_acc + P_c q0).
   q0_ = params_.K_PN.cwiseProduct(s.q_N - q) - params_.K_N.cwiseProduct(dq);
   a_.noalias() = Jpinv_ * (x_acc - J * q0_);
   a_ += q0_;
 
-  tau.noalias() = data.M * a_;
-  tau += data.Cdq;
-  if (params_.include_gravity) tau += data.g;
-  tau.noalias() -= J.transpose() * F_hat;
+  tau_.noalias() = data.M * a_;
+  tau_ += data.Cdq;
+  if (params_.include_gravity) tau_ += data.g;
+  tau_.noalias() -= J.transpose() * F_hat;
+  if (!tau_.allFinite()) {  // overflow somewhere: refuse, and carry nothing to the next cycle
+    reset(s, s.q_N);
+    return false;
+  }
+  tau = tau_;
   return true;
 }
 

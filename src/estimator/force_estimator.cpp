@@ -19,6 +19,10 @@ ForceEstimator::ForceEstimator(int n, ForceEstimatorParams params)
 
 void ForceEstimator::estimate(const Eigen::Ref<const Eigen::Matrix<double, 3, Eigen::Dynamic>>& J_c,
                               const Eigen::Ref<const Eigen::VectorXd>& r, ForceEstimate& out) {
+  if (J_c.cols() != n_ || r.size() != n_ || !J_c.allFinite() || !r.allFinite()) {
+    out = ForceEstimate{};
+    return;
+  }
   // J_c^T = Q R (R upper triangular, 3 x 3). For r = J_c^T F: Q^T r = [R F; 0].
   Jt_ = J_c.transpose();
   qr_.compute(Jt_);

@@ -30,9 +30,23 @@ void ResidualObserver::reset(ResidualObserverState& s) const {
   s.samples = 0;
 }
 
-void ResidualObserver::update(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& p,
+void ResidualObserver::clear(ResidualObserverState& s) const {
+  reset(s);
+  s.bias.setZero();
+  s.tare_sum.setZero();
+  s.tare_remaining = 0;
+  s.tare_count = 0;
+  s.tared = false;
+}
+
+bool ResidualObserver::update(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& p,
                               const Eigen::Ref<const Eigen::VectorXd>& tau,
                               const Eigen::Ref<const Eigen::VectorXd>& beta) const {
+  if (p.size() != n_ || tau.size() != n_ || beta.size() != n_ || !p.allFinite() || !tau.allFinite() ||
+      !beta.allFinite()) {
+    clear(s);
+    return false;
+  }
   const double dt = params_.dt;
   if (s.samples == 0) {
     s.r_raw.setZero();
@@ -44,6 +58,10 @@ void ResidualObserver::update(ResidualObserverState& s, const Eigen::Ref<const E
     else
       s.delta -= (dt / 12.0) * (5.0 * beta + 8.0 * s.beta_prev - s.beta_prev2);
     s.r_raw = a_.cwiseProduct(s.r_raw) + b_.cwiseProduct(s.delta);
+    if (!s.r_raw.allFinite()) {
+      clear(s);
+      return false;
+    }
   }
   s.beta_prev2 = s.beta_prev;
   s.beta_prev = beta;
@@ -59,6 +77,11 @@ void ResidualObserver::update(ResidualObserverState& s, const Eigen::Ref<const E
     }
   }
   s.r = s.r_raw - s.bias;
+  if (!s.r.allFinite()) {  // a tare over huge (finite) samples
+    clear(s);
+    return false;
+  }
+  return true;
 }
 
 void ResidualObserver::startTare(ResidualObserverState& s, int samples) const {

@@ -1,144 +1,292 @@
+// The experiment runner: set-up, then one loop of sensors -> pipeline -> plant, with the log
+// streamed to sinks and the metrics accumulated row by row (bounded memory).
 #include "hfvc/sim/experiment.hpp"
 
 #include "hfvc/common/validation.hpp"
+
+#include <nlohmann/json.hpp>
 
 #include <Eigen/Dense>
 
 #include <algorithm>
 #include <chrono>
-#include <cstdint>
 #include <cmath>
-#include <cstdio>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <random>
 #include <stdexcept>
 
 namespace hfvc::sim {
 
-const std::vector<double>& Log::column(const std::string& name) const {
-  for (std::size_t i = 0; i < names.size(); ++i)
-    if (names[i] == name) return columns[i];
-  throw std::out_of_range("log: no column '" + name + "'");
-}
-
-void Log::writeCsv(const std::string& path) const {
-  FILE* f = std::fopen(path.c_str(), "w");
-  if (!f) throw std::runtime_error("log: cannot write '" + path + "'");
-  for (std::size_t i = 0; i < names.size(); ++i) std::fprintf(f, "%s%s", i ? "," : "", names[i].c_str());
-  std::fputc('\n', f);
-  const std::size_t state_col = std::find(names.begin(), names.end(), "state") - names.begin();
-  for (std::size_t r = 0; r < rows(); ++r) {
-    for (std::size_t i = 0; i < names.size(); ++i) {
-      if (i) std::fputc(',', f);
-      if (i == state_col)
-        std::fputs(toString(static_cast<Mode>(static_cast<int>(columns[i][r]))), f);
-      else
-        std::fprintf(f, "%.9g", columns[i][r]);
-    }
-    std::fputc('\n', f);
-  }
-  std::fclose(f);
-}
-
-void Log::writeNpy(const std::string& path) const {
-  std::string dict = "{'descr': [";
-  for (std::size_t i = 0; i < names.size(); ++i) dict += (i ? ", ('" : "('") + names[i] + "', '<f8')";
-  dict += "], 'fortran_order': False, 'shape': (" + std::to_string(rows()) + ",), }";
-  // magic, version, header length, then the dict padded with spaces and a newline to 64 bytes
-  const bool v2 = dict.size() + 1 + 10 > 65535;
-  const std::size_t preamble = v2 ? 12 : 10;
-  const std::size_t total = (preamble + dict.size() + 1 + 63) / 64 * 64;
-  dict.append(total - preamble - dict.size() - 1, ' ');
-  dict.push_back('\n');
-  std::string head = "\x93NUMPY";
-  head.push_back(static_cast<char>(v2 ? 2 : 1));
-  head.push_back('\0');
-  const std::size_t len = dict.size();
-  for (std::size_t b = 0; b < (v2 ? 4u : 2u); ++b) head.push_back(static_cast<char>((len >> (8 * b)) & 0xff));
-  static_assert(sizeof(double) == 8, "float64");
-  const std::uint16_t probe = 1;
-  if (*reinterpret_cast<const unsigned char*>(&probe) != 1) throw std::runtime_error("log: writeNpy needs a little-endian host");
-
-  FILE* f = std::fopen(path.c_str(), "wb");
-  if (!f) throw std::runtime_error("log: cannot write '" + path + "'");
-  bool ok = std::fwrite(head.data(), 1, head.size(), f) == head.size() &&
-            std::fwrite(dict.data(), 1, dict.size(), f) == dict.size();
-  // rows are records: transpose the columns in blocks
-  const std::size_t nc = names.size(), block = 1024;
-  std::vector<double> buf(block * nc);
-  for (std::size_t r0 = 0; ok && r0 < rows(); r0 += block) {
-    const std::size_t nr = std::min(block, rows() - r0);
-    for (std::size_t c = 0; c < nc; ++c)
-      for (std::size_t r = 0; r < nr; ++r) buf[r * nc + c] = columns[c][r0 + r];
-    ok = std::fwrite(buf.data(), sizeof(double), nr * nc, f) == nr * nc;
-  }
-  ok = (std::fclose(f) == 0) && ok;
-  if (!ok) throw std::runtime_error("log: writing '" + path + "' failed");
-}
-
 void RunResult::writeSummaryJson(const std::string& path) const {
+  auto num = [](double v) -> nlohmann::json { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  nlohmann::json j;
+  j["scenario"] = scenario_name;
+  j["wall_time_s"] = num(wall_time);
+  j["events"] = nlohmann::json::object();
+  for (const auto& [k, v] : events) j["events"][k] = num(v);
+  j["metrics"] = nlohmann::json::object();
+  for (const auto& [k, m] : metrics) j["metrics"][k] = {{"value", num(m.value)}, {"unit", m.unit}, {"description", m.description}};
   std::ofstream out(path);
   if (!out) throw std::runtime_error("summary: cannot write '" + path + "'");
-  out.precision(10);
-  auto num = [](double v) {
-    std::ostringstream os;
-    os.precision(10);
-    if (std::isfinite(v)) os << v; else os << "null";
-    return os.str();
-  };
-  out << "{\n  \"scenario\": \"" << scenario_name << "\",\n  \"wall_time_s\": " << num(wall_time) << ",\n  \"events\": {";
-  bool first = true;
-  for (const auto& [k, v] : events) {
-    out << (first ? "\n" : ",\n") << "    \"" << k << "\": " << num(v);
-    first = false;
-  }
-  out << "\n  },\n  \"metrics\": {";
-  first = true;
-  for (const auto& [k, m] : metrics) {
-    out << (first ? "\n" : ",\n") << "    \"" << k << "\": {\"value\": " << num(m.value) << ", \"unit\": \"" << m.unit
-        << "\", \"description\": \"" << m.description << "\"}";
-    first = false;
-  }
-  out << "\n  }\n}\n";
+  // invalid UTF-8 in a name is replaced, never an exception
+  out << j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
+  out.close();
+  if (!out) throw std::runtime_error("summary: writing '" + path + "' failed");
 }
 
 namespace {
 
 const double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-struct Columns {
-  Log& log;
-  std::vector<double> row;
-  void add(const std::string& name) { log.names.push_back(name); }
-  void addVec(const std::string& prefix, int n, int first = 1) {
-    for (int i = 0; i < n; ++i) add(prefix + std::to_string(first + i));
+// ---------------------------------------------------------------- one logged cycle
+/// Everything a log column or a metric reads at one logged cycle.
+struct Sample {
+  double t;
+  const PipelineOutput& out;
+  const RobotReadings& rd;
+  const PlantTruth& tr;
+  const ResidualObserverState& obs;
+  const ControlReference& ref;
+  const RobotModel& model;
+  bool engaged() const { return out.mode == Mode::kEngaged; }
+  double tauRatio() const {
+    double ratio = 0;
+    for (int i = 0; i < model.n(); ++i) ratio = std::max(ratio, std::abs(out.tau[i] + rd.g_robot[i]) / model.torqueLimit()[i]);
+    return ratio;
   }
-  void addXyz(const std::string& prefix) {
-    for (const char* c : {"_x", "_y", "_z"}) add(prefix + c);
+  double jointMargin() const {
+    double margin = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < model.n(); ++i)
+      margin = std::min({margin, model.positionUpper()[i] - tr.q[i], tr.q[i] - model.positionLower()[i]});
+    return margin;
   }
 };
 
-double rms(const std::vector<double>& v) {
-  if (v.empty()) return kNaN;
-  double s = 0;
-  for (double x : v) s += x * x;
-  return std::sqrt(s / static_cast<double>(v.size()));
+/// The log's columns, each declared once with how its value is computed.
+struct Column {
+  std::string name;
+  std::function<double(const Sample&)> value;
+};
+
+std::vector<Column> columns(int n) {
+  std::vector<Column> c;
+  auto add = [&](std::string name, std::function<double(const Sample&)> f) { c.push_back({std::move(name), std::move(f)}); };
+  auto joints = [&](const std::string& prefix, std::function<double(const Sample&, int)> f) {
+    for (int i = 0; i < n; ++i) add(prefix + std::to_string(i + 1), [f, i](const Sample& s) { return f(s, i); });
+  };
+  auto xyz = [&](const std::string& prefix, std::function<Eigen::Vector3d(const Sample&)> f) {
+    const char* axis[] = {"_x", "_y", "_z"};
+    for (int i = 0; i < 3; ++i) add(prefix + axis[i], [f, i](const Sample& s) { return f(s)[i]; });
+  };
+  auto code = [](auto e) { return static_cast<double>(static_cast<int>(e)); };
+  add("t", [](const Sample& s) { return s.t; });
+  add("state", [code](const Sample& s) { return code(s.out.mode); });
+  joints("q", [](const Sample& s, int i) { return s.rd.q[i]; });
+  joints("dq", [](const Sample& s, int i) { return s.rd.dq[i]; });
+  joints("tau", [](const Sample& s, int i) { return s.out.tau[i]; });
+  joints("r", [](const Sample& s, int i) { return s.obs.r[i]; });
+  xyz("Fhat", [](const Sample& s) { return s.out.force.F; });
+  xyz("F", [](const Sample& s) { return s.tr.contact_force; });
+  xyz("xc", [](const Sample& s) { return s.tr.contact_point; });
+  xyz("w", [](const Sample& s) { return Eigen::Vector3d(s.out.R.col(2)); });
+  add("nu_u", [](const Sample& s) { return s.engaged() ? s.out.control.nu[0] : kNaN; });
+  add("nu_v", [](const Sample& s) { return s.engaged() ? s.out.control.nu[1] : kNaN; });
+  add("nud_u", [](const Sample& s) { return s.ref.nu_d[0]; });
+  add("nud_v", [](const Sample& s) { return s.ref.nu_d[1]; });
+  add("Fhat_norm", [](const Sample& s) { return s.out.force.norm(); });
+  add("F_norm", [](const Sample& s) { return s.tr.contact_force.norm(); });
+  add("F_d", [](const Sample& s) { return s.out.F_d; });
+  xyz("u", [](const Sample& s) { return Eigen::Vector3d(s.out.R.col(0)); });
+  xyz("v", [](const Sample& s) { return Eigen::Vector3d(s.out.R.col(1)); });
+  xyz("xc_dot", [](const Sample& s) { return s.tr.contact_velocity; });
+  add("nu_true_u", [](const Sample& s) { return s.out.R.col(0).dot(s.tr.contact_velocity); });
+  add("nu_true_v", [](const Sample& s) { return s.out.R.col(1).dot(s.tr.contact_velocity); });
+  add("rank", [](const Sample& s) { return s.out.force.rank; });
+  add("sigma_min", [](const Sample& s) { return s.out.force.sigma_min(); });
+  add("contact_valid", [](const Sample& s) { return s.out.contact_available ? 1.0 : 0.0; });
+  add("contact_link", [](const Sample& s) { return s.out.contact_available ? s.out.contact.link : 0; });
+  add("frame_status", [code](const Sample& s) { return code(s.out.frame_status); });
+  add("saturated", [](const Sample& s) { return s.out.torque_saturated ? 1.0 : 0.0; });
+  add("tau_ratio", [](const Sample& s) { return s.tauRatio(); });
+  add("q_margin", [](const Sample& s) { return s.jointMargin(); });
+  add("stop_reason", [code](const Sample& s) { return code(s.out.stop_reason); });
+  add("engage_blocker", [code](const Sample& s) { return code(s.out.engage_blocker); });
+  add("F_d_capped", [](const Sample& s) { return s.out.F_d_capped ? 1.0 : 0.0; });
+  add("K_hat", [](const Sample& s) { return s.engaged() ? s.out.control.K_hat : kNaN; });
+  add("k_f_scale", [](const Sample& s) { return s.engaged() ? s.out.control.k_f_scale : kNaN; });
+  joints("q_true", [](const Sample& s, int i) { return s.tr.q[i]; });
+  return c;
+}
+
+double rmsOf(double sum_sq, std::size_t count) { return count ? std::sqrt(sum_sq / static_cast<double>(count)) : kNaN; }
+
+// ---------------------------------------------------------------- metrics, row by row
+/// Accumulates the metrics from the logged samples as they go by. Memory is bounded: only the
+/// contact points of the evaluation window are kept for the path fit, at most kMaxPoints of
+/// them (beyond that every other one is dropped and the stride doubles).
+class MetricsAccumulator {
+ public:
+  static constexpr std::size_t kMaxPoints = std::size_t(1) << 20;
+
+  explicit MetricsAccumulator(const Scenario& s) : s_(s), last_fast_(s.human.t_release) {}
+
+  void add(const Sample& x, double t_engage) {
+    const double T = x.t;
+    const double fn = x.tr.contact_force.norm(), fh = x.out.force.norm();
+    // engagement delay: from the start of the last crossing of engage_force (with a located
+    // contact) before engagement; earlier spikes that fell back within the dwell do not count
+    if (!(T > t_engage)) {
+      const bool above = x.out.contact_available && fh > s_.controller.supervisor.engage_force;
+      if (above && std::isnan(t_cross_)) t_cross_ = T;
+      if (!above) t_cross_ = kNaN;
+    }
+    const double w0 = t_engage + 1.0, w1 = s_.human.t_extra_push;
+    if (T >= w0 && T < w1) {
+      ++in_window_;
+      if (!x.engaged()) disengaged_ = true;
+      const double ef = fn - s_.reference.F_d, ee = fh - fn;
+      const double ev = std::hypot(x.out.R.col(0).dot(x.tr.contact_velocity) - x.ref.nu_d[0],
+                                   x.out.R.col(1).dot(x.tr.contact_velocity) - x.ref.nu_d[1]);
+      ef2_ += ef * ef;
+      ee2_ += ee * ee;
+      ev2_ += ev * ev;
+      u_sum_ += Eigen::Vector3d(x.out.R.col(0));
+      v_sum_ += Eigen::Vector3d(x.out.R.col(1));
+      if (window_index_++ % stride_ == 0) {
+        points_.push_back(x.tr.contact_point);
+        if (points_.size() >= kMaxPoints) thin();
+      }
+    }
+    if (T >= s_.human.t_release && x.tr.contact_velocity.norm() >= 0.005) last_fast_ = T;
+    const double ratio = x.tauRatio(), margin = x.jointMargin();
+    if (first_ || max_ratio_ < ratio) max_ratio_ = ratio;
+    if (first_ || margin < min_margin_) min_margin_ = margin;
+    first_ = false;
+  }
+
+  void finish(double t_engage, double t_stop, std::map<std::string, Metric>& m) const {
+    m["engage_delay"] = {t_engage - t_cross_, "s", "engagement after |F_hat| last crossed engage_force (with a located contact)"};
+    m["window_samples"] = {static_cast<double>(in_window_), "", "logged samples from engagement + 1 s to the extra push"};
+    m["disengaged_in_window"] = {disengaged_ ? 1.0 : 0.0, "", "1 if the controller left engagement in the window"};
+    m["rms_force_error"] = {rmsOf(ef2_, in_window_), "N", "RMS(|F| - F_d), true force"};
+    m["rms_estimate_error"] = {rmsOf(ee2_, in_window_), "N", "RMS(|F_hat| - |F|)"};
+    m["rms_velocity_error"] = {rmsOf(ev2_, in_window_), "m/s", "RMS |nu_true - nu_d| in the estimated (u, v) plane"};
+    if (in_window_ > 10) pathMetrics(m);
+    m["rest_time_after_release"] = {last_fast_ - s_.human.t_release, "s",
+                                    "time from the release until the contact speed stays below 5 mm/s"};
+    m["stop_delay"] = {t_stop - s_.human.t_release, "s", "from the start of the release to the stop"};
+    m["max_torque_ratio"] = {max_ratio_, "", "max_i |tau_i + g_i| / tau_max,i (1 = at the limit)"};
+    m["min_joint_margin"] = {min_margin_, "rad", "smallest distance of a true joint position to its limit"};
+  }
+
+ private:
+  void thin() {
+    std::size_t j = 0;
+    for (std::size_t i = 0; i < points_.size(); i += 2) points_[j++] = points_[i];
+    points_.resize(j);
+    stride_ *= 2;
+  }
+
+  // The contact path in the plane of the mean estimated (u, v): a line (slope nu_v / nu_u) or
+  // a circle (eq. (24)).
+  void pathMetrics(std::map<std::string, Metric>& m) const {
+    const Eigen::Vector3d u = u_sum_.normalized();
+    const Eigen::Vector3d v = (v_sum_ - v_sum_.dot(u) * u).normalized();
+    const Eigen::Index n = static_cast<Eigen::Index>(points_.size());
+    Eigen::VectorXd U(n), W(n);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      U[i] = u.dot(points_[i]);
+      W[i] = v.dot(points_[i]);
+    }
+    if (s_.reference.type == ReferenceType::kConstant) {
+      // least-squares line v = a + b u  (the paper's slope nu_v / nu_u)
+      Eigen::MatrixXd A(n, 2);
+      A.col(0).setOnes();
+      A.col(1) = U;
+      const Eigen::Vector2d ab = A.colPivHouseholderQr().solve(W);
+      const double expected = s_.reference.nu_d[1] / s_.reference.nu_d[0];
+      m["path_slope"] = {ab[1], "", "slope of the contact path in the (u, v) plane"};
+      m["path_slope_expected"] = {expected, "", "nu_d,v / nu_d,u"};
+      m["path_slope_error"] = {std::abs(ab[1] - expected), "", "|path_slope - path_slope_expected|"};
+      return;
+    }
+    // Kasa circle fit: u^2 + v^2 + D u + E v + F = 0
+    Eigen::MatrixXd A(n, 3);
+    A.col(0) = U;
+    A.col(1) = W;
+    A.col(2).setOnes();
+    const Eigen::VectorXd b = -(U.array().square() + W.array().square()).matrix();
+    const Eigen::Vector3d def = A.colPivHouseholderQr().solve(b);
+    const double cu = -def[0] / 2, cv = -def[1] / 2;
+    const double radius = std::sqrt(std::max(cu * cu + cv * cv - def[2], 0.0));
+    double angle = 0;
+    for (Eigen::Index i = 1; i < n; ++i) {
+      const double a0 = std::atan2(W[i - 1] - cv, U[i - 1] - cu), a1 = std::atan2(W[i] - cv, U[i] - cu);
+      double da = a1 - a0;
+      while (da > M_PI) da -= 2 * M_PI;
+      while (da < -M_PI) da += 2 * M_PI;
+      angle += da;
+    }
+    m["circle_radius"] = {radius, "m", "least-squares circle radius of the contact path"};
+    m["circle_radius_expected"] = {s_.reference.radius, "m", "rho of eq. (24)"};
+    m["circle_radius_error"] = {std::abs(radius - s_.reference.radius), "m", "|circle_radius - circle_radius_expected|"};
+    m["circle_laps"] = {std::abs(angle) / (2 * M_PI), "", "laps traced in the window"};
+    double rad_rms = 0;
+    for (Eigen::Index i = 0; i < n; ++i) rad_rms += std::pow(std::hypot(U[i] - cu, W[i] - cv) - radius, 2);
+    m["circle_rms_deviation"] = {std::sqrt(rad_rms / n), "m", "RMS radial deviation from the fitted circle"};
+  }
+
+  const Scenario& s_;
+  double t_cross_ = kNaN;
+  std::size_t in_window_ = 0, window_index_ = 0, stride_ = 1;
+  bool disengaged_ = false, first_ = true;
+  double ef2_ = 0, ee2_ = 0, ev2_ = 0;
+  Eigen::Vector3d u_sum_ = Eigen::Vector3d::Zero(), v_sum_ = Eigen::Vector3d::Zero();
+  std::vector<Eigen::Vector3d> points_;
+  double last_fast_, max_ratio_ = 0, min_margin_ = 0;
+};
+
+// ---------------------------------------------------------------- references
+/// nu_d and its derivative, timed from engagement (eq. (24) for the circle); zero before it.
+void setReference(const ReferenceParams& r, double t, double t_engage, ControlReference& ref) {
+  ref.nu_d.setZero();
+  ref.dnu_d.setZero();
+  if (std::isnan(t_engage)) return;
+  const double te = t - t_engage;
+  if (r.type == ReferenceType::kConstant) {
+    ref.nu_d = r.nu_d;
+    return;
+  }
+  const double omega = 2.0 * M_PI / r.period, rho = r.radius;
+  ref.nu_d << omega * rho * std::sin(omega * te), omega * rho * std::cos(omega * te);
+  ref.dnu_d << omega * omega * rho * std::cos(omega * te), -omega * omega * rho * std::sin(omega * te);
 }
 
 }  // namespace
 
-RunResult runExperiment(const Scenario& s) {
+std::vector<std::string> logColumnNames(int n) {
+  std::vector<std::string> names;
+  for (const auto& c : columns(n)) names.push_back(c.name);
+  return names;
+}
+
+std::uint64_t logRows(const Scenario& s) {
+  const long steps = std::lround(s.duration / s.controller.dt);
+  return static_cast<std::uint64_t>(steps / s.log_decimation + 1);
+}
+
+RunResult runExperiment(const Scenario& s, const RunOptions& options) {
   const auto wall0 = std::chrono::steady_clock::now();
   const RobotModel model = RobotModel::fromUrdf(s.urdf, s.armature);
   const int n = model.n();
   MujocoPlant plant(s.urdf, model, s.plant);
-  plant.reset(s.q0);
+  plant.reset(s.q0);  // TEMP-BITWISE
   HumanPartner human(s.human);
   DepthCamera camera(s.camera);
   ContactLocalizer localizer(model, s.localization);
   Pipeline pipe(model, s.controller);
-
   plant.setContact(s.touch, [&human](double t, const Eigen::Vector3d& x, const Eigen::Vector3d& xd) {
     return human.force(t, x, xd);
   });
@@ -147,30 +295,18 @@ RunResult runExperiment(const Scenario& s) {
 
   RunResult res;
   res.scenario_name = s.name;
-  Log& log = res.log;
-  Columns C{log, {}};
-  C.add("t");
-  C.add("state");
-  C.addVec("q", n);
-  C.addVec("dq", n);
-  C.addVec("tau", n);
-  C.addVec("r", n);
-  C.addXyz("Fhat");
-  C.addXyz("F");
-  C.addXyz("xc");
-  C.addXyz("w");
-  for (const char* c : {"nu_u", "nu_v", "nud_u", "nud_v", "Fhat_norm", "F_norm", "F_d"}) C.add(c);
-  C.addXyz("u");
-  C.addXyz("v");
-  C.addXyz("xc_dot");
-  for (const char* c : {"nu_true_u", "nu_true_v", "rank", "sigma_min", "contact_valid", "contact_link", "frame_status",
-                        "saturated", "tau_ratio", "q_margin", "stop_reason", "engage_blocker", "F_d_capped",
-                        "K_hat", "k_f_scale"})
-    C.add(c);
-  C.addVec("q_true", n);
-  log.columns.assign(log.names.size(), {});
-  const std::size_t expected_rows = static_cast<std::size_t>(s.duration / s.controller.dt / s.log_decimation) + 2;
-  for (auto& c : log.columns) c.reserve(expected_rows);
+  const std::vector<Column> cols = columns(n);
+  std::vector<std::string> names;
+  for (const auto& c : cols) names.push_back(c.name);
+  std::vector<LogSink*> sinks = options.sinks;
+  if (options.keep_log) {
+    sinks.push_back(&res.log);
+    res.log.begin(names);
+    for (auto& c : res.log.columns) c.reserve(logRows(s) + 1);
+  }
+  for (LogSink* k : options.sinks) k->begin(names);
+  std::vector<double> row(cols.size());
+  MetricsAccumulator metrics(s);
 
   Measurements meas;
   meas.resize(n);
@@ -178,14 +314,12 @@ RunResult runExperiment(const Scenario& s) {
   ref.F_d = s.reference.F_d;
   const double dt = s.controller.dt;
   const long steps = std::lround(s.duration / dt);
-  double t_engage = kNaN, t_located = kNaN, t_touch = kNaN, t_stop = kNaN, t_hold = kNaN;
-  const double omega = 2.0 * M_PI / s.reference.period, rho = s.reference.radius;
+  double t_engage = kNaN, t_located = kNaN, t_touch = kNaN, t_stop = kNaN, t_hold = kNaN, t_fix = kNaN;
 
   // fault injection (docs/safety.md): period jitter, skipped controller cycles, a NaN in dq
   std::mt19937 fault_rng(s.faults.seed);
   std::uniform_real_distribution<double> jitter(-s.faults.period_jitter, s.faults.period_jitter);
   const long k_nan = s.faults.nan_dq_at >= 0.0 ? std::lround(s.faults.nan_dq_at / dt) : -1;
-  double t_fix = kNaN;
 
   for (long k = 0; k <= steps; ++k) {
     // with jitter the clock is the plant's; otherwise k dt exactly
@@ -214,18 +348,7 @@ RunResult runExperiment(const Scenario& s) {
     }
     if (std::isnan(t_touch) && tr.contact_force.norm() > 0) t_touch = t;
 
-    // references, timed from engagement (eq. (24) for the circle)
-    ref.nu_d.setZero();
-    ref.dnu_d.setZero();
-    if (!std::isnan(t_engage)) {
-      const double te = t - t_engage;
-      if (s.reference.type == ReferenceType::kConstant) {
-        ref.nu_d = s.reference.nu_d;
-      } else {
-        ref.nu_d << omega * rho * std::sin(omega * te), omega * rho * std::cos(omega * te);
-        ref.dnu_d << omega * omega * rho * std::cos(omega * te), -omega * omega * rho * std::sin(omega * te);
-      }
-    }
+    setReference(s.reference, t, t_engage, ref);
     meas.contact_age = std::isnan(t_fix) ? 0.0 : t - t_fix;
     if (k == k_nan) meas.dq[0] = kNaN;
     const bool missed = s.faults.miss_every > 0 && (k + 1) % s.faults.miss_every == 0 && k > 0;
@@ -239,51 +362,10 @@ RunResult runExperiment(const Scenario& s) {
     }
 
     if (k % s.log_decimation == 0) {
-      auto& row = C.row;
-      row.clear();
-      row.push_back(t);
-      row.push_back(static_cast<double>(static_cast<int>(out.mode)));
-      for (int i = 0; i < n; ++i) row.push_back(rd.q[i]);
-      for (int i = 0; i < n; ++i) row.push_back(rd.dq[i]);
-      for (int i = 0; i < n; ++i) row.push_back(out.tau[i]);
-      for (int i = 0; i < n; ++i) row.push_back(pipe.observerState().r[i]);
-      for (int i = 0; i < 3; ++i) row.push_back(out.force.F[i]);
-      for (int i = 0; i < 3; ++i) row.push_back(tr.contact_force[i]);
-      for (int i = 0; i < 3; ++i) row.push_back(tr.contact_point[i]);
-      for (int i = 0; i < 3; ++i) row.push_back(out.R(i, 2));
-      const bool engaged = out.mode == Mode::kEngaged;
-      row.push_back(engaged ? out.control.nu[0] : kNaN);
-      row.push_back(engaged ? out.control.nu[1] : kNaN);
-      row.push_back(ref.nu_d[0]);
-      row.push_back(ref.nu_d[1]);
-      row.push_back(out.force.norm());
-      row.push_back(tr.contact_force.norm());
-      row.push_back(out.F_d);
-      for (int i = 0; i < 3; ++i) row.push_back(out.R(i, 0));
-      for (int i = 0; i < 3; ++i) row.push_back(out.R(i, 1));
-      for (int i = 0; i < 3; ++i) row.push_back(tr.contact_velocity[i]);
-      row.push_back(out.R.col(0).dot(tr.contact_velocity));
-      row.push_back(out.R.col(1).dot(tr.contact_velocity));
-      row.push_back(out.force.rank);
-      row.push_back(out.force.sigma_min());
-      row.push_back(out.contact_available ? 1.0 : 0.0);
-      row.push_back(out.contact_available ? out.contact.link : 0);
-      row.push_back(static_cast<double>(static_cast<int>(out.frame_status)));
-      row.push_back(out.torque_saturated ? 1.0 : 0.0);
-      double ratio = 0, margin = std::numeric_limits<double>::infinity();
-      for (int i = 0; i < n; ++i) {
-        ratio = std::max(ratio, std::abs(out.tau[i] + rd.g_robot[i]) / model.torqueLimit()[i]);
-        margin = std::min({margin, model.positionUpper()[i] - tr.q[i], tr.q[i] - model.positionLower()[i]});
-      }
-      row.push_back(ratio);
-      row.push_back(margin);
-      row.push_back(static_cast<double>(static_cast<int>(out.stop_reason)));
-      row.push_back(static_cast<double>(static_cast<int>(out.engage_blocker)));
-      row.push_back(out.F_d_capped ? 1.0 : 0.0);
-      row.push_back(engaged ? out.control.K_hat : kNaN);
-      row.push_back(engaged ? out.control.k_f_scale : kNaN);
-      for (int i = 0; i < n; ++i) row.push_back(tr.q[i]);
-      for (std::size_t i = 0; i < row.size(); ++i) log.columns[i].push_back(row[i]);
+      const Sample x{t, out, rd, tr, pipe.observerState(), ref, model};
+      for (std::size_t i = 0; i < cols.size(); ++i) row[i] = cols[i].value(x);
+      for (LogSink* k2 : sinks) k2->row(row);
+      metrics.add(x, t_engage);
     }
     if (k < steps) {
       if (s.faults.period_jitter > 0.0)
@@ -292,116 +374,13 @@ RunResult runExperiment(const Scenario& s) {
         plant.step(out.tau);
     }
   }
+  for (LogSink* k : sinks) k->end();
   res.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
 
-  // ---------------------------------------------------------------- metrics
   res.events = {{"t_touch", t_touch},     {"t_located", t_located}, {"t_engage", t_engage},
                 {"t_extra_push", s.human.t_extra_push}, {"t_release", s.human.t_release},
                 {"t_stop", t_stop},       {"t_hold", t_hold}};
-  const auto& T = log.column("t");
-  const auto& state = log.column("state");
-  const auto& fn = log.column("F_norm");
-  const auto& fh = log.column("Fhat_norm");
-  const auto& cv = log.column("contact_valid");
-  // engagement delay: from the start of the crossing of engage_force (with a located contact)
-  // that led to engagement, i.e. the last one before it; earlier noise spikes above the
-  // threshold that fell back within the dwell do not count
-  double t_cross = kNaN;
-  for (std::size_t i = 0; i < T.size() && !(T[i] > t_engage); ++i) {
-    const bool above = cv[i] > 0 && fh[i] > s.controller.supervisor.engage_force;
-    if (above && std::isnan(t_cross)) t_cross = T[i];
-    if (!above) t_cross = kNaN;
-  }
-  res.metrics["engage_delay"] = {t_engage - t_cross, "s",
-                                 "engagement after |F_hat| last crossed engage_force (with a located contact)"};
-  std::vector<double> ef, ee, ev, pu, pv;
-  const double w0 = t_engage + 1.0, w1 = s.human.t_extra_push;
-  Eigen::Vector3d u_mean = Eigen::Vector3d::Zero(), v_mean = Eigen::Vector3d::Zero();
-  const auto &ux = log.column("u_x"), &uy = log.column("u_y"), &uz = log.column("u_z");
-  const auto &vx = log.column("v_x"), &vy = log.column("v_y"), &vz = log.column("v_z");
-  const auto &nut_u = log.column("nu_true_u"), &nut_v = log.column("nu_true_v");
-  const auto &ndu = log.column("nud_u"), &ndv = log.column("nud_v");
-  std::size_t in_window = 0;
-  bool disengaged_in_window = false;
-  for (std::size_t i = 0; i < T.size(); ++i) {
-    if (!(T[i] >= w0 && T[i] < w1)) continue;
-    ++in_window;
-    if (static_cast<int>(state[i]) != static_cast<int>(Mode::kEngaged)) disengaged_in_window = true;
-    ef.push_back(fn[i] - s.reference.F_d);
-    ee.push_back(fh[i] - fn[i]);
-    ev.push_back(std::hypot(nut_u[i] - ndu[i], nut_v[i] - ndv[i]));
-    u_mean += Eigen::Vector3d(ux[i], uy[i], uz[i]);
-    v_mean += Eigen::Vector3d(vx[i], vy[i], vz[i]);
-  }
-  res.metrics["window_samples"] = {static_cast<double>(in_window), "", "logged samples from engagement + 1 s to the extra push"};
-  res.metrics["disengaged_in_window"] = {disengaged_in_window ? 1.0 : 0.0, "", "1 if the controller left engagement in the window"};
-  res.metrics["rms_force_error"] = {rms(ef), "N", "RMS(|F| - F_d), true force"};
-  res.metrics["rms_estimate_error"] = {rms(ee), "N", "RMS(|F_hat| - |F|)"};
-  res.metrics["rms_velocity_error"] = {rms(ev), "m/s", "RMS |nu_true - nu_d| in the estimated (u, v) plane"};
-  if (in_window > 10) {
-    u_mean.normalize();
-    v_mean = (v_mean - v_mean.dot(u_mean) * u_mean).normalized();
-    const auto &px = log.column("xc_x"), &py = log.column("xc_y"), &pz = log.column("xc_z");
-    for (std::size_t i = 0; i < T.size(); ++i) {
-      if (!(T[i] >= w0 && T[i] < w1)) continue;
-      const Eigen::Vector3d p(px[i], py[i], pz[i]);
-      pu.push_back(u_mean.dot(p));
-      pv.push_back(v_mean.dot(p));
-    }
-    const Eigen::Index m = static_cast<Eigen::Index>(pu.size());
-    const Eigen::Map<const Eigen::VectorXd> U(pu.data(), m), W(pv.data(), m);
-    if (s.reference.type == ReferenceType::kConstant) {
-      // least-squares line v = a + b u  (the paper's slope nu_v / nu_u)
-      Eigen::MatrixXd A(m, 2);
-      A.col(0).setOnes();
-      A.col(1) = U;
-      const Eigen::Vector2d ab = A.colPivHouseholderQr().solve(W);
-      res.metrics["path_slope"] = {ab[1], "", "slope of the contact path in the (u, v) plane"};
-      res.metrics["path_slope_expected"] = {s.reference.nu_d[1] / s.reference.nu_d[0], "", "nu_d,v / nu_d,u"};
-      res.metrics["path_slope_error"] = {std::abs(ab[1] - s.reference.nu_d[1] / s.reference.nu_d[0]), "",
-                                         "|path_slope - path_slope_expected|"};
-    } else {
-      // Kasa circle fit: u^2 + v^2 + D u + E v + F = 0
-      Eigen::MatrixXd A(m, 3);
-      A.col(0) = U;
-      A.col(1) = W;
-      A.col(2).setOnes();
-      const Eigen::VectorXd b = -(U.array().square() + W.array().square()).matrix();
-      const Eigen::Vector3d def = A.colPivHouseholderQr().solve(b);
-      const double cu = -def[0] / 2, cv2 = -def[1] / 2;
-      const double radius = std::sqrt(std::max(cu * cu + cv2 * cv2 - def[2], 0.0));
-      double angle = 0;
-      for (Eigen::Index i = 1; i < m; ++i) {
-        const double a0 = std::atan2(W[i - 1] - cv2, U[i - 1] - cu), a1 = std::atan2(W[i] - cv2, U[i] - cu);
-        double da = a1 - a0;
-        while (da > M_PI) da -= 2 * M_PI;
-        while (da < -M_PI) da += 2 * M_PI;
-        angle += da;
-      }
-      res.metrics["circle_radius"] = {radius, "m", "least-squares circle radius of the contact path"};
-      res.metrics["circle_radius_expected"] = {s.reference.radius, "m", "rho of eq. (24)"};
-      res.metrics["circle_radius_error"] = {std::abs(radius - s.reference.radius), "m",
-                                            "|circle_radius - circle_radius_expected|"};
-      res.metrics["circle_laps"] = {std::abs(angle) / (2 * M_PI), "", "laps traced in the window"};
-      double rad_rms = 0;
-      for (Eigen::Index i = 0; i < m; ++i) rad_rms += std::pow(std::hypot(U[i] - cu, W[i] - cv2) - radius, 2);
-      res.metrics["circle_rms_deviation"] = {std::sqrt(rad_rms / m), "m", "RMS radial deviation from the fitted circle"};
-    }
-  }
-  // stop after the release: time until the contact speed stays below 5 mm/s
-  const auto &sx = log.column("xc_dot_x"), &sy = log.column("xc_dot_y"), &sz = log.column("xc_dot_z");
-  double last_fast = s.human.t_release;
-  for (std::size_t i = 0; i < T.size(); ++i)
-    if (T[i] >= s.human.t_release && std::sqrt(sx[i] * sx[i] + sy[i] * sy[i] + sz[i] * sz[i]) >= 0.005) last_fast = T[i];
-  res.metrics["rest_time_after_release"] = {last_fast - s.human.t_release, "s",
-                                            "time from the release until the contact speed stays below 5 mm/s"};
-  res.metrics["stop_delay"] = {t_stop - s.human.t_release, "s", "from the start of the release to the stop"};
-  const auto& ratio = log.column("tau_ratio");
-  const auto& margin = log.column("q_margin");
-  res.metrics["max_torque_ratio"] = {*std::max_element(ratio.begin(), ratio.end()), "",
-                                     "max_i |tau_i + g_i| / tau_max,i (1 = at the limit)"};
-  res.metrics["min_joint_margin"] = {*std::min_element(margin.begin(), margin.end()), "rad",
-                                     "smallest distance of a true joint position to its limit"};
+  metrics.finish(t_engage, t_stop, res.metrics);
   return res;
 }
 

@@ -126,7 +126,10 @@ Schema buildSchema() {
   using V = const Eigen::VectorXd&;
   // ---- scenario
   S.entries.push_back({{"name", "string", "", "scenario", "any", "name printed in tables and figures"},
-                       [](const YAML::Node& v, Scenario& s, int, const std::string&) { s.name = v.Scalar(); }});
+                       [](const YAML::Node& v, Scenario& s, int, const std::string&) {
+                         if (!v.IsScalar()) throw ConfigError("name: must be a text (got " + yamlText(v) + ")");
+                         s.name = v.Scalar();
+                       }});
   S.number("duration", "s", "12", 0.0, 3600.0, true, false, "simulated time", [](Scenario& s) -> double& { return s.duration; });
   S.entries.push_back({{"robot.urdf", "string", "", "models/lwr4.urdf", "an existing file", "robot description (relative to the repository)"},
                        [](const YAML::Node& v, Scenario& s, int, const std::string& root) {
@@ -215,8 +218,6 @@ Schema buildSchema() {
   S.number("controller.control.stiffness.max_force_error", "N", "5", 0.0, 1e3, true, false,
            "the stiffness fit is frozen while |F_d - |F_hat|| exceeds this (pushes, releases)",
            [](Scenario& s) -> double& { return s.controller.control.stiffness.max_force_error; });
-  S.boolean("controller.control.use_frame_rate", "false", "include the Rdot_t term (the paper neglects it)",
-            [](Scenario& s) -> bool& { return s.controller.control.use_frame_rate; });
   S.boolean("controller.robot_compensates_gravity", "true", "the robot adds g(q) to the command (LWR4 FRI)",
             [](Scenario& s) -> bool& { return s.controller.robot_compensates_gravity; });
   S.number("controller.supervisor.engage_force", "N", "5", 0.0, 1e3, true, false, "engage above this |F_hat|",
@@ -251,6 +252,15 @@ Schema buildSchema() {
   S.number("controller.min_engage_sigma", "m", "0.05", 0.0, 1.0, true, false,
            "smallest singular value of J_c that may engage",
            [](Scenario& s) -> double& { return s.controller.min_engage_sigma; });
+  S.number("controller.input_bounds.position_margin", "rad", "0.5", 0.0, 10.0, false, false,
+           "a measured q outside the joint limits by more than this is invalid input (kFault, implausible_input)",
+           [](Scenario& s) -> double& { return s.controller.input_bounds.position_margin; });
+  S.number("controller.input_bounds.velocity_factor", "", "3", 0.0, 100.0, true, false,
+           "a measured |dq_i| above this multiple of the joint's velocity limit is invalid input",
+           [](Scenario& s) -> double& { return s.controller.input_bounds.velocity_factor; });
+  S.number("controller.input_bounds.torque_factor", "", "3", 0.0, 100.0, true, false,
+           "a measured |tau_i| or |g_i| above this multiple of the joint's torque limit is invalid input",
+           [](Scenario& s) -> double& { return s.controller.input_bounds.torque_factor; });
   S.number("controller.supervisor.max_force", "N", "80", 0.0, 1e4, true, false,
            "estimated-force safety threshold while engaged; above it: stop (must exceed engage_force)",
            [](Scenario& s) -> double& { return s.controller.supervisor.max_force; });
@@ -402,15 +412,48 @@ const Schema& schema() {
   return s;
 }
 
-void flatten(const YAML::Node& node, const std::string& prefix, std::map<std::string, YAML::Node>& out) {
+/// A key as found in the file, with the line it is on (1-based).
+struct Found {
+  YAML::Node node;
+  int line = 0;
+};
+
+// Flattens nested maps to dotted keys. A key given twice, literally (two `duration:`) or as a
+// nested and a dotted spelling (`reference: {nu_d: ...}` and `reference.nu_d:`), is an error
+// naming the key and both lines: YAML itself would keep only one of them, silently.
+void flatten(const YAML::Node& node, const std::string& prefix, std::map<std::string, Found>& out) {
   if (node.IsMap()) {
     for (const auto& kv : node) {
-      const std::string k = kv.first.as<std::string>();
-      flatten(kv.second, prefix.empty() ? k : prefix + "." + k, out);
+      if (!kv.first.IsScalar()) throw ConfigError((prefix.empty() ? "" : prefix + ": ") + "a key must be a name (got " + yamlText(kv.first) + ")");
+      const std::string k = kv.first.Scalar();
+      const std::string key = prefix.empty() ? k : prefix + "." + k;
+      const int line = kv.first.Mark().line + 1;
+      if (kv.second.IsMap()) {
+        flatten(kv.second, key, out);
+        continue;
+      }
+      if (const auto it = out.find(key); it != out.end())
+        throw ConfigError(key + ": given twice, on line " + std::to_string(it->second.line) + " and on line " +
+                          std::to_string(line));
+      // a nested spelling of a key that is also given as a whole section, or vice versa
+      for (const auto& [other, f] : out)
+        if (other.rfind(key + ".", 0) == 0 || key.rfind(other + ".", 0) == 0)
+          throw ConfigError(key + ": conflicts with " + other + " (line " + std::to_string(f.line) + ") on line " +
+                            std::to_string(line));
+      out[key] = {kv.second, line};
     }
   } else if (!prefix.empty()) {
-    out[prefix] = node;
+    out[prefix] = {node, node.Mark().line + 1};
   }
+}
+
+// Keys that existed once, with what replaced them.
+const std::map<std::string, std::string>& removedKeys() {
+  static const std::map<std::string, std::string> m = {
+      {"controller.control.use_frame_rate",
+       "removed: the R_t' term of a noisy frame stopped the arm, and is neglected as in the paper (docs/method.md#frame-rate)"},
+  };
+  return m;
 }
 
 }  // namespace
@@ -434,9 +477,14 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   } catch (const YAML::Exception& e) {
     throw ConfigError("scenario: '" + yaml_path + "' is not valid YAML: " + e.what());
   }
-  if (root && !root.IsNull() && !root.IsMap()) throw ConfigError("scenario: '" + yaml_path + "' must be a mapping of keys");
+  if (!root || root.IsNull() || (root.IsMap() && root.size() == 0))
+    throw ConfigError("scenario: '" + yaml_path + "' is empty; a scenario names at least its robot and its task "
+                      "(start from one in experiments/)");
+  if (!root.IsMap()) throw ConfigError("scenario: '" + yaml_path + "' must be a mapping of keys");
+  std::map<std::string, Found> found;
+  flatten(root, "", found);
   std::map<std::string, YAML::Node> values;
-  if (root && root.IsMap()) flatten(root, "", values);
+  for (const auto& [key, f] : found) values[key] = f.node;
   for (const auto& [key, text] : overrides) {
     try {
       values[key] = YAML::Load(text);
@@ -448,6 +496,7 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   for (const auto& e : schema().entries) known.insert(e.spec.key);
   for (const auto& [key, node] : values) {
     (void)node;
+    if (const auto r = removedKeys().find(key); r != removedKeys().end()) throw ConfigError(key + ": " + r->second);
     if (!known.count(key)) {
       std::string hint;
       const std::string section = key.substr(0, key.rfind('.') == std::string::npos ? 0 : key.rfind('.'));

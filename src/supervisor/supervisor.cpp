@@ -25,6 +25,9 @@ const char* toString(StopReason r) {
     case StopReason::kNonFinite: return "non_finite";
     case StopReason::kJointLimit: return "joint_limit";
     case StopReason::kCameraTimeout: return "camera_timeout";
+    case StopReason::kImplausibleInput: return "implausible_input";
+    case StopReason::kInvalidContact: return "invalid_contact";
+    case StopReason::kNonFiniteTorque: return "non_finite_torque";
   }
   return "unknown";
 }
@@ -62,12 +65,17 @@ void Supervisor::enter(SupervisorState& s, Mode m, StopReason why) const {
   ++s.transitions;
 }
 
+void Supervisor::fault(SupervisorState& s, StopReason why) const {
+  s.entered = false;
+  if (s.mode != Mode::kFault) enter(s, Mode::kFault, why == StopReason::kNone ? StopReason::kNonFinite : why);
+}
+
 Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
   const auto& p = params_;
   s.entered = false;
   s.in_mode += p.dt;
   if (!in.inputs_finite) {
-    if (s.mode != Mode::kFault) enter(s, Mode::kFault, StopReason::kNonFinite);
+    if (s.mode != Mode::kFault) enter(s, Mode::kFault, in.input_fault == StopReason::kNone ? StopReason::kNonFinite : in.input_fault);
     return s.mode;
   }
   // A dwell timer: counts while `cond` holds, resets otherwise; true once it reaches `time`.

@@ -50,7 +50,6 @@ struct HybridControllerParams {
   /// Anti-windup: each component of e_nu is clamped to +-integral_limit [m], (0, 10].
   double integral_limit = 0.05;
   bool include_gravity = false;   ///< add g(q) to tau (false: the robot compensates gravity itself)
-  bool use_frame_rate = false;    ///< include Rdot_t tx_c' (false: neglected as in the paper)
   /// Refuse to compute when the smallest eigenvalue of J_c M^-1 J_c^T is below this
   /// [1/kg], (0, 1e3]: the contact is at a (near-)singular configuration.
   double min_inverse_inertia = 1e-4;
@@ -70,8 +69,6 @@ struct ControlReference {
 
 struct HybridControllerState {
   Eigen::Vector2d e_nu = Eigen::Vector2d::Zero();   ///< int (nud - nu) dt [m]
-  Eigen::Matrix3d R_prev = Eigen::Matrix3d::Identity();
-  bool has_R_prev = false;
   Eigen::VectorXd q_N;       ///< n null-space posture reference [rad] (sized by reset())
   /// Anti-windup by conditional integration: when set (the caller clipped last cycle's torque
   /// at the actuator limits), compute() does not integrate the velocity error this cycle.
@@ -95,6 +92,7 @@ struct HybridControllerDiagnostics {
 class HybridController {
  public:
   HybridController(int n, HybridControllerParams params);  ///< validates; allocates workspace
+  int n() const { return n_; }
 
   /// Clears the integral and Rdot history and sets the posture reference q_N to `q` (size n,
   /// [rad]). Sizes q_N on its first call only: later calls do not allocate.
@@ -102,7 +100,10 @@ class HybridController {
 
   /// One cycle. `data` holds computeDynamics + computeContactKinematics at (q [rad], dq [rad/s]);
   /// R is the task frame (world <- task), F_hat the estimated force [N, world].
-  /// Writes tau (size n) [N m]. Returns false (tau untouched) if the contact is singular.
+  /// Writes tau (size n) [N m]. Returns false (tau untouched) if the contact is singular, if an
+  /// input (q, dq, R, F_hat, the reference, data's M, J_c, xdot_c, J_c' dq) has a wrong size or a
+  /// non-finite entry, or if the torque would not be finite; in the last case the integral and
+  /// the stiffness fit restart, so nothing non-finite is carried to the next cycle.
   /// Precondition: reset(s, ...) was called once. No allocation.
   bool compute(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                const Eigen::Ref<const Eigen::VectorXd>& dq, const Eigen::Matrix3d& R,
@@ -116,7 +117,7 @@ class HybridController {
   HybridControllerParams params_;
   Eigen::Matrix<double, Eigen::Dynamic, 3> X_;      ///< M^-1 J_c^T
   Eigen::Matrix<double, Eigen::Dynamic, 3> Jpinv_;  ///< J_c^# (inertia-weighted)
-  Eigen::VectorXd q0_, a_;
+  Eigen::VectorXd q0_, a_, tau_;
   Eigen::LLT<Eigen::Matrix3d> lambda_llt_;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_;
 };

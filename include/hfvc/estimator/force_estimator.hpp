@@ -38,10 +38,12 @@ class ForceEstimator {
   ForceEstimator(int n, ForceEstimatorParams params = {});  ///< validates; allocates workspace
 
   /// J_c: 3 x n contact Jacobian (world); r: n residual [N m]. Writes `out`. No allocation.
+  /// A wrong size or a non-finite entry gives rank 0 and F = 0 (refused, nothing carried over).
   void estimate(const Eigen::Ref<const Eigen::Matrix<double, 3, Eigen::Dynamic>>& J_c,
                 const Eigen::Ref<const Eigen::VectorXd>& r, ForceEstimate& out);
 
   const ForceEstimatorParams& params() const { return params_; }
+  int n() const { return n_; }
 
  private:
   int n_;

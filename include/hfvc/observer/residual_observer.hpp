@@ -66,10 +66,15 @@ class ResidualObserver {
   ResidualObserverState makeState() const;
   /// Restarts the integral: the next update() takes its momentum as p(0). Keeps the bias.
   void reset(ResidualObserverState& s) const;
+  /// reset() and forgets the bias and any tare in progress (s.tared = false). No allocation.
+  void clear(ResidualObserverState& s) const;
 
   /// One sample. p = M dq [N m s]; tau = torque that acted on the joints over the last
   /// sample [N m]; beta = C^T dq - g [N m]. All of size n. Writes s.r. No allocation.
-  void update(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& p,
+  /// Refuses a sample of the wrong size or with a non-finite entry, and a sample that would make
+  /// the residual non-finite (overflow): it then clear()s the state (r = 0, the bias and the tare
+  /// forgotten, the next sample restarts the integral) and returns false.
+  bool update(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& p,
               const Eigen::Ref<const Eigen::VectorXd>& tau, const Eigen::Ref<const Eigen::VectorXd>& beta) const;
 
   /// Averages the next `samples` (>= 1) raw residuals into the bias. No allocation.

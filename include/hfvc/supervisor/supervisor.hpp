@@ -8,7 +8,7 @@
 //              max_joint_speed_ratio of its limit; or no camera fix for camera_timeout──► kStopping
 //   kStopping ──contact and joints at rest for rest_time, or after max_brake_time──► kHold
 //   kHold ──|F_hat| < engage_force for rearm_time (the person has let go)──────────► kIdle
-//   any ──non-finite input─────────────────────────────────────────────────────────► kFault
+//   any ──invalid input (non-finite, implausible, bad contact) or a non-finite torque──► kFault
 //
 // The release test is armed only once |F_hat| has stayed above release_ratio·F_d + arm_margin
 // for arm_time after engagement (engagement happens at 5 N, below the 7.5 N release level). Every
@@ -31,6 +31,9 @@ enum class StopReason {
   kNonFinite = 5,    ///< a non-finite measurement (kFault)
   kJointLimit = 6,   ///< a joint came within min_joint_margin of a limit or exceeded its speed share
   kCameraTimeout = 7,  ///< no camera localization for camera_timeout
+  kImplausibleInput = 8,  ///< a measurement of the wrong size or outside its plausibility bounds (kFault)
+  kInvalidContact = 9,    ///< a contact link out of range, or a non-finite point or age (kFault)
+  kNonFiniteTorque = 10,  ///< the computed torque was not finite (kFault; zero torque commanded)
 };
 const char* toString(StopReason r);
 
@@ -76,7 +79,8 @@ struct SupervisorInput {
   double joint_margin = 1e9;   ///< min_i distance of q_i to its nearer limit [rad]
   double joint_speed_ratio = 0.0;  ///< max_i |dq_i| / dq_max,i
   double contact_age = 0.0;    ///< [s] since the camera last located the contact
-  bool inputs_finite = true;   ///< all measurements finite
+  bool inputs_finite = true;   ///< all measurements valid (finite and plausible)
+  StopReason input_fault = StopReason::kNonFinite;  ///< the reason given when !inputs_finite
 };
 
 struct SupervisorState {
@@ -96,6 +100,9 @@ class Supervisor {
   /// Advances one period. Returns the new mode; sets s.entered when it changed. No allocation.
   Mode step(SupervisorState& s, const SupervisorInput& in) const;
   void reset(SupervisorState& s) const { s = SupervisorState{}; }
+  /// Enters kFault at once with `why` (a fault found after step() in the same cycle, e.g. a
+  /// non-finite torque). No allocation.
+  void fault(SupervisorState& s, StopReason why) const;
   const SupervisorParams& params() const { return params_; }
 
  private:
