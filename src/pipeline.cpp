@@ -51,6 +51,9 @@ void PipelineParams::validate(int n) const {
   requireRange("max_desired_force", max_desired_force, 0.0, supervisor.max_force - 1e-9, true, "N");
   requireRange("min_engage_sigma", min_engage_sigma, 0.0, 1.0, true, "m");
   input_bounds.validate();
+  if (contact_fixes < 0 || contact_fixes > 1000000)
+    throw ConfigError("contact_fixes: must be an integer in [0, 1000000] (got " + std::to_string(contact_fixes) + ")");
+  requireRange("contact_gap", contact_gap, 0.0, 60.0, true, "s");
 }
 
 const char* toString(EngageBlocker b) {
@@ -98,6 +101,8 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params)
   tau_in_ = beta_ = g_used_ = q_hold_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
   q_h1_ = q_h2_ = tau_h1_ = g_h1_ = dq_c_ = p_c_ = Eigen::VectorXd::Zero(n);
   M_h1_ = Eigen::MatrixXd::Zero(n, n);
+  fix_mean_ = Eigen::Matrix3Xd::Zero(3, n);
+  fix_count_ = Eigen::VectorXd::Zero(n);
   controller_.reset(ctrl_state_, Eigen::VectorXd::Zero(n));  // sizes the state once
 }
 
@@ -111,10 +116,28 @@ void Pipeline::reset() noexcept {
   contact_age_ = 0.0;
   tau_applied_prev_.setZero();
   g_used_.setZero();
+  clearContactMean();
   Eigen::VectorXd tau = std::move(out_.tau);
   out_ = PipelineOutput{};
   out_.tau = std::move(tau);
   out_.tau.setZero();
+}
+
+void Pipeline::clearContactMean() noexcept {
+  fix_count_.setZero();
+  mean_link_ = 0;
+}
+
+void Pipeline::addContactFix(const ContactPoint& c) noexcept {
+  const int k = c.link - 1;
+  fix_count_[k] += 1.0;
+  if (fix_count_[k] == 1.0) {
+    fix_mean_.col(k) = c.p_link;
+  } else {
+    const double weight = 1.0 / std::min(fix_count_[k], static_cast<double>(params_.contact_fixes));
+    fix_mean_.col(k) += weight * (c.p_link - fix_mean_.col(k));
+  }
+  if (mean_link_ == 0 || fix_count_[k] > fix_count_[mean_link_ - 1]) mean_link_ = c.link;
 }
 
 namespace {
@@ -165,6 +188,7 @@ const PipelineOutput& Pipeline::fault(StopReason why) noexcept {
   tau_applied_prev_.setZero();
   if (params_.robot_compensates_gravity && g_used_.allFinite()) tau_applied_prev_ = g_used_;
   has_hold_ = false;  // kFault holds the posture of the next valid cycle
+  clearContactMean();  // the touch is over
   return out_;
 }
 
@@ -231,10 +255,28 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
   }
   const bool observer_ready = params_.tare_time <= 0.0 || obs_state_.tared;
 
-  // ---- contact point: latched while engaged or stopping, else the latest located one ----
+  // ---- contact point: the mean of the touch's camera fixes (link frame), kept while engaged or
+  // stopping; with contact_fixes = 0 the paper's: latched while engaged, else the latest fix ----
   const bool latched = sup_state_.mode == Mode::kEngaged || sup_state_.mode == Mode::kStopping;
+  if (params_.contact_fixes > 0 && meas.contact_valid) {
+    // a new fix: its age restarted (a caller that always reports 0 adds every cycle, which
+    // weights each fix by how long it was held)
+    const bool new_fix = !(meas.contact_age > last_fix_age_);
+    if (new_fix) {
+      // the time since the previous fix, as counted last cycle: a long gap while not engaged
+      // means the hand left, and this fix starts a new touch
+      if (!latched && contact_age_ + params_.dt > params_.contact_gap) clearContactMean();
+      addContactFix(meas.contact);
+    }
+  }
+  last_fix_age_ = meas.contact_valid ? meas.contact_age : std::numeric_limits<double>::infinity();
   out_.contact_available = latched || meas.contact_valid;
-  if (out_.contact_available) out_.contact = latched ? latched_ : meas.contact;
+  if (out_.contact_available) {
+    if (params_.contact_fixes > 0 && mean_link_ > 0)
+      out_.contact = ContactPoint{mean_link_, fix_mean_.col(mean_link_ - 1)};
+    else
+      out_.contact = latched ? latched_ : meas.contact;
+  }
 
   // ---- estimator ----
   if (out_.contact_available) {
@@ -301,6 +343,7 @@ const PipelineOutput& Pipeline::update(const Measurements& meas, const ControlRe
       controller_.reset(ctrl_state_, q);  // posture reference: q at engagement
     }
     if (mode == Mode::kIdle || mode == Mode::kHold) has_hold_ = false;
+    if (mode == Mode::kHold || mode == Mode::kFault) clearContactMean();  // the touch is over
   }
   if (!has_hold_) {
     q_hold_ = q;

@@ -23,6 +23,8 @@
 #include "hfvc/observer/residual_observer.hpp"
 #include "hfvc/supervisor/supervisor.hpp"
 
+#include <limits>
+
 namespace hfvc {
 
 /// Which torque feeds the residual (docs/method.md#residual-inputs).
@@ -85,6 +87,15 @@ struct PipelineParams {
   /// (PipelineOutput::engage_blocker = kIllConditioned).
   double min_engage_sigma = 0.05;
   InputBounds input_bounds;
+  /// Camera fixes averaged into the contact point, [0, 1e6]. The contact does not move on the
+  /// link, so each fix of one touch measures the same point of the link frame: the pipeline uses
+  /// the running mean of the fixes (in the link frame, on the link most of them were located on)
+  /// while idle and keeps averaging while engaged. Beyond this many fixes on a link the mean
+  /// forgets with weight 1/contact_fixes. 0: the paper's single fix, latched at engagement.
+  int contact_fixes = 300;
+  /// [s] while not engaged, a fix arriving more than this after the previous one starts a new
+  /// touch (a new mean), (0, 60]. Leaving engagement (entering hold) also starts a new one.
+  double contact_gap = 0.2;
 
   /// `control` with the fields the pipeline owns filled in: dt, include_gravity (from
   /// robot_compensates_gravity) and stiffness.observer_rate (the smallest observer gain K_I).
@@ -177,6 +188,8 @@ class Pipeline {
   /// StopReason::kNone if the inputs are valid, else why not (non-finite, implausible, contact).
   StopReason checkInputs(const Measurements& meas, const ControlReference& ref) const;
   const PipelineOutput& fault(StopReason why) noexcept;  ///< zero torque, kFault
+  void addContactFix(const ContactPoint& c) noexcept;
+  void clearContactMean() noexcept;
 
   const RobotModel& model_;
   PipelineParams params_;
@@ -204,6 +217,11 @@ class Pipeline {
   int history_ = 0;
   double contact_age_ = 0.0;  ///< [s] age of the camera fix (see Measurements::contact_age)
   ContactPoint latched_;
+  // running mean of the camera fixes of the current touch, per link (link frame), and the counts
+  Eigen::Matrix3Xd fix_mean_;
+  Eigen::VectorXd fix_count_;
+  int mean_link_ = 0;  ///< the link with the most fixes (0: none yet)
+  double last_fix_age_ = std::numeric_limits<double>::infinity();  ///< previous cycle's contact_age
   bool has_hold_ = false;
 };
 

@@ -50,7 +50,8 @@ std::string shapeText(const std::vector<Eigen::Index>& shape) {
 
 /// arg as a C-contiguous float64 array of exactly `shape`, all finite.
 nb::ndarray<const double, nb::c_contig, nb::device::cpu> arrayArg(const char* name, nb::handle arg,
-                                                                   const std::vector<Eigen::Index>& shape) {
+                                                                   const std::vector<Eigen::Index>& shape,
+                                                                   bool finite = true) {
   const nb::module_ np = nb::module_::import_("numpy");
   nb::object a;
   try {
@@ -61,21 +62,21 @@ nb::ndarray<const double, nb::c_contig, nb::device::cpu> arrayArg(const char* na
   const std::string kind = nb::cast<std::string>(a.attr("dtype").attr("kind"));
   if (kind != "f" && kind != "i" && kind != "u")
     argError(std::string(name) + ": expected a float array of shape " + shapeText(shape) + " (got dtype " +
-             nb::cast<std::string>(nb::str(a.attr("dtype"))) + ")");
+             nb::cast<std::string>(a.attr("dtype").attr("name")) + ")");
   const auto got_t = nb::cast<std::vector<Eigen::Index>>(a.attr("shape"));
   if (got_t != shape)
     argError(std::string(name) + ": expected shape " + shapeText(shape) + " (got " + shapeText(got_t) + ")");
   nb::object c = np.attr("ascontiguousarray")(a, "dtype"_a = np.attr("float64"));
   auto arr = nb::cast<nb::ndarray<const double, nb::c_contig, nb::device::cpu>>(c);
-  for (std::size_t i = 0; i < arr.size(); ++i)
+  for (std::size_t i = 0; finite && i < arr.size(); ++i)
     if (!std::isfinite(arr.data()[i]))
       argError(std::string(name) + ": must be finite (got " + std::to_string(arr.data()[i]) + " at flat index " +
                std::to_string(i) + ")");
   return arr;
 }
 
-Vec vecArg(const char* name, nb::handle arg, Eigen::Index n) {
-  const auto a = arrayArg(name, arg, {n});
+Vec vecArg(const char* name, nb::handle arg, Eigen::Index n, bool finite = true) {
+  const auto a = arrayArg(name, arg, {n}, finite);
   return Eigen::Map<const Vec>(a.data(), n);
 }
 
@@ -90,8 +91,7 @@ double finiteArg(const char* name, double x) {
 }
 
 void requireData(const RobotModel& model, const RobotData& d) {
-  if (d.M.rows() != model.n() || static_cast<int>(d.pin.oMi.size()) != model.pinocchio().njoints ||
-      static_cast<int>(d.pin.oMf.size()) != model.pinocchio().nframes)
+  if (d.model != &model)
     argError("data: was made for another robot (" + std::to_string(d.M.rows()) + " joints) than model (" +
              std::to_string(model.n()) + " joints); make it with RobotData(model)");
 }
@@ -127,24 +127,22 @@ struct PyPipeline {
     meas.resize(model->n());
   }
 
+  // Shapes and dtypes are checked here (ValueError). Values are the pipeline's to judge, as in
+  // C++: a NaN, an implausible sample or a contact on no link is a fault (mode "fault", zero
+  // torque, the stop reason says which), never an exception in the control loop.
   nb::dict update(nb::handle q, nb::handle dq, nb::handle tau_msr, nb::handle g_robot, int contact_link,
                   nb::handle contact_point, double contact_age, double F_d, nb::handle nu_d, nb::handle dnu_d) {
     const int n = model->n();
-    meas.q = vecArg("q", q, n);
-    meas.dq = vecArg("dq", dq, n);
-    meas.tau_msr = vecArg("tau_msr", tau_msr, n);
-    meas.g_robot = vecArg("g_robot", g_robot, n);
+    meas.q = vecArg("q", q, n, false);
+    meas.dq = vecArg("dq", dq, n, false);
+    meas.tau_msr = vecArg("tau_msr", tau_msr, n, false);
+    meas.g_robot = vecArg("g_robot", g_robot, n, false);
     meas.contact_valid = !contact_point.is_none();
-    if (meas.contact_valid) {
-      requireLink(contact_link, n);
-      meas.contact = ContactPoint{contact_link, vecArg("contact_point", contact_point, 3)};
-    }
-    meas.contact_age = finiteArg("contact_age", contact_age);
-    if (contact_age < 0) argError("contact_age: must be >= 0 s (got " + std::to_string(contact_age) + ")");
-    ref.F_d = finiteArg("F_d", F_d);
-    if (F_d <= 0) argError("F_d: must be > 0 N (got " + std::to_string(F_d) + ")");
-    ref.nu_d = vecArg("nu_d", nu_d, 2);
-    ref.dnu_d = vecArg("dnu_d", dnu_d, 2);
+    if (meas.contact_valid) meas.contact = ContactPoint{contact_link, vecArg("contact_point", contact_point, 3, false)};
+    meas.contact_age = contact_age;
+    ref.F_d = F_d;
+    ref.nu_d = vecArg("nu_d", nu_d, 2, false);
+    ref.dnu_d = vecArg("dnu_d", dnu_d, 2, false);
     const PipelineOutput& o = pipe->update(meas, ref);
     nb::dict d;
     d["tau"] = Vec(o.tau);
@@ -164,6 +162,10 @@ struct PyPipeline {
     d["residual"] = Vec(pipe->observerState().r);
     d["torque_saturated"] = o.torque_saturated;
     d["F_d"] = o.F_d;
+    d["F_d_capped"] = o.F_d_capped;
+    d["mode_changed"] = o.mode_changed;
+    d["joint_margin"] = o.joint_margin;
+    d["contact_available"] = o.contact_available;
     return d;
   }
 };
@@ -201,7 +203,7 @@ NB_MODULE(_hfvc, m) {
 
   nb::class_<RobotData>(m, "RobotData", "Per-cycle buffers; filled by compute_dynamics and compute_contact_kinematics.")
       .def("__init__", [](RobotData* d, const std::shared_ptr<RobotModel>& model) { new (d) RobotData(*model); },
-           "model"_a)
+           "model"_a, nb::keep_alive<1, 2>())
       .def_prop_ro("M", [](const RobotData& d) { return Mat(d.M); })
       .def_prop_ro("C", [](const RobotData& d) { return Mat(d.C); })
       .def_prop_ro("g", [](const RobotData& d) { return Vec(d.g); })

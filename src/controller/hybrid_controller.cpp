@@ -20,6 +20,7 @@ void HybridControllerParams::validate(int n) const {
   if (K_PN.size() != 0) requireNonNegativeVector("control.K_PN", K_PN, n, "1/s^2", 1e4);
   requireRange("control.max_force_speed", max_force_speed, 0.0, 10.0, true, "m/s");
   requireRange("control.integral_limit", integral_limit, 0.0, 10.0, true, "m");
+  requireRange("control.k_if", k_if, 0.0, 1e4, false, "m/(s^3 N)");
   requireRange("control.min_inverse_inertia", min_inverse_inertia, 0.0, 1e3, true, "1/kg");
   requireRange("control.dt", dt, 0.0, 0.1, true, "s");
   stiffness.validate();
@@ -33,6 +34,7 @@ HybridController::HybridController(int n, HybridControllerParams params)
 
 void HybridController::reset(HybridControllerState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const {
   s.e_nu.setZero();
+  s.e_f_int = 0.0;
   s.hold_integral = false;
   resetContactStiffness(params_.stiffness, params_.dt, s.stiffness);
   if (s.q_N.size() != n_) s.q_N.resize(n_);
@@ -88,9 +90,17 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   const double yf_dot = -diag.tx_dot.z();
   diag.k_f_scale = updateContactStiffness(params_.stiffness, s.stiffness, yf_dot, f, diag.e_f);
   diag.K_hat = params_.stiffness.enabled ? s.stiffness.K_hat : std::numeric_limits<double>::quiet_NaN();
-  const double v_target = diag.k_f_scale * params_.k_f * diag.e_f / params_.k_df;
+  const double v_target =
+      (diag.k_f_scale * params_.k_f * diag.e_f + diag.k_f_scale * params_.k_if * s.e_f_int) / params_.k_df;
   const double v_f = std::min(std::max(v_target, -params_.max_force_speed), params_.max_force_speed);
   diag.force_speed_limited = v_f != v_target;
+  // Force integral: conditional integration (not in large-signal events, not while saturated),
+  // bounded so that its own speed target c k_if e_f_int / k_df stays within max_force_speed.
+  if (params_.k_if > 0.0 && !diag.force_speed_limited && !s.hold_integral &&
+      std::abs(diag.e_f) <= params_.stiffness.max_force_error) {
+    const double bound = params_.k_df * params_.max_force_speed / (diag.k_f_scale * params_.k_if);
+    s.e_f_int = std::min(std::max(s.e_f_int + params_.dt * diag.e_f, -bound), bound);
+  }
   const double yf_acc = params_.k_df * (v_f - yf_dot);
   diag.a_c << nu_acc, -yf_acc;
 

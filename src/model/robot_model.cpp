@@ -160,7 +160,8 @@ void RobotModel::validateContact(const ContactPoint& c, double max_distance) con
 }
 
 RobotData::RobotData(const RobotModel& model)
-    : pin(model.pinocchio()),
+    : model(&model),
+      pin(model.pinocchio()),
       M(Eigen::MatrixXd::Zero(model.n(), model.n())),
       M_llt(model.n()),
       Cdq(Eigen::VectorXd::Zero(model.n())),

@@ -282,7 +282,6 @@ RunResult runExperiment(const Scenario& s, const RunOptions& options) {
   const RobotModel model = RobotModel::fromUrdf(s.urdf, s.armature);
   const int n = model.n();
   MujocoPlant plant(s.urdf, model, s.plant);
-  plant.reset(s.q0);  // TEMP-BITWISE
   HumanPartner human(s.human);
   DepthCamera camera(s.camera);
   ContactLocalizer localizer(model, s.localization);

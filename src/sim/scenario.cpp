@@ -218,6 +218,9 @@ Schema buildSchema() {
   S.number("controller.control.stiffness.max_force_error", "N", "5", 0.0, 1e3, true, false,
            "the stiffness fit is frozen while |F_d - |F_hat|| exceeds this (pushes, releases)",
            [](Scenario& s) -> double& { return s.controller.control.stiffness.max_force_error; });
+  S.number("controller.control.k_if", "m/(s^3 N)", "10", 0.0, 1e4, false, false,
+           "integral gain of the force loop (extension; 0: the paper's (19)), scaled with k_f by the stiffness schedule",
+           [](Scenario& s) -> double& { return s.controller.control.k_if; });
   S.boolean("controller.robot_compensates_gravity", "true", "the robot adds g(q) to the command (LWR4 FRI)",
             [](Scenario& s) -> bool& { return s.controller.robot_compensates_gravity; });
   S.number("controller.supervisor.engage_force", "N", "5", 0.0, 1e3, true, false, "engage above this |F_hat|",
@@ -261,6 +264,12 @@ Schema buildSchema() {
   S.number("controller.input_bounds.torque_factor", "", "3", 0.0, 100.0, true, false,
            "a measured |tau_i| or |g_i| above this multiple of the joint's torque limit is invalid input",
            [](Scenario& s) -> double& { return s.controller.input_bounds.torque_factor; });
+  S.integer("controller.contact_fixes", "300", 0, 1000000,
+            "camera fixes averaged into the contact point (link frame), also while engaged (0: the paper's single fix latched at engagement)",
+            [](Scenario& s, long x) { s.controller.contact_fixes = static_cast<int>(x); });
+  S.number("controller.contact_gap", "s", "0.2", 0.0, 60.0, true, false,
+           "while not engaged, a camera fix after a longer gap starts a new contact mean",
+           [](Scenario& s) -> double& { return s.controller.contact_gap; });
   S.number("controller.supervisor.max_force", "N", "80", 0.0, 1e4, true, false,
            "estimated-force safety threshold while engaged; above it: stop (must exceed engage_force)",
            [](Scenario& s) -> double& { return s.controller.supervisor.max_force; });

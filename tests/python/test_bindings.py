@@ -73,7 +73,7 @@ def test_bad_input_raises_value_error_naming_it():
         hfvc.load(EXP1, {"controller.control.k_ff": "1"})
     model = hfvc.RobotModel.from_urdf(str(ROOT / "models" / "lwr4.urdf"))
     pipe = hfvc.Pipeline(model)
-    with pytest.raises(ValueError, match=r"^q: must have 7 entries \(got 6\)"):
+    with pytest.raises(ValueError, match=r"^q: expected shape \(7,\) \(got \(6,\)\)"):
         pipe.update(np.zeros(6), np.zeros(7), np.zeros(7), np.zeros(7))
     with pytest.raises(ValueError, match="contact"):
         hfvc.compute_contact_kinematics(model, hfvc.RobotData(model), 9, np.zeros(3))

@@ -20,6 +20,11 @@
 //                      speed at which the robot closes on, or backs away from, the person:
 //                      unbounded, k_f F_d / k_df = 4.3 m/s, and 0.55 m/s was measured at
 //                      engagement on experiment 1 (docs/method.md#force-loop-speed-limit).
+//                      hfvc adds k_if int e_f to k_f e_f inside sat() (an extension; k_if = 0:
+//                      the printed loop). The integral removes the steady force error
+//                      k_df y_f' / (s k_f) while the hand's surface recedes at y_f', which the
+//                      low scheduled gain makes large against a stiff hand
+//                      (docs/method.md#force-integral).
 // The posture term K_PN is an extension (docs/method.md#null-space-posture): with damping alone
 // the redundancy drifts over a cyclic task (the inertia-weighted pseudo-inverse is not
 // integrable), and on experiment 2 it carried joint 6 through its limit in 40 s.
@@ -49,6 +54,14 @@ struct HybridControllerParams {
   double max_force_speed = 0.1;
   /// Anti-windup: each component of e_nu is clamped to +-integral_limit [m], (0, 10].
   double integral_limit = 0.05;
+  /// Integral gain of the force loop [m/(s^3 N)], [0, 1e4] (an extension; 0: the paper's (19)).
+  /// Scaled with k_f by the stiffness schedule. The integral of e_f is frozen while
+  /// |e_f| > stiffness.max_force_error (engagement, pushes, releases), while the speed target
+  /// saturates or the torque was clipped, and bounded so that its own speed target stays
+  /// within max_force_speed. Linear loop against a hand (K, D) with the residual's lag (rate
+  /// K_I): s^4/K_I + (1 + k_df/K_I) s^3 + (k_df + c k_f D) s^2 + c (k_f K + k_if D) s + c k_if K,
+  /// c the schedule's scale (docs/method.md#force-integral).
+  double k_if = 10.0;
   bool include_gravity = false;   ///< add g(q) to tau (false: the robot compensates gravity itself)
   /// Refuse to compute when the smallest eigenvalue of J_c M^-1 J_c^T is below this
   /// [1/kg], (0, 1e3]: the contact is at a (near-)singular configuration.
@@ -69,6 +82,7 @@ struct ControlReference {
 
 struct HybridControllerState {
   Eigen::Vector2d e_nu = Eigen::Vector2d::Zero();   ///< int (nud - nu) dt [m]
+  double e_f_int = 0.0;                             ///< int e_f dt of the force loop [N s]
   Eigen::VectorXd q_N;       ///< n null-space posture reference [rad] (sized by reset())
   /// Anti-windup by conditional integration: when set (the caller clipped last cycle's torque
   /// at the actuator limits), compute() does not integrate the velocity error this cycle.

@@ -85,6 +85,9 @@ class RobotModel {
 struct RobotData {
   explicit RobotData(const RobotModel& model);
 
+  /// The model this data was made for (a data of another model, even of the same size, must not
+  /// be passed with this one: Pinocchio's joint types would not match).
+  const RobotModel* model = nullptr;
   pinocchio::Data pin;  ///< Pinocchio's own workspace
 
   // ---- filled by computeDynamics(q, dq, request) ----
