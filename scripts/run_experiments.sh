@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job: set-up (idempotent), build, run the paper's two experiments in their realistic
 # and ideal variants and experiment 1 on a second arm (Franka Panda), print the metrics table,
-# and leave logs and figures under out/.
+# then the realistic bounds over 20 seed triples (default seeds, median, worst), and leave logs
+# and figures under out/.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/setup.sh"
@@ -14,5 +15,8 @@ for s in exp1_link6_line exp1_link6_line_ideal exp2_link7_circle exp2_link7_circ
 done
 echo
 "$ROOT/.venv/bin/python" "$ROOT/scripts/summarize.py" "${dirs[@]}" || true
+echo
+# the same bounds over 20 seed triples: the default-seed value, the median and the worst
+"$ROOT/.venv/bin/python" "$ROOT/scripts/seed_sweep.py" --seeds "${HFVC_SEEDS:-20}" || true
 echo
 echo "Logs (log.npy; 'hfvc run --log csv' for text), metrics (summary.json) and figures (*.png) are in: $OUT/<scenario>/"

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+
 #include <cmath>
 #include <memory>
 
@@ -263,3 +265,103 @@ TEST(Pipeline, NonFiniteMeasurementGivesFaultAndZeroTorque) {
 }
 
 }  // namespace
+
+// The contact point is the running mean of the camera fixes of one touch, in the link frame, on
+// the link most fixes were located on (docs/method.md#contact-point). 300 fixes with 8 mm noise
+// (the camera's lateral noise at 3.2 m) and 3 % of them on the neighbouring link: the mean is
+// within 4 sigma/sqrt(N) of the true point and on the right link; a gap longer than contact_gap
+// starts a new touch; contact_fixes = 0 is the paper's single latest fix.
+TEST(Pipeline, ContactPointIsTheMeanOfTheCameraFixesOnTheMajorityLink) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, 0.008);
+  std::uniform_real_distribution<double> u(-0.1, 0.1);
+  ContactPoint other{5, Eigen::Vector3d::Zero()};  // a point on link 5's surface
+  while (std::abs(model.distanceToLinkSurface(5, other.p_link)) > 0.005) other.p_link = Eigen::Vector3d(u(rng), u(rng), u(rng));
+  for (const int fixes : {300, 0}) {
+    PipelineParams p = PipelineParams::defaults(7);
+    p.contact_fixes = fixes;
+    Pipeline pipe(model, p);
+    Measurements m;
+    m.resize(7);
+    m.q = kQ0;
+    m.g_robot.setConstant(2.0);
+    m.tau_msr = m.g_robot;  // at rest, untouched: r = 0, the pipeline stays idle
+    m.contact_valid = true;
+    ControlReference ref;
+    auto touch = [&](const ContactPoint& truth, int n_fixes, int wrong_every) {
+      ContactPoint last{};
+      for (int f = 0; f < n_fixes; ++f) {
+        ContactPoint fix = wrong_every > 0 && f % wrong_every == wrong_every - 1 ? other : truth;
+        fix.p_link += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+        last = fix;
+        for (int c = 0; c < 33; ++c) {  // 30 Hz: the same fix, older each cycle
+          m.contact = fix;
+          m.contact_age = c * 1e-3;
+          const PipelineOutput& out = pipe.update(m, ref);
+          if (out.mode != Mode::kIdle) ADD_FAILURE() << "left idle: " << toString(out.mode);
+        }
+      }
+      return last;
+    };
+    const ContactPoint last = touch(kContact, 300, 33);
+    const PipelineOutput& out = pipe.output();
+    if (fixes == 0) {  // the paper: the latest fix as it is
+      EXPECT_EQ(out.contact.link, last.link);
+      EXPECT_TRUE(out.contact.p_link == last.p_link);
+      continue;
+    }
+    EXPECT_EQ(out.contact.link, kContact.link);
+    EXPECT_LT((out.contact.p_link - kContact.p_link).norm(), 4 * 0.008 * std::sqrt(3.0 / 290));
+    // the hand leaves for 0.5 s (> contact_gap) and touches elsewhere: a new mean
+    m.contact_valid = false;
+    for (int c = 0; c < 500; ++c) pipe.update(m, ref);
+    m.contact_valid = true;
+    const ContactPoint elsewhere{6, kContact.p_link + Eigen::Vector3d(0.0, 0.0, 0.03)};
+    ASSERT_LT(std::abs(model.distanceToLinkSurface(6, elsewhere.p_link)), 0.02);
+    touch(elsewhere, 100, 0);
+    EXPECT_LT((pipe.output().contact.p_link - elsewhere.p_link).norm(), 4 * 0.008 * std::sqrt(3.0 / 100));
+  }
+}
+
+// The force integral (docs/method.md#force-integral): a stiff hand whose surface moves at a
+// constant 5 mm/s along its push (the arm must yield at that speed). The printed PD loop can follow it only with a steady force error
+// k_df y_f' / (c k_f) (c the stiffness schedule's scale); with the integral it goes to zero. k_if = 0 is the printed loop.
+TEST(Pipeline, ForceIntegralRemovesTheSteadyErrorAgainstAMovingStiffHand) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  double mean_error[2] = {0, 0};
+  for (const int with_integral : {1, 0}) {
+    PipelineParams p = PipelineParams::defaults(7);
+    if (!with_integral) p.control.k_if = 0.0;
+    test::Rig rig(model, p, kQ0Loop);
+    Eigen::Vector3d x0, v0;
+    rig.plant.pointState(kQ0Loop, Eigen::VectorXd::Zero(7), kContact, x0, v0);
+    rig.plant.contact = kContact;
+    rig.meas.contact = kContact;
+    const Eigen::Vector3d n(0.0, 1.0, 0.0);
+    ControlReference ref;  // F_d = 15 N, no tangential motion
+    double sum = 0;
+    int count = 0;
+    for (int k = 0; k < 6000; ++k) {
+      // the hand surface: 3 mm into the arm at first, advancing at 5 mm/s from t = 1.5 s
+      const double recede = k >= 1500 ? 0.005 * (k - 1500) * 1e-3 : 0.0;
+      if (k >= 300) {
+        rig.plant.force_law = test::CompliantWall{n, x0 + (0.003 + recede) * n, 5000.0, 10.0};
+        rig.meas.contact_valid = true;
+      }
+      const PipelineOutput& out = rig.step(ref);
+      if (k > 300 + 200) ASSERT_EQ(out.mode, Mode::kEngaged) << "k = " << k;
+      if (k >= 4500) {  // the last 1.5 s: steady
+        sum += 15.0 - rig.plant.last_force.norm();
+        ++count;
+      }
+    }
+    mean_error[with_integral] = sum / count;
+  }
+  std::printf("steady force error against a hand advancing at 5 mm/s: %.4f N with the integral, %.4f N without\n",
+              mean_error[1], mean_error[0]);
+  EXPECT_GT(std::abs(mean_error[0]), 0.2) << "without it the force lags by k_df y_f' / (c k_f)";
+  EXPECT_LT(std::abs(mean_error[1]), std::abs(mean_error[0]) / 5) << "with the integral";
+  RecordProperty("mean_force_error_with_integral", std::to_string(mean_error[1]));
+  RecordProperty("mean_force_error_without", std::to_string(mean_error[0]));
+}
