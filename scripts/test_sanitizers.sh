@@ -13,13 +13,25 @@ CMEEL_PREFIX="$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["purelib
 MUJOCO_DIR="$("$PY" -c 'import mujoco, os; print(os.path.dirname(mujoco.__file__))')"
 # -O1 with line tables only: full debug info made the Pinocchio units take minutes each
 cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="-O1 -g1" \
-  -DHFVC_SANITIZE=ON -DHFVC_BUILD_BENCH=OFF \
+  -DHFVC_SANITIZE=ON -DHFVC_BUILD_BENCH=OFF -DHFVC_BUILD_PYTHON=ON -DPython_EXECUTABLE="$PY" \
   -DCMAKE_PREFIX_PATH="$CMEEL_PREFIX" -DHFVC_MUJOCO_DIR="$MUJOCO_DIR" -DHFVC_PYTHON="$PY" > /dev/null
 targets=(test_fuzz test_pipeline test_supervisor test_realtime)
-cmake --build "$BUILD" --target "${targets[@]}"
+cmake --build "$BUILD" --target "${targets[@]}" _hfvc
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 for t in "${targets[@]}"; do
   echo "== $t (ASan + UBSan)"
   "$BUILD/tests/$t" --gtest_brief=1
 done
+
+# The Python bindings' argument checks under ASan + UBSan: the instrumented module, staged as a
+# package in front of the installed one, in a Python that preloads the sanitizer runtimes.
+# (Leak checking is off: CPython and NumPy keep allocations alive until exit by design.)
+echo "== tests/python/test_bindings_args.py (ASan + UBSan)"
+STAGE="$BUILD/python-asan"
+rm -rf "$STAGE" && mkdir -p "$STAGE/hfvc"
+cp "$ROOT"/python/hfvc/*.py "$STAGE/hfvc/"
+cp "$BUILD"/_hfvc*.so "$STAGE/hfvc/"
+PRELOAD="$(g++ -print-file-name=libasan.so):$(g++ -print-file-name=libubsan.so)"
+LD_PRELOAD="$PRELOAD" ASAN_OPTIONS=detect_leaks=0:abort_on_error=1 PYTHONPATH="$STAGE" \
+  HFVC_EXPECT_MODULE="$STAGE/hfvc" "$PY" -m pytest -q -p no:cacheprovider "$ROOT/tests/python/test_bindings_args.py"

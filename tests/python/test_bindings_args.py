@@ -180,3 +180,12 @@ def test_supervisor_returns_the_stop_reason_of_the_same_step():
     assert sup.step(force=80.01) == ("stopping", "over_force")
     with pytest.raises(ValueError, match="^force: must be a finite number"):
         sup.step(force=float("nan"))
+
+
+def test_the_module_under_test_is_the_one_expected():
+    """The sanitizer job stages an ASan build of the module; make sure that is what ran."""
+    import os
+
+    expected = os.environ.get("HFVC_EXPECT_MODULE")
+    if expected:
+        assert Path(hfvc.__file__).resolve().parent == Path(expected).resolve()
