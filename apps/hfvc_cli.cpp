@@ -14,14 +14,22 @@
 #include "hfvc/sim/experiment.hpp"
 #include "hfvc/sim/result_dir.hpp"
 
+#include <cerrno>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+extern char** environ;
 
 #ifndef HFVC_SOURCE_DIR
 #define HFVC_SOURCE_DIR "."
@@ -99,6 +107,24 @@ void printParams() {
               << cell(p.range) << " | " << cell(p.description) << " |\n";
 }
 
+/// Runs a program with these arguments, no shell (so no name is ever interpreted), and waits.
+/// Returns "" on exit code 0, else what went wrong.
+std::string runProgram(const std::vector<std::string>& args) {
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  if (const int e = posix_spawnp(&pid, argv[0], nullptr, nullptr, argv.data(), environ); e != 0)
+    return "cannot start '" + args[0] + "': " + std::strerror(e);
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0)
+    if (errno != EINTR) return std::string("waitpid: ") + std::strerror(errno);
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return "";
+  return "'" + args[0] + " " + args[1] + "' " +
+         (WIFEXITED(status) ? "exited with " + std::to_string(WEXITSTATUS(status))
+                            : "was killed by signal " + std::to_string(WTERMSIG(status)));
+}
+
 /// Refuses a run whose log would not fit on the disk of the output folder (with 10 % and
 /// 16 MiB to spare). The .npy log is exactly 8 bytes a value; CSV is at most 16 characters a value.
 void checkDiskSpace(const sim::Scenario& s, const std::string& log, const fs::path& dir) {
@@ -163,9 +189,9 @@ int main(int argc, char** argv) {
     const sim::RunResult r = sim::runExperiment(s, opt);
     r.writeSummaryJson((out->staging() / "summary.json").string());
     if (a.plots) {
-      const std::string cmd = std::string("\"") + HFVC_PYTHON + "\" \"" + HFVC_SOURCE_DIR + "/scripts/plot_run.py\" \"" +
-                              out->staging().string() + "\"";
-      if (std::system(cmd.c_str()) != 0) throw std::runtime_error("plotting failed: " + cmd);
+      const std::string script = std::string(HFVC_SOURCE_DIR) + "/scripts/plot_run.py";
+      if (const std::string err = runProgram({HFVC_PYTHON, script, out->staging().string()}); !err.empty())
+        throw std::runtime_error("plotting failed: " + err);
     }
     out->commit();
     std::cout << s.name << ": simulated " << s.duration << " s in " << r.wall_time << " s ("

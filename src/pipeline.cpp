@@ -39,7 +39,7 @@ HybridControllerParams PipelineParams::controllerParams() const {
 }
 
 void PipelineParams::validate(int n) const {
-  requireRange("dt", dt, 0.0, 0.1, true, "s");
+  requireRange("dt", dt, 1e-5, 0.1, false, "s");
   observer.validate(n);  // first: controllerParams() reads K_I
   estimator.validate();
   frame.validate();
@@ -117,6 +117,7 @@ void Pipeline::reset() noexcept {
   tau_applied_prev_.setZero();
   g_used_.setZero();
   clearContactMean();
+  last_fix_age_ = std::numeric_limits<double>::infinity();
   Eigen::VectorXd tau = std::move(out_.tau);
   out_ = PipelineOutput{};
   out_.tau = std::move(tau);
@@ -156,15 +157,15 @@ StopReason Pipeline::checkInputs(const Measurements& m, const ControlReference& 
   if (!m.q.allFinite() || !m.dq.allFinite() || (measured_tau && !m.tau_msr.allFinite()) ||
       (params_.use_robot_gravity && !m.g_robot.allFinite()))
     return StopReason::kNonFinite;
-  if (!(std::isfinite(ref.F_d) && ref.F_d > 0.0) || !ref.nu_d.allFinite() || !ref.dnu_d.allFinite())
-    return StopReason::kNonFinite;
+  if (!std::isfinite(ref.F_d) || !ref.nu_d.allFinite() || !ref.dnu_d.allFinite()) return StopReason::kNonFinite;
+  if (!(ref.F_d > 0.0)) return StopReason::kInvalidReference;
   const InputBounds& b = params_.input_bounds;
   for (Eigen::Index i = 0; i < n; ++i) {
     const double tau_bound = bound(b.torque_factor, model_.torqueLimit()[i]);
     if (m.q[i] < model_.positionLower()[i] - b.position_margin || m.q[i] > model_.positionUpper()[i] + b.position_margin ||
         std::abs(m.dq[i]) > bound(b.velocity_factor, model_.velocityLimit()[i]) ||
         (measured_tau && std::abs(m.tau_msr[i]) > tau_bound) ||
-        (params_.use_robot_gravity && std::abs(m.g_robot[i]) > tau_bound))
+        (params_.use_robot_gravity && std::abs(m.g_robot[i]) > bound(1.0, model_.torqueLimit()[i])))
       return StopReason::kImplausibleInput;
   }
   if (m.contact_valid) {

@@ -83,6 +83,13 @@ TEST(Scenario, DuplicateAndConflictingKeysAreErrorsWithTheirLines) {
             "reference.nu_d: given twice, on line 2 and on line 3");
   EXPECT_EQ(loadError("reference: 5\nreference.F_d: 10\n").rfind("reference.F_d: conflicts with reference (line 1)", 0), 0u);
   EXPECT_EQ(loadError("name: ok\nhuman: {}\n"), "");  // an empty section is no key
+  // a section given twice (YAML would merge or drop one of them)
+  EXPECT_EQ(loadError("camera:\n  seed: 3\nname: a\ncamera:\n  seed: 7\n"), "camera: given twice, on line 1 and on line 4");
+  EXPECT_EQ(loadError("name: a\ncamera: {}\ncamera: {}\n"), "camera: given twice, on line 2 and on line 3");
+  // a second YAML document
+  EXPECT_NE(loadError("name: a\n---\nduration: 1000\n").find("holds a second YAML document (line 2)"), std::string::npos);
+  EXPECT_EQ(loadError("---\nname: a\n...\n"), "");  // one document, with its markers
+  EXPECT_EQ(loadError("robot:\n  urdf: [1]\n"), "robot.urdf: must be a file name (got [1])");
 }
 
 TEST(Scenario, AnEmptyFileIsAnError) {

@@ -50,7 +50,7 @@ bool plausible(const RobotModel& model, const PipelineParams& p, const Measureme
     if (m.q[i] < model.positionLower()[i] - b.position_margin || m.q[i] > model.positionUpper()[i] + b.position_margin)
       return false;
     if (std::abs(m.dq[i]) > b.velocity_factor * model.velocityLimit()[i]) return false;
-    if (std::abs(m.g_robot[i]) > b.torque_factor * model.torqueLimit()[i]) return false;
+    if (std::abs(m.g_robot[i]) > model.torqueLimit()[i]) return false;  // gravity within the arm's torques
     if (measured && std::abs(m.tau_msr[i]) > b.torque_factor * model.torqueLimit()[i]) return false;
   }
   if (m.contact_valid) {

@@ -264,4 +264,59 @@ TEST_F(ResultDirTest, TheTemporaryNameSaysWhatItIs) {
   EXPECT_TRUE(fs::exists(r.staging() / ".hfvc-partial"));
 }
 
+TEST_F(ResultDirTest, DotDotAfterAMissingFolderIsRefused) {
+  // folding "missing/.." as text would skip the symlinks before it
+  fs::create_directories(root_ / "real");
+  fs::create_directory_symlink(root_ / "real", root_ / "link");
+  EXPECT_THROW(ResultDir((root_ / "missing" / ".." / "link" / "run").string()), ResultDirError);
+  expectOnly({"real", "link"});
+}
+
+TEST_F(ResultDirTest, AReadOnlyAncestorIsRefusedBeforeCreatingAnything) {
+  fs::create_directories(root_ / "ro");
+  ::chmod((root_ / "ro").c_str(), 0555);
+  EXPECT_THROW(ResultDir((root_ / "ro" / "sub" / "run").string()), ResultDirError);
+  ::chmod((root_ / "ro").c_str(), 0755);
+  EXPECT_TRUE(fs::is_empty(root_ / "ro"));
+}
+
+TEST_F(ResultDirTest, ParentsCreatedByAFailedRunAreRemoved) {
+  { ResultDir r((root_ / "a" / "b" / "run").string()); }  // never committed
+  expectOnly({});
+  fs::create_directories(root_ / "a");
+  write(root_ / "a" / "mine.txt", "mine");
+  { ResultDir r((root_ / "a" / "b" / "run").string()); }
+  expectOnly({"a"});
+  EXPECT_EQ(read(root_ / "a" / "mine.txt"), "mine");
+}
+
+TEST_F(ResultDirTest, AStaleTemporaryHoldingAForeignFileIsKept) {
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ::waitpid(child, nullptr, 0);
+  const fs::path stale = root_ / (".run.hfvc-partial-" + std::to_string(child));
+  fs::create_directories(stale);
+  write(stale / ".hfvc-partial", "hfvc run in progress");
+  write(stale / "log.npy", "half");
+  write(stale / "notes.txt", "the user's");
+  {
+    ResultDir r((root_ / "run").string());
+    r.commit();
+  }
+  EXPECT_EQ(read(stale / "notes.txt"), "the user's");
+  EXPECT_TRUE(fs::exists(stale / "log.npy"));
+}
+
+TEST_F(ResultDirTest, AnEmptyFolderKeepsItsPermissions) {
+  fs::create_directories(root_ / "shared");
+  ::chmod((root_ / "shared").c_str(), 01777);
+  {
+    ResultDir r((root_ / "shared").string());
+    r.commit();
+  }
+  struct stat st {};
+  ASSERT_EQ(::stat((root_ / "shared").c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 07777, 01777u);
+}
+
 }  // namespace

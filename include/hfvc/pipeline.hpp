@@ -54,12 +54,13 @@ struct InputBounds {
   static constexpr double kUnboundedLimit = 1e4;
   double position_margin = 0.5;  ///< [rad] q_i within [q_min,i - margin, q_max,i + margin], [0, 10]
   double velocity_factor = 3.0;  ///< |dq_i| <= factor dq_max,i, (0, 100]
-  double torque_factor = 3.0;    ///< |tau_msr,i| and |g_robot,i| <= factor tau_max,i, (0, 100]
+  double torque_factor = 3.0;    ///< |tau_msr,i| <= factor tau_max,i, (0, 100]; |g_robot,i| <= tau_max,i always
+                                 ///< (an arm cannot hold a posture whose gravity exceeds its torques)
   void validate() const;
 };
 
 struct PipelineParams {
-  double dt = 1e-3;  ///< control period [s], (0, 0.1]; copied into every stage
+  double dt = 1e-3;  ///< control period [s], [1e-5, 0.1]; copied into every stage
   ResidualObserverParams observer;
   ForceEstimatorParams estimator;
   TaskFrameParams frame;

@@ -92,8 +92,8 @@ double finiteArg(const char* name, double x) {
 
 void requireData(const RobotModel& model, const RobotData& d) {
   if (d.model != &model)
-    argError("data: was made for another robot (" + std::to_string(d.M.rows()) + " joints) than model (" +
-             std::to_string(model.n()) + " joints); make it with RobotData(model)");
+    argError("data: was made for another RobotModel object than model (" + std::to_string(d.M.rows()) +
+             " and " + std::to_string(model.n()) + " joints); make it with RobotData(model)");
 }
 
 void requireJoints(const char* what, int expected, Eigen::Index got) {
@@ -106,9 +106,9 @@ int checkedN(int n, int lo) {
   return n;
 }
 
-void requireLink(int link, int n) {
+void requireLink(const char* name, int link, int n) {
   if (link < 1 || link > n)
-    argError("contact_link: must be in [1, " + std::to_string(n) + "] (got " + std::to_string(link) + ")");
+    argError(std::string(name) + ": must be in [1, " + std::to_string(n) + "] (got " + std::to_string(link) + ")");
 }
 
 std::vector<std::pair<std::string, std::string>> overrides(const std::map<std::string, std::string>& sets) {
@@ -227,7 +227,7 @@ NB_MODULE(_hfvc, m) {
       "compute_contact_kinematics",
       [](const std::shared_ptr<RobotModel>& model, RobotData& d, int link, nb::handle p_link) {
         requireData(*model, d);
-        requireLink(link, model->n());
+        requireLink("link", link, model->n());
         const ContactPoint c{link, vecArg("p_link", p_link, 3)};
         model->validateContact(c, 1.0);
         computeContactKinematics(*model, d, c);
@@ -244,7 +244,8 @@ NB_MODULE(_hfvc, m) {
       .def(
           "__init__",
           [](PyObserver* o, int n, nb::handle K_I, double dt) {
-            new (o) PyObserver(checkedN(n, 1), vecArg("K_I", K_I, n), dt);
+            checkedN(n, 1);  // before K_I's shape, which depends on it
+            new (o) PyObserver(n, vecArg("K_I", K_I, n), dt);
           },
           "n"_a, "K_I"_a, "dt"_a = 1e-3, "K_I [1/s] per joint, dt [s].")
       .def(
@@ -306,7 +307,8 @@ NB_MODULE(_hfvc, m) {
       .def(
           "__init__",
           [](PyController* c, int n, const std::optional<sim::Scenario>& s) {
-            new (c) PyController(checkedN(n, 1), (s ? s->controller : PipelineParams::defaults(n)).controllerParams());
+            checkedN(n, 1);  // before the defaults, which are sized by it
+            new (c) PyController(n, (s ? s->controller : PipelineParams::defaults(n)).controllerParams());
           },
           "n"_a, "scenario"_a = nb::none(), "Gains from a scenario's controller.control, else the defaults.")
       .def("reset", [](PyController& c, nb::handle q) { c.ctrl.reset(c.state, vecArg("q", q, c.ctrl.n())); }, "q"_a,

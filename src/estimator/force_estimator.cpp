@@ -28,6 +28,10 @@ void ForceEstimator::estimate(const Eigen::Ref<const Eigen::Matrix<double, 3, Ei
   qr_.compute(Jt_);
   rhs_ = r;
   const auto& h = qr_.matrixQR();
+  if (!h.allFinite()) {  // finite but huge entries overflowed in the factorization
+    out = ForceEstimate{};
+    return;
+  }
   const auto& hc = qr_.hCoeffs();
   for (Eigen::Index i = 0; i < 3; ++i) {  // rhs <- Q^T r, one reflector at a time
     auto tail = rhs_.tail(n_ - i);

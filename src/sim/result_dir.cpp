@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <iterator>
 #include <set>
 #include <system_error>
 #include <vector>
@@ -35,6 +36,19 @@ fs::path resolve(const std::string& given) {
   std::error_code ec;
   fs::path p = fs::absolute(fs::path(given), ec);
   if (ec) throw ResultDirError("output folder " + inQuotes(given) + ": " + ec.message());
+  // ".." after a component that does not exist cannot be resolved (the OS would refuse it too;
+  // folding it as text would skip the symlinks before it)
+  {
+    fs::path prefix;
+    bool missing = false;
+    for (const auto& part : p) {
+      if (missing && part == "..")
+        throw ResultDirError("output folder " + inQuotes(given) + ": '..' after '" + prefix.string() +
+                             "', which does not exist");
+      prefix /= part;
+      if (!missing && !fs::exists(fs::symlink_status(prefix, ec))) missing = true;
+    }
+  }
   p = fs::weakly_canonical(p, ec);  // resolves the symlinks, ".", ".." of what exists
   if (ec) throw ResultDirError("output folder " + inQuotes(given) + ": cannot resolve: " + ec.message());
   p = p.lexically_normal();
@@ -50,10 +64,10 @@ int atomicRename(const fs::path& from, const fs::path& to, bool exchange) {
     return 0;
   if (errno != EINVAL && errno != ENOSYS) return errno;
 #endif
-  // the file system cannot exchange: two renames (a kill between them leaves the earlier result
-  // under the temporary name ".NAME.hfvc-partial-PID", still a valid, marked result)
+  // the file system cannot exchange: three renames (a kill between them leaves the earlier result
+  // as ".NAME.hfvc-partial-PID-aside", still a valid, marked result that a later run removes)
   if (!exchange) return ::rename(from.c_str(), to.c_str()) == 0 ? 0 : errno;
-  const fs::path aside = to.parent_path() / (to.filename().string() + ".hfvc-aside");
+  const fs::path aside = from.string() + "-aside";  // ".NAME.hfvc-partial-PID-aside"
   if (::rename(to.c_str(), aside.c_str()) != 0) return errno;
   if (::rename(from.c_str(), to.c_str()) != 0) {
     const int e = errno;
@@ -63,14 +77,31 @@ int atomicRename(const fs::path& from, const fs::path& to, bool exchange) {
   return ::rename(aside.c_str(), from.c_str()) == 0 ? 0 : errno;
 }
 
+/// The names listed in a result's marker (with the marker itself), or {} if it has none.
+std::set<std::string> listedFiles(const fs::path& dir) {
+  std::ifstream in(dir / ResultDir::kMarker);
+  std::string line;
+  if (!std::getline(in, line) || line != ResultDir::kMarkerHeader) return {};
+  std::set<std::string> listed{ResultDir::kMarker};
+  while (std::getline(in, line))
+    if (!line.empty()) listed.insert(line);
+  return listed;
+}
+
+const std::set<std::string>& knownFiles() {
+  static const std::set<std::string> k(std::begin(ResultDir::kKnownFiles), std::end(ResultDir::kKnownFiles));
+  return k;
+}
+
 bool processAlive(long pid) { return pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM); }
 
 }  // namespace
 
-bool removeOwnFolder(const fs::path& dir) noexcept {
+bool removeOwnFolder(const fs::path& dir, const std::set<std::string>& names) noexcept {
   std::error_code ec;
   for (const auto& e : fs::directory_iterator(dir, ec)) {
     if (e.is_symlink(ec) || !e.is_regular_file(ec)) return false;
+    if (!names.empty() && !names.count(e.path().filename().string())) return false;
   }
   if (ec) return false;
   for (const auto& e : fs::directory_iterator(dir, ec)) fs::remove(e.path(), ec);
@@ -115,22 +146,40 @@ ResultDir::ResultDir(const std::string& path) : target_(resolve(path)) {
                                   "another --out, or move the folder away");
   }
   const fs::path parent = target_.parent_path();
-  fs::create_directories(parent, ec);
-  if (ec) throw ResultDirError(what + ": cannot create its parent folder: " + ec.message());
+  // the nearest folder that exists must be writable (checked before creating anything in it)
+  fs::path existing = parent;
+  while (!fs::exists(fs::symlink_status(existing, ec)) && existing.has_relative_path()) {
+    created_.push_back(existing);
+    existing = existing.parent_path();
+  }
   struct stat ps {};
-  if (::stat(parent.c_str(), &ps) != 0 || ::access(parent.c_str(), W_OK) != 0 || (ps.st_mode & 0222) == 0)
-    throw ResultDirError(what + ": its folder " + inQuotes(parent) + " is read-only (no write permission)");
+  if (::stat(existing.c_str(), &ps) != 0 || ::access(existing.c_str(), W_OK) != 0 || (ps.st_mode & 0222) == 0)
+    throw ResultDirError(what + ": the folder " + inQuotes(existing) + " is read-only (no write permission)");
+  fs::create_directories(parent, ec);
+  if (ec) {
+    removeCreatedParents();
+    throw ResultDirError(what + ": cannot create its parent folder: " + ec.message());
+  }
   removeStaleTemporaries();
   staging_ = parent / ("." + target_.filename().string() + ".hfvc-partial-" + std::to_string(::getpid()));
-  if (fs::exists(fs::symlink_status(staging_, ec))) removeOwnFolder(staging_);  // ours, from a reused pid
-  if (!fs::create_directory(staging_, ec) || ec)
+  if (fs::exists(fs::symlink_status(staging_, ec))) removeOwnFolder(staging_, knownFiles());  // from a reused pid
+  if (!fs::create_directory(staging_, ec) || ec) {
+    removeCreatedParents();
     throw ResultDirError(what + ": cannot create the temporary folder " + inQuotes(staging_) + ": " +
                          (ec ? ec.message() : std::string("it exists")));
+  }
   std::ofstream(staging_ / kPartialMarker) << "hfvc run in progress, pid " << ::getpid() << "\n";
 }
 
 ResultDir::~ResultDir() {
-  if (!committed_ && !staging_.empty()) removeOwnFolder(staging_);
+  if (committed_) return;
+  if (!staging_.empty()) removeOwnFolder(staging_, knownFiles());
+  removeCreatedParents();
+}
+
+void ResultDir::removeCreatedParents() const noexcept {
+  std::error_code ec;
+  for (const auto& d : created_) fs::remove(d, ec);  // innermost first; only if still empty
 }
 
 void ResultDir::removeStaleTemporaries() const {
@@ -140,12 +189,17 @@ void ResultDir::removeStaleTemporaries() const {
     const std::string name = e.path().filename().string();
     if (name.rfind(prefix, 0) != 0 || name.size() == prefix.size()) continue;
     const std::string digits = name.substr(prefix.size());
-    if (digits.find_first_not_of("0123456789") != std::string::npos || digits.size() > 9) continue;
-    const long pid = std::stol(digits);
+    const bool aside = digits.size() > 6 && digits.compare(digits.size() - 6, 6, "-aside") == 0;
+    const std::string pid_text = aside ? digits.substr(0, digits.size() - 6) : digits;
+    if (pid_text.empty() || pid_text.find_first_not_of("0123456789") != std::string::npos || pid_text.size() > 9) continue;
+    const long pid = std::stol(pid_text);
     if (pid == ::getpid() || processAlive(pid) || e.is_symlink(ec) || !e.is_directory(ec)) continue;
-    // ours only: a run's temporary (partial marker) or a superseded, marked result
-    if (fs::is_regular_file(fs::symlink_status(e.path() / kPartialMarker, ec)) || whyNotAResult(e.path()).empty())
-      removeOwnFolder(e.path());
+    // ours only: a run's temporary (partial marker, nothing but the files hfvc writes) or a
+    // superseded, marked result (nothing but what its marker lists)
+    if (whyNotAResult(e.path()).empty())
+      removeOwnFolder(e.path(), listedFiles(e.path()));
+    else if (fs::is_regular_file(fs::symlink_status(e.path() / kPartialMarker, ec)))
+      removeOwnFolder(e.path(), knownFiles());
   }
 }
 
@@ -180,11 +234,15 @@ void ResultDir::commit() {
                            "; the new result is left in " + inQuotes(staging_));
     }
   }
+  if (exists) {  // keep the folder's permissions (an empty folder the user made, or the earlier result)
+    const auto perms = fs::status(target_, ec).permissions();
+    if (!ec) fs::permissions(staging_, perms, ec);
+  }
   if (const int e = atomicRename(staging_, target_, exists); e != 0)
     throw ResultDirError("output folder " + inQuotes(target_) + ": cannot move the result into place: " +
                          std::strerror(e));
   committed_ = true;
-  if (exists) removeOwnFolder(staging_);  // now the earlier result (or the empty folder)
+  if (exists) removeOwnFolder(staging_, listedFiles(staging_));  // now the earlier result (or the empty folder)
 }
 
 }  // namespace hfvc::sim

@@ -5,6 +5,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <map>
 #include <set>
@@ -133,6 +134,8 @@ Schema buildSchema() {
   S.number("duration", "s", "12", 0.0, 3600.0, true, false, "simulated time", [](Scenario& s) -> double& { return s.duration; });
   S.entries.push_back({{"robot.urdf", "string", "", "models/lwr4.urdf", "an existing file", "robot description (relative to the repository)"},
                        [](const YAML::Node& v, Scenario& s, int, const std::string& root) {
+                         if (!v.IsScalar() || v.Scalar().empty())
+                           throw ConfigError("robot.urdf: must be a file name (got " + yamlText(v) + ")");
                          std::filesystem::path p(v.Scalar());
                          if (p.is_relative()) p = std::filesystem::path(root) / p;
                          if (!std::filesystem::exists(p))
@@ -145,7 +148,7 @@ Schema buildSchema() {
   S.vector("robot.q0", 0, "rad", "[0, 0.6, 0, -1.2, 0, 0.8, 0]", -M_PI, M_PI, false,
            "initial joint positions (checked against the joint limits)", [](Scenario& s, V x) { s.q0 = x; });
   // ---- controller
-  S.number("controller.dt", "s", "0.001", 0.0, 0.1, true, false, "control period (the paper: 0.005)",
+  S.number("controller.dt", "s", "0.001", 1e-5, 0.1, false, false, "control period (the paper: 0.005)",
            [](Scenario& s) -> double& { return s.controller.dt; });
   S.vector("controller.observer.K_I", 0, "1/s", "50", 0.0, 1e4, true, "residual gains",
            [](Scenario& s, V x) { s.controller.observer.K_I = x; });
@@ -432,7 +435,16 @@ struct Found {
 // naming the key and both lines: YAML itself would keep only one of them, silently.
 void flatten(const YAML::Node& node, const std::string& prefix, std::map<std::string, Found>& out) {
   if (node.IsMap()) {
+    std::map<std::string, int> here;  // keys of this map and their lines: a section given twice too
     for (const auto& kv : node) {
+      if (kv.first.IsScalar()) {
+        const std::string k = kv.first.Scalar();
+        const int line = kv.first.Mark().line + 1;
+        if (const auto it = here.find(k); it != here.end())
+          throw ConfigError((prefix.empty() ? k : prefix + "." + k) + ": given twice, on line " +
+                            std::to_string(it->second) + " and on line " + std::to_string(line));
+        here[k] = line;
+      }
       if (!kv.first.IsScalar()) throw ConfigError((prefix.empty() ? "" : prefix + ": ") + "a key must be a name (got " + yamlText(kv.first) + ")");
       const std::string k = kv.first.Scalar();
       const std::string key = prefix.empty() ? k : prefix + "." + k;
@@ -481,6 +493,25 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   YAML::Node root;
   try {
     root = YAML::LoadFile(yaml_path);
+    // a second document would be ignored by LoadFile: refuse it (a '---' or '...' line after
+    // content; yaml-cpp's LoadAll is not used, it can exhaust memory on broken input)
+    std::ifstream in(yaml_path);
+    std::string line;
+    bool content = false, ended = false;
+    int number = 0;
+    while (std::getline(in, line)) {
+      ++number;
+      auto starts = [&](const char* m) {
+        return line.rfind(m, 0) == 0 && (line.size() == 3 || line[3] == ' ' || line[3] == '\t' || line[3] == '\r');
+      };
+      const auto first = line.find_first_not_of(" \t\r");
+      const bool blank = first == std::string::npos || line[first] == '#';
+      if ((starts("---") && content) || (ended && !blank && !starts("...")))
+        throw ConfigError("scenario: '" + yaml_path + "' holds a second YAML document (line " + std::to_string(number) +
+                          "); a scenario is one document");
+      if (starts("...")) ended = true;
+      else if (!blank && !starts("---")) content = true;
+    }
   } catch (const YAML::BadFile&) {
     throw ConfigError("scenario: cannot open '" + yaml_path + "'");
   } catch (const YAML::Exception& e) {

@@ -28,6 +28,7 @@ const char* toString(StopReason r) {
     case StopReason::kImplausibleInput: return "implausible_input";
     case StopReason::kInvalidContact: return "invalid_contact";
     case StopReason::kNonFiniteTorque: return "non_finite_torque";
+    case StopReason::kInvalidReference: return "invalid_reference";
   }
   return "unknown";
 }

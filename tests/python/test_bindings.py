@@ -75,7 +75,7 @@ def test_bad_input_raises_value_error_naming_it():
     pipe = hfvc.Pipeline(model)
     with pytest.raises(ValueError, match=r"^q: expected shape \(7,\) \(got \(6,\)\)"):
         pipe.update(np.zeros(6), np.zeros(7), np.zeros(7), np.zeros(7))
-    with pytest.raises(ValueError, match="contact"):
+    with pytest.raises(ValueError, match=r"^link: must be in \[1, 7\]"):
         hfvc.compute_contact_kinematics(model, hfvc.RobotData(model), 9, np.zeros(3))
     # a NaN is not an exception: the pipeline goes to its fault state, with a zero torque
     out = pipe.update(np.full(7, np.nan), np.zeros(7), np.zeros(7), np.zeros(7))

@@ -152,16 +152,19 @@ def test_other_layouts_of_valid_values_give_the_same_result(name, arg):
 
 def test_size_mismatch_between_objects_is_an_error():
     panda = hfvc.RobotModel.from_urdf(str(ROOT / "models" / "panda.urdf"))
-    with pytest.raises(ValueError, match="^data: was made for another robot"):
+    with pytest.raises(ValueError, match="^data: was made for another RobotModel"):
         hfvc.compute_dynamics(panda, hfvc.RobotData(MODEL), Q0, DQ)  # same n, another model
     with pytest.raises(ValueError, match="^HybridController: made for 6 joints, given data for 7"):
         hfvc.HybridController(6).compute(ready_data(), np.zeros(6), np.zeros(6), frame_R(), np.ones(3), 15.0,
                                          np.zeros(2), np.zeros(2))
     with pytest.raises(ValueError, match=r"^n: must be in \[3, 1000\]"):
         hfvc.ForceEstimator(2)
-    with pytest.raises(ValueError, match=r"^n: must be in \[1, 1000\]"):
-        hfvc.HybridController(0)
-    with pytest.raises(ValueError, match=r"^contact_link: must be in \[1, 7\] \(got 9\)"):
+    for n in (0, -1):
+        with pytest.raises(ValueError, match=r"^n: must be in \[1, 1000\]"):
+            hfvc.HybridController(n)
+        with pytest.raises(ValueError, match=r"^n: must be in \[1, 1000\]"):
+            hfvc.ResidualObserver(n, [1.0])
+    with pytest.raises(ValueError, match=r"^link: must be in \[1, 7\] \(got 9\)"):
         hfvc.compute_contact_kinematics(MODEL, hfvc.RobotData(MODEL), 9, POINT)
 
 
@@ -171,6 +174,17 @@ def test_pipeline_reports_an_out_of_range_link_with_its_own_reason():
     out = hfvc.Pipeline(MODEL).update(Q0, np.full(7, 1e155), np.zeros(7), np.zeros(7))  # the reviewer's case
     assert (out["mode"], out["stop_reason"]) == ("fault", "implausible_input")
     assert np.all(np.isfinite(out["tau"])) and not np.any(out["tau"])
+
+
+def test_finite_but_huge_jacobian_gives_a_clean_refusal():
+    for _ in range(3):  # once gave uninitialised singular values
+        e = hfvc.ForceEstimator(7).estimate(np.full((3, 7), 1e300), np.ones(7))
+        assert e["rank"] == 0 and not np.any(e["F"]) and not np.any(e["sigma"])
+
+
+def test_pipeline_reports_a_non_positive_desired_force_as_an_invalid_reference():
+    out = hfvc.Pipeline(MODEL).update(Q0, np.zeros(7), np.zeros(7), np.zeros(7), F_d=0.0)
+    assert (out["mode"], out["stop_reason"]) == ("fault", "invalid_reference")
 
 
 def test_supervisor_returns_the_stop_reason_of_the_same_step():

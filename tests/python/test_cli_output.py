@@ -116,6 +116,15 @@ def test_a_run_that_fails_halfway_leaves_the_earlier_result(home):
     assert sorted(x.name for x in home.iterdir()) == ["precious.txt", "res"]
 
 
+@pytest.mark.parametrize("name", ["x$(rm precious.txt)", "x`rm precious.txt`", 'q"d', "a b\\c $HOME"])
+def test_no_folder_name_reaches_a_shell(home, name):
+    """The plotting step is started with an argument vector, never through a shell."""
+    p = subprocess.run([CLI, "run", EXP1, "--out", name], cwd=home, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert (home / name / "path_3d.png").stat().st_size > 0
+    assert sorted(x.name for x in home.iterdir()) == sorted(["precious.txt", name])
+
+
 def test_summary_json_is_valid_whatever_the_name(home):
     name = 'a"b\\c\n\u00e9'
     p = subprocess.run([CLI, "run", EXP1, "--out", str(home / "res"), "--set", f"name={json.dumps(name)}"],

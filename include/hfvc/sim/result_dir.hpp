@@ -16,13 +16,16 @@
 // - Everything is written into a sibling temporary folder; commit() moves it into place with an
 //   atomic exchange (Linux renameat2), so at every instant DIR holds either the earlier result or
 //   the new one. A run that fails or is killed leaves DIR as it was, plus at most the temporary.
-// - A run removes the stale temporaries of the same DIR that hfvc left (their process is gone):
-//   only the regular files in them, then the empty folder; never anything else.
+// - A run removes the stale temporaries of the same DIR that hfvc left (their process is gone),
+//   only if they hold nothing but files hfvc writes; never anything else. Parent folders that a
+//   failed run created are removed again (if still empty).
 #pragma once
 
 #include <filesystem>
+#include <set>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace hfvc::sim {
 
@@ -37,6 +40,9 @@ class ResultDir {
   /// The marker file of an hfvc result: first line kMarkerHeader, then one file name a line.
   static constexpr const char* kMarker = ".hfvc-result";
   static constexpr const char* kMarkerHeader = "hfvc result v1";
+  /// Every file name a run of hfvc writes. A stale temporary holding anything else is kept.
+  static constexpr const char* kKnownFiles[] = {".hfvc-partial", ".hfvc-result", "log.npy", "log.csv", "summary.json",
+                                                "residual_force_velocity.png", "path_plane_and_top.png", "path_3d.png"};
 
   /// Checks `path` and creates the temporary sibling. Throws ResultDirError (nothing touched).
   explicit ResultDir(const std::string& path);
@@ -56,12 +62,15 @@ class ResultDir {
 
  private:
   void removeStaleTemporaries() const;
+  void removeCreatedParents() const noexcept;
   std::filesystem::path target_, staging_;
+  std::vector<std::filesystem::path> created_;  ///< parent folders this run created, innermost first
   bool committed_ = false;
 };
 
 /// Removes a folder that hfvc made: its regular files, then the folder (which must then be
-/// empty). Never recurses. Returns false (and leaves the rest) if something else is in it.
-bool removeOwnFolder(const std::filesystem::path& dir) noexcept;
+/// empty). Never recurses. Returns false, touching nothing, if it holds anything but regular
+/// files named in `names` (when `names` is not empty).
+bool removeOwnFolder(const std::filesystem::path& dir, const std::set<std::string>& names) noexcept;
 
 }  // namespace hfvc::sim

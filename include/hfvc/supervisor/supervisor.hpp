@@ -34,6 +34,7 @@ enum class StopReason {
   kImplausibleInput = 8,  ///< a measurement of the wrong size or outside its plausibility bounds (kFault)
   kInvalidContact = 9,    ///< a contact link out of range, or a non-finite point or age (kFault)
   kNonFiniteTorque = 10,  ///< the computed torque was not finite (kFault; zero torque commanded)
+  kInvalidReference = 11, ///< ControlReference::F_d <= 0 (kFault)
 };
 const char* toString(StopReason r);
 
