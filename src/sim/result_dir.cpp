@@ -113,13 +113,8 @@ std::string ResultDir::whyNotAResult(const fs::path& dir) {
   const fs::path marker = dir / kMarker;
   if (!fs::is_regular_file(fs::symlink_status(marker, ec)))
     return "it is not an hfvc result (no " + std::string(kMarker) + " marker file)";
-  std::ifstream in(marker);
-  std::string line;
-  if (!std::getline(in, line) || line != kMarkerHeader)
-    return "its " + std::string(kMarker) + " is not an hfvc marker";
-  std::set<std::string> listed{kMarker};
-  while (std::getline(in, line))
-    if (!line.empty()) listed.insert(line);
+  const std::set<std::string> listed = listedFiles(dir);
+  if (listed.empty()) return "its " + std::string(kMarker) + " is not an hfvc marker";
   for (const auto& e : fs::directory_iterator(dir, ec)) {
     const std::string name = e.path().filename().string();
     if (!listed.count(name)) return "it holds '" + name + "', which hfvc did not write";

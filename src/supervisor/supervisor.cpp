@@ -76,7 +76,7 @@ Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
   s.entered = false;
   s.in_mode += p.dt;
   if (!in.inputs_finite) {
-    if (s.mode != Mode::kFault) enter(s, Mode::kFault, in.input_fault == StopReason::kNone ? StopReason::kNonFinite : in.input_fault);
+    if (s.mode != Mode::kFault) enter(s, Mode::kFault, StopReason::kNonFinite);
     return s.mode;
   }
   // A dwell timer: counts while `cond` holds, resets otherwise; true once it reaches `time`.

@@ -108,7 +108,7 @@ class HybridController {
   HybridController(int n, HybridControllerParams params);  ///< validates; allocates workspace
   int n() const { return n_; }
 
-  /// Clears the integral and Rdot history and sets the posture reference q_N to `q` (size n,
+  /// Clears the velocity and force integrals and sets the posture reference q_N to `q` (size n,
   /// [rad]). Sizes q_N on its first call only: later calls do not allocate.
   void reset(HybridControllerState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const;
 

@@ -80,8 +80,7 @@ struct SupervisorInput {
   double joint_margin = 1e9;   ///< min_i distance of q_i to its nearer limit [rad]
   double joint_speed_ratio = 0.0;  ///< max_i |dq_i| / dq_max,i
   double contact_age = 0.0;    ///< [s] since the camera last located the contact
-  bool inputs_finite = true;   ///< all measurements valid (finite and plausible)
-  StopReason input_fault = StopReason::kNonFinite;  ///< the reason given when !inputs_finite
+  bool inputs_finite = true;   ///< all measurements finite (Pipeline uses Supervisor::fault() for its reasons)
 };
 
 struct SupervisorState {
