@@ -48,6 +48,7 @@ add_library(hfvc
   src/controller/hybrid_controller.cpp
   src/supervisor/supervisor.cpp
   src/localization/contact_localizer.cpp
+  src/common/params.cpp
   src/pipeline.cpp
 )
 add_library(hfvc::hfvc ALIAS hfvc)

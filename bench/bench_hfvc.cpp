@@ -75,8 +75,8 @@ struct EngagedRig {
         floor_llt(model.n()), floor_J(6, model.n()) {
     const int n = model.n();
     PipelineParams p = PipelineParams::defaults(n);
-    p.observer_velocity = velocity;
-    pipe = std::make_unique<Pipeline>(model, p);
+    p.observer.velocity = velocity;
+    pipe = std::make_unique<Pipeline>(model, p, 1e-3);
     RobotData d(model);
     computeDynamics(model, d, q, Eigen::VectorXd::Zero(n));
     computeContactKinematics(model, d, contact);

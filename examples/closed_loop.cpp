@@ -22,8 +22,9 @@ int main(int argc, char** argv) {
   const hfvc::RobotModel model = hfvc::RobotModel::fromUrdf(argv[1], armature);
   hfvc::PipelineParams params = hfvc::PipelineParams::defaults(model.n());  // paper's exp. 1 gains
   // the robot's velocity is a filtered difference (it lags): give the residual a lag-free one
-  params.observer_velocity = hfvc::ObserverVelocity::kCentralDifference;
-  hfvc::Pipeline pipe(model, params);
+  params.observer.velocity = hfvc::ObserverVelocity::kCentralDifference;
+  const double dt = 1e-3;  // the control period: given once, to the pipeline (and the plant)
+  hfvc::Pipeline pipe(model, params, dt);
   hfvc::ControlReference ref;
   ref.F_d = 15.0;
   const hfvc::ContactPoint touch{6, Eigen::Vector3d(0.0, -0.065, 0.039)};
@@ -33,7 +34,7 @@ int main(int argc, char** argv) {
   hand.t_release = 4.0;
 
   // ---- the plant (your robot) ----
-  hfvc::sim::MujocoPlant robot(argv[1], model, hfvc::sim::PlantParams{});
+  hfvc::sim::MujocoPlant robot(argv[1], model, hfvc::sim::PlantParams{}, dt);
   hfvc::sim::HumanPartner human(hand);
   robot.setContact(touch, [&](double t, const Eigen::Vector3d& x, const Eigen::Vector3d& xd) { return human.force(t, x, xd); });
   robot.reset((Eigen::VectorXd(7) << 0.0, -0.2, 0.0, 1.8, 0.0, -0.6, 0.0).finished());
@@ -44,7 +45,7 @@ int main(int argc, char** argv) {
   meas.resize(model.n());
   double t_engaged = -1.0;
   for (int k = 0; k < 5000; ++k) {
-    const double t = k * 1e-3;
+    const double t = k * dt;
     const auto& r = robot.readings();  // what the robot reports
     meas.q = r.q;
     meas.dq = r.dq;

@@ -9,14 +9,14 @@ robot:
   urdf: models/lwr4.urdf
   armature: [0.4, 0.4, 0.2, 0.2, 0.1, 0.05, 0.05]   # assumed apparent rotor inertia, docs/model.md
   q0: [0.0, -0.4, 0.0, 1.7, 0.0, -1.0, 0.0]
+dt: 0.001   # control period [s]: the Pipeline's, the plant's and the localizer's
 controller:
-  dt: 0.001
   # K_I = 200/s: exact velocities allow the faster residual. The realistic variant is held at
   # 50/s by the lag of its differentiated velocities (docs/method.md).
-  observer: {K_I: 200, torque: measured, use_robot_gravity: true, tare_time: 0.2}
+  observer: {gain: 200, torque: measured, use_robot_gravity: true, tare_time: 0.2}
   # K_PN: null-space posture stiffness toward q at engagement (an extension, docs/method.md):
   # with damping alone the wrist drifts over the 4 laps, and joint 6 crossed its limit.
-  control: {k_f: 5.8, k_df: 18.5, K_nu: [42, 42], K_i: [155, 155], K_N: 15, K_PN: 5}
+  control: {k_f: 5.8, k_df: 18.5, K_nu: [42, 42], K_nu_i: [155, 155], K_N: 15, K_PN: 5}
   supervisor: {engage_force: 5.0, release_ratio: 0.5}
 reference:
   F_d: 15.0

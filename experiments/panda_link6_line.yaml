@@ -8,12 +8,12 @@ robot:
   urdf: models/panda.urdf
   armature: [0.3, 0.3, 0.3, 0.3, 0.1, 0.1, 0.1]   # assumed apparent rotor inertia, docs/model.md#panda
   q0: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # Franka's "ready" pose
+dt: 0.001   # control period [s]: the Pipeline's, the plant's and the localizer's
 controller:
-  dt: 0.001
   # The residual takes its momentum from a lag-free central difference of q (one sample late):
   # the filtered encoder velocity lags ~2 ms, which the -J^T F_hat cancellation feeds back.
-  observer: {K_I: 50, velocity: central_difference, torque: measured, use_robot_gravity: true, tare_time: 0.2}
-  control: {k_f: 5.3, k_df: 18.5, K_nu: [60, 60], K_i: [135, 135], K_N: 15}
+  observer: {gain: 50, velocity: central_difference, torque: measured, use_robot_gravity: true, tare_time: 0.2}
+  control: {k_f: 5.3, k_df: 18.5, K_nu: [60, 60], K_nu_i: [135, 135], K_N: 15}
   supervisor: {engage_force: 5.0, release_ratio: 0.5}
 reference:
   F_d: 15.0

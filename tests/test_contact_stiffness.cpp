@@ -6,6 +6,7 @@
 #include "hfvc/controller/hybrid_controller.hpp"
 #include "hfvc/common/validation.hpp"
 #include "hfvc/pipeline.hpp"
+#include "support/ideal_plant.hpp"
 
 #include <gtest/gtest.h>
 
@@ -27,6 +28,7 @@ struct Drive {
   double K = 3000, A = 1e-3, freq = 3.0, ramp = 0.0, noise = 0.0, K_I = 50.0;
   double e_f_offset = 0.0;  // added to F_d - |F_hat| (F_d = 15 N)
   double run(const ContactStiffnessParams& p, ContactStiffnessState& s, double T, unsigned seed = 4) const {
+    const ContactStiffnessFilter c = ContactStiffnessFilter::make(p, kDt, K_I);
     std::mt19937 rng(seed);
     std::normal_distribution<double> n01;
     const double a = std::exp(-K_I * kDt);
@@ -37,21 +39,20 @@ struct Drive {
       const double yd = A * w * std::cos(w * t) + ramp;
       f_lag = a * f_lag + (1 - a) * K * A * std::sin(w * t);
       const double f = 15.0 + f_lag + noise * n01(rng);
-      scale = updateContactStiffness(p, s, yd, f, e_f_offset + 15.0 - f);
+      scale = updateContactStiffness(p, c, s, yd, f, e_f_offset + 15.0 - f);
     }
     return scale;
   }
 };
 
-ContactStiffnessParams defaults() {
-  ContactStiffnessParams p;
-  p.observer_rate = 50.0;  // the Drive's lag
-  return p;
-}
+ContactStiffnessParams defaults() { return ContactStiffnessParams{}; }
+
+// the filters for the Drive's period and lag rate (50/s, the experiments' residual gain)
+ContactStiffnessFilter filter(const ContactStiffnessParams& p) { return ContactStiffnessFilter::make(p, kDt, 50.0); }
 
 ContactStiffnessState fresh(const ContactStiffnessParams& p) {
   ContactStiffnessState s;
-  resetContactStiffness(p, kDt, s);
+  resetContactStiffness(p, s);
   return s;
 }
 
@@ -110,11 +111,11 @@ TEST(ContactStiffness, HoldsWithoutExcitationAndStartsAtTheDesignValue) {
   d.run(p, s, 2.0);
   const double K_learned = s.K_hat;
   EXPECT_NEAR(K_learned, 5000, 150);
-  for (int k = 0; k < 5000; ++k) updateContactStiffness(p, s, 0.0, 15.0, 0.0);
+  for (int k = 0; k < 5000; ++k) updateContactStiffness(p, filter(p), s, 0.0, 15.0, 0.0);
   EXPECT_NEAR(s.K_fit, K_learned, 0.01 * K_learned);
   EXPECT_LT(std::sqrt((1 - std::exp(-kDt / p.window)) * s.S_yy), p.min_excitation);
   const double K_frozen = s.K_fit;
-  for (int k = 0; k < 5000; ++k) updateContactStiffness(p, s, 0.0, 15.0, 0.0);
+  for (int k = 0; k < 5000; ++k) updateContactStiffness(p, filter(p), s, 0.0, 15.0, 0.0);
   EXPECT_EQ(s.K_fit, K_frozen);
 }
 
@@ -168,7 +169,7 @@ TEST(ContactStiffness, ANegativeFitIsClampedAndReleasedSlowly) {
   EXPECT_LE(s.K_hat, K_stiff);
   EXPECT_LT(forceGainScale(p, s.K_hat), 0.02);  // the gain stays low
   // with nothing stiff in sight it does fall back to the design value
-  for (int k = 0; k < 60000; ++k) updateContactStiffness(p, s, 0.0, 15.0, 0.0);
+  for (int k = 0; k < 60000; ++k) updateContactStiffness(p, filter(p), s, 0.0, 15.0, 0.0);
   EXPECT_LT(s.K_hat, p.design_stiffness);
 }
 
@@ -181,15 +182,15 @@ TEST(ContactStiffness, NegativeCorrelationFromTheStartLeavesTheGainAndNonFiniteI
   EXPECT_EQ(s.K_fit, 0.0);
   EXPECT_LE(s.K_hat, p.design_stiffness);
   const ContactStiffnessState before = s;
-  EXPECT_EQ(updateContactStiffness(p, s, std::nan(""), 15.0, 0.0), 1.0);
-  EXPECT_EQ(updateContactStiffness(p, s, 0.01, 15.0, std::nan("")), 1.0);
-  EXPECT_EQ(updateContactStiffness(p, s, 0.01, INFINITY, 0.0), 1.0);
+  EXPECT_EQ(updateContactStiffness(p, filter(p), s, std::nan(""), 15.0, 0.0), 1.0);
+  EXPECT_EQ(updateContactStiffness(p, filter(p), s, 0.01, 15.0, std::nan("")), 1.0);
+  EXPECT_EQ(updateContactStiffness(p, filter(p), s, 0.01, INFINITY, 0.0), 1.0);
   EXPECT_EQ(s.S_yy, before.S_yy);
   EXPECT_EQ(s.f_prev, before.f_prev);
   // finite but absurd: the sums overflow, the fit restarts, K_hat and the scale stay finite
   const double K = s.K_hat;
   for (int k = 0; k < 10; ++k) {
-    const double scale = updateContactStiffness(p, s, 1e300, k % 2 ? 1e300 : -1e300, 0.0);
+    const double scale = updateContactStiffness(p, filter(p), s, 1e300, k % 2 ? 1e300 : -1e300, 0.0);
     EXPECT_TRUE(scale > 0.0 && scale <= 1.0) << scale;
   }
   EXPECT_TRUE(std::isfinite(s.S_yy) && std::isfinite(s.S_yf));
@@ -208,35 +209,35 @@ TEST(ContactStiffness, ParametersOutOfRangeNameTheKey) {
     }
   };
   bad([](auto& p) { p.design_stiffness = 0; }, "control.stiffness.design_stiffness");
-  bad([](auto& p) { p.observer_rate = -1; }, "control.stiffness.observer_rate");
   bad([](auto& p) { p.highpass = NAN; }, "control.stiffness.highpass");
   bad([](auto& p) { p.window = 0; }, "control.stiffness.window");
   bad([](auto& p) { p.min_excitation = 1; }, "control.stiffness.min_excitation");
   bad([](auto& p) { p.release_time = 0; }, "control.stiffness.release_time");
-  bad([](auto& p) { p.observer_rate = 0; }, "control.stiffness.observer_rate");  // unset
-  auto off = defaults();
-  off.enabled = false;
-  off.observer_rate = 0;  // not needed when off
-  EXPECT_NO_THROW(off.validate());
+  // the lag rate and the period are arguments, checked where the filters are made
+  for (double rate : {0.0, -1.0, double(NAN), 2e4}) {
+    try {
+      ContactStiffnessFilter::make(defaults(), kDt, rate);
+      ADD_FAILURE() << "observer_rate " << rate << " accepted";
+    } catch (const ConfigError& e) {
+      EXPECT_EQ(std::string(e.what()).rfind("observer_rate: must be a finite number in (0, 10000] 1/s", 0), 0u) << e.what();
+    }
+  }
+  EXPECT_THROW(ContactStiffnessFilter::make(defaults(), 0.0, 50.0), ConfigError);
 }
 
-// The Pipeline fills in the lag from its own observer (its smallest gain), so a scenario never
-// sets it and cannot get it wrong.
-TEST(ContactStiffness, ThePipelineCopiesTheObserverGain) {
+// The Pipeline hands the lag rate to its controller from its own observer (its smallest gain),
+// so a scenario never sets it and cannot get it wrong; the period is the pipeline's.
+TEST(ContactStiffness, ThePipelineHandsTheObserverGainToTheController) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   PipelineParams pp = PipelineParams::defaults(7);
-  pp.observer.K_I = Eigen::VectorXd::Constant(7, 100.0);
-  pp.observer.K_I[3] = 80.0;
-  EXPECT_EQ(pp.controllerParams().stiffness.observer_rate, 80.0);
-  EXPECT_EQ(pp.controllerParams().dt, pp.dt);
-  EXPECT_EQ(pp.control.stiffness.observer_rate, 0.0);  // unset until then
-  EXPECT_NO_THROW(pp.validate(7));
-  HybridControllerParams bare = pp.control;  // used directly, without the pipeline's fields
-  try {
-    HybridController c(7, bare);
-    ADD_FAILURE() << "an unset observer_rate was accepted";
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("control.stiffness.observer_rate"), std::string::npos) << e.what();
-  }
+  pp.observer.gain = Eigen::VectorXd::Constant(7, 100.0);
+  pp.observer.gain[3] = 80.0;
+  const Pipeline pipe(model, pp, 2e-3);
+  const ContactStiffnessFilter& c = pipe.controller().stiffnessFilter();
+  EXPECT_EQ(c.lag_decay, std::exp(-80.0 * 2e-3));
+  EXPECT_EQ(c.dt, 2e-3);
+  EXPECT_EQ(pipe.controller().dt(), 2e-3);
+  EXPECT_TRUE(!pipe.controller().includesGravity());  // the LWR4 compensates gravity itself
 }
 
 // The linearised force loop against a hand (K, D), built from the physical equations rather

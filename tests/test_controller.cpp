@@ -25,10 +25,12 @@ struct ControllerTest : ::testing::Test {
     HybridControllerParams p;
     p.K_N = Eigen::VectorXd::Constant(7, 15.0);
     p.K_PN = Eigen::VectorXd::Constant(7, 10.0);  // the posture term must not disturb the task
-    p.include_gravity = gravity;
-    p.stiffness.observer_rate = 50.0;  // no observer here: F_hat is exact, the fit sees no lag to match
+    gravity_ = gravity;
     return p;
   }
+  bool gravity_ = true;
+  // no observer here: F_hat is exact; the stiffness fit gets the experiments' lag rate, 50/s
+  HybridController make(const HybridControllerParams& p) { return HybridController(7, p, 1e-3, 50.0, gravity_); }
   Eigen::VectorXd randomQ() {
     std::uniform_real_distribution<double> u(-0.8, 0.8);
     Eigen::VectorXd q(7);
@@ -58,7 +60,7 @@ struct ControllerTest : ::testing::Test {
 };
 
 TEST_F(ControllerTest, TaskFrameAccelerationEqualsTheCommandOnLinksFourToSeven) {
-  HybridController ctrl(7, params());
+  HybridController ctrl = make(params());
   std::normal_distribution<double> n(0.0, 1.0);
   int checked = 0;
   double worst = 0.0;
@@ -81,7 +83,7 @@ TEST_F(ControllerTest, TaskFrameAccelerationEqualsTheCommandOnLinksFourToSeven) 
       s.e_nu << 0.01 * n(rng), 0.01 * n(rng);
       HybridControllerDiagnostics diag;
       Eigen::VectorXd tau(7);
-      if (!ctrl.compute(data, q, dq, R, F, ref, s, tau, diag)) continue;  // near-singular contact: refused
+      if (!ctrl.compute(data, q, dq, R, F, ref, false, s, tau, diag)) continue;  // near-singular contact: refused
       const Eigen::Vector3d acc = taskAcceleration(q, dq, tau, F, R);
       const double err = (acc - diag.a_c).norm() / diag.a_c.norm();
       worst = std::max(worst, err);
@@ -118,7 +120,7 @@ TEST_F(ControllerTest, ForceLoopPushesTowardTheHumanWhenTheForceIsTooLow) {
   for (double v_max : {10.0, 0.1}) {  // unsaturated: the printed law; saturated: the speed bound
   HybridControllerParams p = params();
   p.max_force_speed = v_max;
-  HybridController ctrl(7, p);
+  HybridController ctrl = make(p);
   const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
   const Eigen::VectorXd dq = Eigen::VectorXd::Zero(7);
   computeDynamics(model, data, q, dq);
@@ -134,7 +136,7 @@ TEST_F(ControllerTest, ForceLoopPushesTowardTheHumanWhenTheForceIsTooLow) {
     Eigen::VectorXd tau(7);
     ControlReference ref;
     ref.F_d = 15.0;
-    ASSERT_TRUE(ctrl.compute(data, q, dq, R, f * w, ref, s, tau, diag));
+    ASSERT_TRUE(ctrl.compute(data, q, dq, R, f * w, ref, false, s, tau, diag));
     const Eigen::Vector3d acc = taskAcceleration(q, dq, tau, f * w, R);
     // too little force: accelerate along -w, into the hand; too much: along +w, away from it.
     // At rest, y_f'' = k_df sat(k_f e_f / k_df) = k_f e_f when unsaturated.
@@ -148,7 +150,7 @@ TEST_F(ControllerTest, ForceLoopPushesTowardTheHumanWhenTheForceIsTooLow) {
 TEST_F(ControllerTest, VelocityIntegralIsClampedAgainstWindup) {
   HybridControllerParams p = params();
   p.integral_limit = 0.01;
-  HybridController ctrl(7, p);
+  HybridController ctrl = make(p);
   const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
   computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
   computeContactKinematics(model, data, {6, Eigen::Vector3d(0.0, -0.065, 0.04)});
@@ -161,7 +163,7 @@ TEST_F(ControllerTest, VelocityIntegralIsClampedAgainstWindup) {
   Eigen::VectorXd tau(7);
   ControlReference ref;
   ref.nu_d << 1.0, -1.0;  // unreachable from rest within the window: the integral saturates
-  for (int k = 0; k < 100; ++k) ctrl.compute(data, q, Eigen::VectorXd::Zero(7), R, Eigen::Vector3d(0, 15, 0), ref, s, tau, diag);
+  for (int k = 0; k < 100; ++k) ctrl.compute(data, q, Eigen::VectorXd::Zero(7), R, Eigen::Vector3d(0, 15, 0), ref, false, s, tau, diag);
   EXPECT_TRUE(diag.windup);
   EXPECT_DOUBLE_EQ(s.e_nu[0], 0.01);
   EXPECT_DOUBLE_EQ(s.e_nu[1], -0.01);
@@ -174,7 +176,7 @@ TEST_F(ControllerTest, PostureTermActsOnlyInTheNullSpaceTowardThePosture) {
   HybridControllerParams p0 = params(), p1 = params();
   p0.K_PN.setZero();
   p1.K_PN.setConstant(10.0);
-  HybridController c0(7, p0), c1(7, p1);
+  HybridController c0 = make(p0), c1 = make(p1);
   double worst_task = 0.0;
   for (int trial = 0; trial < 50; ++trial) {
     const Eigen::VectorXd q = randomQ(), dq = randomV(), q_N = q + 0.3 * randomV();
@@ -190,8 +192,8 @@ TEST_F(ControllerTest, PostureTermActsOnlyInTheNullSpaceTowardThePosture) {
     HybridControllerDiagnostics d0, d1;
     Eigen::VectorXd tau0(7), tau1(7);
     ControlReference ref;
-    if (!c0.compute(data, q, dq, R, F, ref, s0, tau0, d0)) continue;
-    ASSERT_TRUE(c1.compute(data, q, dq, R, F, ref, s1, tau1, d1));
+    if (!c0.compute(data, q, dq, R, F, ref, false, s0, tau0, d0)) continue;
+    ASSERT_TRUE(c1.compute(data, q, dq, R, F, ref, false, s1, tau1, d1));
     const Eigen::VectorXd dddq = data.M_llt.solve(Eigen::VectorXd(tau1 - tau0));  // exact plant: ddq = a
     const Eigen::VectorXd e = q_N - q;
     worst_task = std::max(worst_task, (data.J_c * dddq).norm() / dddq.norm());
@@ -203,7 +205,7 @@ TEST_F(ControllerTest, PostureTermActsOnlyInTheNullSpaceTowardThePosture) {
 }
 
 TEST_F(ControllerTest, RefusesASingularContact) {
-  HybridController ctrl(7, params());
+  HybridController ctrl = make(params());
   computeDynamics(model, data, Eigen::VectorXd::Zero(7), Eigen::VectorXd::Zero(7));
   computeContactKinematics(model, data, {3, Eigen::Vector3d(0.07, 0.0, 0.1)});  // link 3: rank 2
   HybridControllerState s;
@@ -211,7 +213,7 @@ TEST_F(ControllerTest, RefusesASingularContact) {
   HybridControllerDiagnostics diag;
   Eigen::VectorXd tau = Eigen::VectorXd::Constant(7, 42.0);
   EXPECT_FALSE(ctrl.compute(data, Eigen::VectorXd::Zero(7), Eigen::VectorXd::Zero(7), Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 10),
-                            ControlReference{}, s, tau, diag));
+                            ControlReference{}, false, s, tau, diag));
   EXPECT_EQ(tau, Eigen::VectorXd::Constant(7, 42.0));
   EXPECT_LT(diag.lambda_min, 1e-4);
 }

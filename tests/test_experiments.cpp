@@ -51,7 +51,7 @@ TEST(Scenario, ShippedExperimentsAreValid) {
   }
   const Scenario e1 = loadScenario(kRoot + "/experiments/exp1_link6_line.yaml", {}, kRoot);
   EXPECT_DOUBLE_EQ(e1.controller.control.k_f, 5.3);  // the paper's parameters
-  EXPECT_DOUBLE_EQ(e1.controller.control.K_i[0], 135.0);
+  EXPECT_DOUBLE_EQ(e1.controller.control.K_nu_i[0], 135.0);
   EXPECT_EQ(e1.touch.link, 6);
   const Scenario e2 = loadScenario(kRoot + "/experiments/exp2_link7_circle.yaml", {}, kRoot);
   EXPECT_DOUBLE_EQ(e2.controller.control.k_f, 5.8);
@@ -61,7 +61,7 @@ TEST(Scenario, ShippedExperimentsAreValid) {
 
 TEST(Scenario, ErrorsNameTheKeyAndTheAllowedRange) {
   EXPECT_EQ(loadError("controller:\n  control:\n    k_ff: 3\n").rfind("controller.control.k_ff: unknown key", 0), 0u);
-  EXPECT_NE(loadError("controller:\n  control:\n    k_f: -1\n").find("controller.control.k_f: must be in (0, 1000]"),
+  EXPECT_NE(loadError("controller:\n  control:\n    k_f: -1\n").find("controller.control.k_f: must be a finite number in (0, 1000] m/(s^2 N) (got -1)"),
             std::string::npos);
   EXPECT_EQ(loadError("reference:\n  F_d: abc\n").rfind("reference.F_d: must be a number", 0), 0u);
   EXPECT_EQ(loadError("reference:\n  F_d: 0\n").rfind("reference.F_d:", 0), 0u);
@@ -70,8 +70,65 @@ TEST(Scenario, ErrorsNameTheKeyAndTheAllowedRange) {
   EXPECT_EQ(loadError("reference:\n  nu_d: [0.1]\n").rfind("reference.nu_d: must be a list of 2 numbers", 0), 0u);
   EXPECT_EQ(loadError("plant:\n  true_velocity: maybe\n").rfind("plant.true_velocity: must be true or false", 0), 0u);
   EXPECT_EQ(loadError("robot:\n  q0: [0, 3, 0, 0, 0, 0, 0]\n").rfind("robot.q0[1]:", 0), 0u);
-  EXPECT_EQ(loadError("name: t\n", {{"controller.observer.K_I", ".nan"}}).rfind("controller.observer.K_I[0]: must be in (0, 10000]", 0), 0u);
+  EXPECT_EQ(loadError("name: t\n", {{"controller.observer.gain", ".nan"}}).rfind("controller.observer.gain[0]: must be a finite number in (0, 10000] 1/s", 0), 0u);
+  // a value within its own range that breaks a rule across keys names both
+  EXPECT_EQ(loadError("name: t\n", {{"controller.max_desired_force", "90"}}),
+            "controller.max_desired_force: must be below controller.supervisor.max_force (got 90 >= 80)");
+  EXPECT_EQ(loadError("robot:\n  urdf: models\n").rfind("robot.urdf: must be an existing file", 0), 0u);
   EXPECT_EQ(loadError("[1, 2]").rfind("scenario:", 0), 0u);
+}
+
+// The defaults are the structs' own: a scenario that sets no controller key gets exactly
+// PipelineParams::defaults(n), field by field, and `hfvc params` shows them (scenarioSchema).
+TEST(Scenario, LibraryDefaultsAreTheStructDefaultsEverywhere) {
+  const std::string path = ::testing::TempDir() + "/defaults.yaml";
+  std::ofstream(path) << "name: defaults\n";
+  const Scenario s = loadScenario(path, {}, kRoot);
+  EXPECT_EQ(firstDifference(s.controller, PipelineParams::defaults(7)), "");
+  EXPECT_EQ(firstDifference(s.localization, LocalizerParams{}), "");
+  EXPECT_EQ(s.dt, 1e-3);
+  // a changed default reaches the loaded scenario: the schema holds no default of its own
+  PipelineParams changed = PipelineParams::defaults(7);
+  changed.supervisor.rest_time = 0.07;
+  EXPECT_EQ(firstDifference(s.controller, changed), "supervisor.rest_time");
+  // every controller key is in the schema, with the struct path as its key
+  std::set<std::string> keys;
+  for (const auto& spec : scenarioSchema()) keys.insert(spec.key);
+  for (const char* k : {"controller.supervisor.rest_time", "controller.supervisor.rest_speed",
+                        "controller.supervisor.rest_joint_speed", "controller.supervisor.rearm_time",
+                        "controller.supervisor.arm_margin", "controller.estimator.min_singular_value",
+                        "controller.control.min_inverse_inertia", "controller.contact_max_distance",
+                        "controller.observer.gain", "controller.control.K_nu_i", "controller.hold.brake_gain",
+                        "localization.history", "localization.min_link", "dt"})
+    EXPECT_TRUE(keys.count(k)) << k;
+  // the defaults shown are those values
+  for (const auto& spec : scenarioSchema()) {
+    if (spec.key == "controller.supervisor.rest_time") EXPECT_EQ(spec.default_value, "0.05");
+    if (spec.key == "controller.observer.gain") EXPECT_EQ(spec.default_value, "50");
+    if (spec.key == "controller.observer.velocity") EXPECT_EQ(spec.default_value, "measured");
+  }
+}
+
+// Old keys are errors that name the new key (a file written for an earlier hfvc never runs
+// with a silently different configuration).
+TEST(Scenario, RenamedKeysNameTheirNewKey) {
+  struct Renamed {
+    std::string old_key, new_key, value;
+  };
+  const std::vector<Renamed> renamed = {{"controller.dt", "dt", "0.001"},
+                                        {"controller.observer.K_I", "controller.observer.gain", "50"},
+                                        {"controller.control.K_i", "controller.control.K_nu_i", "[135, 135]"},
+                                        {"controller.hold.K_p", "controller.hold.stiffness", "2500"},
+                                        {"controller.hold.K_d", "controller.hold.damping", "100"},
+                                        {"controller.hold.K_brake", "controller.hold.brake_gain", "20"},
+                                        {"controller.min_engage_sigma", "controller.supervisor.min_engage_sigma", "0.05"}};
+  for (const auto& r : renamed) {
+    const std::string e = loadError("name: t\n", {{r.old_key, r.value}});
+    EXPECT_EQ(e.rfind(r.old_key + ": renamed to " + r.new_key, 0), 0u) << e;
+    EXPECT_NO_THROW(loadScenario(kRoot + "/experiments/exp1_link6_line.yaml", {{r.new_key, r.value}}, kRoot)) << r.new_key;
+  }
+  // nested spelling too
+  EXPECT_EQ(loadError("controller:\n  observer: {K_I: 50}\n").rfind("controller.observer.K_I: renamed to controller.observer.gain", 0), 0u);
 }
 
 // Mistakes that YAML itself accepts silently are errors naming the key and the lines.

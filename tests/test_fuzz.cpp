@@ -43,7 +43,7 @@ long fuzzCycles() {
 /// and a contact on a link, on its surface, with a finite non-negative age.
 bool plausible(const RobotModel& model, const PipelineParams& p, const Measurements& m, const ControlReference& ref) {
   const auto& b = p.input_bounds;
-  const bool measured = p.observer_torque == ObserverTorque::kMeasured;
+  const bool measured = p.observer.torque == ObserverTorque::kMeasured;
   for (int i = 0; i < model.n(); ++i) {
     if (!std::isfinite(m.q[i]) || !std::isfinite(m.dq[i]) || !std::isfinite(m.g_robot[i])) return false;
     if (measured && !std::isfinite(m.tau_msr[i])) return false;
@@ -74,9 +74,9 @@ TEST_P(FuzzUpdate, NeverGivesANonFiniteOrOutOfLimitTorque) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   const int n = model.n();
   PipelineParams p = PipelineParams::defaults(n);
-  p.tare_time = 0.01;
-  p.observer_torque = GetParam();
-  Pipeline pipe(model, p);
+  p.observer.tare_time = 0.01;
+  p.observer.torque = GetParam();
+  Pipeline pipe(model, p, 1e-3);
   Measurements m;
   m.resize(n);
   ControlReference ref;
@@ -219,7 +219,7 @@ TEST(Fuzz, ResetAfterInvalidInputIsLikeNew) {
   const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
   for (const double bad : {std::numeric_limits<double>::quiet_NaN(), 1e155, -std::numeric_limits<double>::infinity()}) {
     for (const int at : {0, 5, 150, 400}) {  // before, during and after the 0.2 s tare
-      Pipeline fresh(model, p), used(model, p);
+      Pipeline fresh(model, p, 1e-3), used(model, p, 1e-3);
       Measurements m;
       m.resize(7);
       m.q = q0;
@@ -303,7 +303,10 @@ TEST(Fuzz, MutatedScenarioFilesLoadOrThrowConfigError) {
 // Each stage used on its own refuses non-finite input, or resets, instead of carrying it on.
 TEST(StageGuards, ObserverRefusesAndRecoversFromNonFiniteAndOverflowingSamples) {
   const int n = 7;
-  ResidualObserver obs(n, ResidualObserverParams{Eigen::VectorXd::Constant(n, 50.0), 1e-3});
+  ResidualObserverParams op;
+  op.gain = Eigen::VectorXd::Constant(n, 50.0);
+  op.tare_time = 0.0;  // tared by hand below
+  ResidualObserver obs(n, op, 1e-3);
   ResidualObserverState s = obs.makeState();
   const Eigen::VectorXd p = Eigen::VectorXd::Constant(n, 0.1), tau = Eigen::VectorXd::Constant(n, 2.0),
                         beta = Eigen::VectorXd::Constant(n, -1.0);
@@ -349,7 +352,7 @@ TEST(StageGuards, ControllerRefusesNonFiniteInputAndCarriesNothingOn) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   RobotData data(model);
   PipelineParams pp = PipelineParams::defaults(7);
-  HybridController ctrl(7, pp.controllerParams());
+  HybridController ctrl(7, pp.control, 1e-3, 50.0);
   const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, -0.4, 0.0).finished();
   const Eigen::VectorXd dq = Eigen::VectorXd::Constant(7, 0.05);
   computeDynamics(model, data, q, dq);
@@ -362,19 +365,19 @@ TEST(StageGuards, ControllerRefusesNonFiniteInputAndCarriesNothingOn) {
   Eigen::VectorXd tau = Eigen::VectorXd::Constant(7, 42.0);
   const Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_FALSE(ctrl.compute(data, q, dq, R, Eigen::Vector3d(nan, 0, 10), ref, s, tau, d));
+  EXPECT_FALSE(ctrl.compute(data, q, dq, R, Eigen::Vector3d(nan, 0, 10), ref, false, s, tau, d));
   EXPECT_TRUE((tau.array() == 42.0).all());  // untouched
   Eigen::Matrix3d Rbad = R;
   Rbad(1, 1) = nan;
-  EXPECT_FALSE(ctrl.compute(data, q, dq, Rbad, Eigen::Vector3d(0, 0, 10), ref, s, tau, d));
+  EXPECT_FALSE(ctrl.compute(data, q, dq, Rbad, Eigen::Vector3d(0, 0, 10), ref, false, s, tau, d));
   ControlReference rbad = ref;
   rbad.nu_d[0] = nan;
-  EXPECT_FALSE(ctrl.compute(data, q, dq, R, Eigen::Vector3d(0, 0, 10), rbad, s, tau, d));
-  EXPECT_FALSE(ctrl.compute(data, q.head(6), dq, R, Eigen::Vector3d(0, 0, 10), ref, s, tau, d));  // wrong size
+  EXPECT_FALSE(ctrl.compute(data, q, dq, R, Eigen::Vector3d(0, 0, 10), rbad, false, s, tau, d));
+  EXPECT_FALSE(ctrl.compute(data, q.head(6), dq, R, Eigen::Vector3d(0, 0, 10), ref, false, s, tau, d));  // wrong size
   EXPECT_TRUE(s.e_nu.allFinite());
   // a torque that would overflow: refused, and the integral restarts
-  EXPECT_FALSE(ctrl.compute(data, q, dq, R, Eigen::Vector3d(0, 0, 1e308), ref, s, tau, d) && !tau.allFinite());
-  ASSERT_TRUE(ctrl.compute(data, q, dq, R, Eigen::Vector3d(0, 0, 10), ref, s, tau, d));
+  EXPECT_FALSE(ctrl.compute(data, q, dq, R, Eigen::Vector3d(0, 0, 1e308), ref, false, s, tau, d) && !tau.allFinite());
+  ASSERT_TRUE(ctrl.compute(data, q, dq, R, Eigen::Vector3d(0, 0, 10), ref, false, s, tau, d));
   EXPECT_TRUE(tau.allFinite());
   EXPECT_TRUE(s.e_nu.allFinite());
 }

@@ -13,13 +13,22 @@ namespace {
 
 constexpr double kDt = 1e-3;
 
+// The observer alone, with no start-up tare (the tests that tare call startTare themselves).
+ResidualObserverParams gains(Eigen::VectorXd K, BetaQuadrature quadrature = BetaQuadrature::kTrapezoid) {
+  ResidualObserverParams p;
+  p.gain = std::move(K);
+  p.quadrature = quadrature;
+  p.tare_time = 0.0;
+  return p;
+}
+
 struct ObserverTest : ::testing::Test {
   RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   RobotData data{model};
   test::IdealPlant plant{model};
   Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.2, 0.6, -0.3, -1.2, 0.4, 0.8, 0.1).finished();
 
-  ResidualObserver makeObserver(double K) { return ResidualObserver(7, {Eigen::VectorXd::Constant(7, K), kDt}); }
+  ResidualObserver makeObserver(double K) { return ResidualObserver(7, gains(Eigen::VectorXd::Constant(7, K)), kDt); }
 
   // One observer sample at the plant's current state, with the torque that acted over the
   // last period.
@@ -45,7 +54,7 @@ struct ObserverTest : ::testing::Test {
 
   // Runs 10 s of excited motion without contact; returns max_k max_i |r_i|.
   double excitedMotionResidual(double dt, int substeps, BetaQuadrature quad, double* max_speed = nullptr) {
-    const ResidualObserver obs(7, {Eigen::VectorXd::Constant(7, 50.0), dt, quad});
+    const ResidualObserver obs(7, gains(Eigen::VectorXd::Constant(7, 50.0), quad), dt);
     auto s = obs.makeState();
     plant.q = q0;
     plant.dq.setZero();
@@ -170,10 +179,10 @@ TEST_F(ObserverTest, TaringRemovesAConstantBiasMeasuredAtRest) {
 }
 
 TEST(ObserverParams, RejectsBadGainsAndPeriods) {
-  EXPECT_THROW(ResidualObserver(7, {Eigen::VectorXd::Constant(7, -1.0), 1e-3}), std::invalid_argument);
-  EXPECT_THROW(ResidualObserver(7, {Eigen::VectorXd::Constant(6, 10.0), 1e-3}), std::invalid_argument);
-  EXPECT_THROW(ResidualObserver(7, {Eigen::VectorXd::Constant(7, 10.0), 0.0}), std::invalid_argument);
-  EXPECT_THROW(ResidualObserver(7, {Eigen::VectorXd::Constant(7, NAN), 1e-3}), std::invalid_argument);
+  EXPECT_THROW(ResidualObserver(7, gains(Eigen::VectorXd::Constant(7, -1.0)), 1e-3), std::invalid_argument);
+  EXPECT_THROW(ResidualObserver(7, gains(Eigen::VectorXd::Constant(6, 10.0)), 1e-3), std::invalid_argument);
+  EXPECT_THROW(ResidualObserver(7, gains(Eigen::VectorXd::Constant(7, 10.0)), 0.0), std::invalid_argument);
+  EXPECT_THROW(ResidualObserver(7, gains(Eigen::VectorXd::Constant(7, NAN)), 1e-3), std::invalid_argument);
 }
 
 }  // namespace

@@ -36,13 +36,13 @@ struct ClosedLoop : ::testing::TestWithParam<std::tuple<double, ObserverVelocity
 TEST_P(ClosedLoop, RegulatesTheForceAndTracksTheVelocity) {
   const double F0 = std::get<0>(GetParam());
   PipelineParams p = PipelineParams::defaults(7);
-  p.observer_velocity = std::get<1>(GetParam());
+  p.observer.velocity = std::get<1>(GetParam());
   // The ideal plant gives exact velocities, so the residual can be fast (docs/method.md: with
   // K_I = 100/s the velocity error after 1 s is 0.11 mm/s, at 200/s 0.06 mm/s).
-  p.observer.K_I.setConstant(200.0);
+  p.observer.gain.setConstant(200.0);
   // The one-sample-late central-difference residual adds a 1 ms delay to F_hat: at 200/s the
   // loop is unstable (docs/method.md), so that variant runs at the library default, 50/s.
-  if (p.observer_velocity == ObserverVelocity::kCentralDifference) p.observer.K_I.setConstant(50.0);
+  if (p.observer.velocity == ObserverVelocity::kCentralDifference) p.observer.gain.setConstant(50.0);
   test::Rig rig(model, p, kQ0Loop);
 
   // The hand: normal mostly along +y (it pushes the robot along +y), tilted a little.
@@ -88,7 +88,7 @@ TEST_P(ClosedLoop, RegulatesTheForceAndTracksTheVelocity) {
   EXPECT_LT(max_f_err, 0.05) << "max | |F| - F_d | after 2 s [N]";
   // At 50/s (central-difference variant) the lag of F_hat couples the force transient into the
   // plane more (docs/method.md, K_I table: 0.22 mm/s at 50/s), so that variant gets 0.3 mm/s.
-  const bool central = p.observer_velocity == ObserverVelocity::kCentralDifference;
+  const bool central = p.observer.velocity == ObserverVelocity::kCentralDifference;
   EXPECT_LT(max_v_err, central ? 3e-4 : 1e-4) << "max |nu - nu_d| after 1 s [m/s]";
   RecordProperty("max_force_error_N", std::to_string(max_f_err));
   RecordProperty("max_velocity_error_mps", std::to_string(max_v_err));
@@ -143,7 +143,7 @@ TEST(Pipeline, StopsAndHoldsWhenThePersonLetsGo) {
 // (the PD of HoldParams), until reset().
 TEST(Pipeline, AfterANonFiniteCycleTheFaultHoldsThePosture) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
-  Pipeline pipe(model, PipelineParams::defaults(7));
+  Pipeline pipe(model, PipelineParams::defaults(7), 1e-3);
   Measurements m;
   m.resize(7);
   m.q = kQ0;
@@ -217,7 +217,7 @@ TEST(Pipeline, CameraDropoutKeepsThePointThenStopsAndStaleOrIllConditionedCannot
   }
   {
     PipelineParams p = PipelineParams::defaults(7);
-    p.min_engage_sigma = 0.9;  // [m]: more than this contact's J_c offers
+    p.supervisor.min_engage_sigma = 0.9;  // [m]: more than this contact's J_c offers
     auto rig = engaged_rig(p);
     for (int k = 0; k < 500; ++k) EXPECT_NE(rig->step(ref).mode, Mode::kEngaged);
     EXPECT_EQ(rig->pipe.output().engage_blocker, EngageBlocker::kIllConditioned);
@@ -231,7 +231,7 @@ TEST(Pipeline, DesiredForceIsCappedAndFlagged) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   PipelineParams p = PipelineParams::defaults(7);
   p.max_desired_force = 30.0;
-  Pipeline pipe(model, p);
+  Pipeline pipe(model, p, 1e-3);
   Measurements m;
   m.resize(7);
   m.q = kQ0;
@@ -248,7 +248,7 @@ TEST(Pipeline, DesiredForceIsCappedAndFlagged) {
 
 TEST(Pipeline, NonFiniteMeasurementGivesFaultAndZeroTorque) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
-  Pipeline pipe(model, PipelineParams::defaults(7));
+  Pipeline pipe(model, PipelineParams::defaults(7), 1e-3);
   Measurements m;
   m.resize(7);
   m.q = kQ0;
@@ -281,7 +281,7 @@ TEST(Pipeline, ContactPointIsTheMeanOfTheCameraFixesOnTheMajorityLink) {
   for (const int fixes : {300, 0}) {
     PipelineParams p = PipelineParams::defaults(7);
     p.contact_fixes = fixes;
-    Pipeline pipe(model, p);
+    Pipeline pipe(model, p, 1e-3);
     Measurements m;
     m.resize(7);
     m.q = kQ0;

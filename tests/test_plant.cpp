@@ -30,7 +30,7 @@ struct PlantTest : ::testing::Test {
 };
 
 TEST_F(PlantTest, MujocoMatchesPinocchioWithoutMismatch) {
-  MujocoPlant plant(test::lwr4Urdf(), model, PlantParams{});
+  MujocoPlant plant(test::lwr4Urdf(), model, PlantParams{}, 1e-3);
   EXPECT_NEAR(plant.movingMass(), 14.4, 1e-12);
   double worst_M = 0, worst_b = 0;
   for (int trial = 0; trial < 100; ++trial) {
@@ -54,7 +54,7 @@ TEST_F(PlantTest, PayloadAndMassErrorAreWhatWasAskedFor) {
   p.payload_com = Eigen::Vector3d(0.01, 0.0, 0.06);
   p.mass_error = 0.3;
   p.mass_error_links = {5, 6, 7};
-  MujocoPlant plant(test::lwr4Urdf(), model, p);
+  MujocoPlant plant(test::lwr4Urdf(), model, p, 1e-3);
   EXPECT_NEAR(plant.movingMass(), 14.4 + 0.3 * (1.7 + 1.6 + 0.3) + 1.0, 1e-12);
   // The same mismatch applied to a Pinocchio copy gives the same M and g.
   pinocchio::Model pm = model.pinocchio();
@@ -78,7 +78,7 @@ TEST_F(PlantTest, PayloadAndMassErrorAreWhatWasAskedFor) {
 
 // With an exact model, zero command: the robot's own gravity compensation holds the arm.
 TEST_F(PlantTest, GravityCompensationHoldsTheArmWithZeroCommand) {
-  MujocoPlant plant(test::lwr4Urdf(), model, PlantParams{});
+  MujocoPlant plant(test::lwr4Urdf(), model, PlantParams{}, 1e-3);
   const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.3, 0.8, -0.2, -1.3, 0.4, 0.9, 0.1).finished();
   plant.reset(q0);
   for (int k = 0; k < 1000; ++k) plant.step(Eigen::VectorXd::Zero(7));
@@ -86,7 +86,7 @@ TEST_F(PlantTest, GravityCompensationHoldsTheArmWithZeroCommand) {
   // and with a 1 kg unknown payload it sags
   PlantParams p;
   p.payload_mass = 1.0;
-  MujocoPlant heavy(test::lwr4Urdf(), model, p);
+  MujocoPlant heavy(test::lwr4Urdf(), model, p, 1e-3);
   heavy.reset(q0);
   for (int k = 0; k < 1000; ++k) heavy.step(Eigen::VectorXd::Zero(7));
   EXPECT_GT((heavy.truth().q - q0).cwiseAbs().maxCoeff(), 0.05);
@@ -98,7 +98,7 @@ TEST_F(PlantTest, TorqueSensorsExcludeJointFriction) {
   PlantParams p;
   p.viscous = Eigen::VectorXd::Constant(7, 2.0);
   p.true_velocity = true;
-  MujocoPlant plant(test::lwr4Urdf(), model, p);
+  MujocoPlant plant(test::lwr4Urdf(), model, p, 1e-3);
   const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
   plant.reset(q0);
   double worst = 0, speed = 0;
@@ -127,7 +127,7 @@ TEST_F(PlantTest, TorqueSensorsExcludeJointFriction) {
 TEST_F(PlantTest, ResidualOnTheMujocoPlantRecoversTheAppliedForce) {
   PlantParams p;
   p.true_velocity = true;
-  MujocoPlant plant(test::lwr4Urdf(), model, p);
+  MujocoPlant plant(test::lwr4Urdf(), model, p, 1e-3);
   const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
   plant.reset(q0);
   const ContactPoint c{6, Eigen::Vector3d(0.0, -0.065, 0.04)};
@@ -135,7 +135,10 @@ TEST_F(PlantTest, ResidualOnTheMujocoPlantRecoversTheAppliedForce) {
   plant.setContact(c, [&](double t, const Eigen::Vector3d&, const Eigen::Vector3d&) {
     return t > 0.1 ? F : Eigen::Vector3d::Zero();
   });
-  ResidualObserver obs(7, {Eigen::VectorXd::Constant(7, 200.0), 1e-3});
+  ResidualObserverParams op;
+  op.gain = Eigen::VectorXd::Constant(7, 200.0);
+  op.tare_time = 0.0;  // the contact starts at 0.1 s: no start-up tare
+  ResidualObserver obs(7, op, 1e-3);
   auto s = obs.makeState();
   ForceEstimator est(7);
   ForceEstimate e;
@@ -166,7 +169,7 @@ TEST_F(PlantTest, EulerConvergesToRk4AtFirstOrder) {
     p.true_velocity = true;
     p.viscous = Eigen::VectorXd::Constant(7, 0.5);
     p.coulomb = coulomb;
-    MujocoPlant plant(test::lwr4Urdf(), model, p);
+    MujocoPlant plant(test::lwr4Urdf(), model, p, 1e-3);
     plant.reset(q0);
     Eigen::Vector3d anchor = Eigen::Vector3d::Zero();
     bool anchored = false;
@@ -214,14 +217,14 @@ TEST(PlantParamsTest, RejectsBadValues) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   PlantParams p;
   p.substeps = 0;
-  EXPECT_THROW(MujocoPlant(test::lwr4Urdf(), model, p), std::invalid_argument);
+  EXPECT_THROW(MujocoPlant(test::lwr4Urdf(), model, p, 1e-3), std::invalid_argument);
   p = {};
   p.mass_error_links = {8};
-  EXPECT_THROW(MujocoPlant(test::lwr4Urdf(), model, p), std::invalid_argument);
+  EXPECT_THROW(MujocoPlant(test::lwr4Urdf(), model, p, 1e-3), std::invalid_argument);
   p = {};
   p.torque_noise = -1;
-  EXPECT_THROW(MujocoPlant(test::lwr4Urdf(), model, p), std::invalid_argument);
-  EXPECT_THROW(MujocoPlant("/no/such.urdf", model, PlantParams{}), std::runtime_error);
+  EXPECT_THROW(MujocoPlant(test::lwr4Urdf(), model, p, 1e-3), std::invalid_argument);
+  EXPECT_THROW(MujocoPlant("/no/such.urdf", model, PlantParams{}, 1e-3), std::runtime_error);
 }
 
 }  // namespace

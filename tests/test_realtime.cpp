@@ -54,8 +54,8 @@ class RealTime : public ::testing::TestWithParam<std::tuple<ObserverVelocity, Ob
 TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   PipelineParams p = PipelineParams::defaults(7);
-  p.observer_velocity = std::get<0>(GetParam());
-  p.observer_torque = std::get<1>(GetParam());
+  p.observer.velocity = std::get<0>(GetParam());
+  p.observer.torque = std::get<1>(GetParam());
   // Exercise every branch of the law. (With the central-difference residual AND the Rdot term
   // this rig went unstable after ~0.4 s engaged: an open finding, see the notes.)
   // joint 6 at -0.4: the law turns it by ~1.5 rad in 2.5 s engaged (see test_pipeline.cpp, kQ0Loop)
@@ -90,7 +90,7 @@ TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
     allocations_in_update += g_allocations.load();
     ++cycles[static_cast<int>(out.mode)];
     rig.tau_applied = out.tau + rig.meas.g_robot;
-    rig.plant.step(rig.tau_applied, p.dt, 1);
+    rig.plant.step(rig.tau_applied, rig.pipe.dt(), 1);
   }
   EXPECT_EQ(allocations_in_update, 0);
   EXPECT_GT(cycles[static_cast<int>(Mode::kIdle)], 100);

@@ -13,7 +13,8 @@ SupervisorInput input(double force, bool can_engage = true) {
   SupervisorInput in;
   in.force = force;
   in.F_d = 15.0;
-  in.can_engage = can_engage;
+  // everything engagement needs besides the force, or (can_engage = false) no located contact
+  in.engage = {true, can_engage, 3, 0.2, true};
   in.contact_speed = 0.1;
   in.joint_speed = 0.1;
   return in;
@@ -121,13 +122,47 @@ TEST_F(SupervisorTest, ReleaseIsArmedOnlyOnceTheForceReachedTheReleaseLevel) {
   EXPECT_EQ(s.mode, Mode::kStopping);
 }
 
-TEST_F(SupervisorTest, StopsWhenTheLawFails) {
+// The law finds it cannot run after the cycle's step: stop() enters kStopping at once and does
+// not advance time (the supervisor is stepped once per cycle); outside kEngaged it does nothing.
+TEST_F(SupervisorTest, StopsWhenTheLawFailsWithoutASecondStep) {
   run(input(6.0), 5);
   ASSERT_EQ(s.mode, Mode::kEngaged);
-  SupervisorInput in = input(15.0);
-  in.law_ok = false;
-  sup.step(s, in);
+  sup.step(s, input(15.0));
+  const long before = s.transitions;
+  sup.stop(s, StopReason::kLawUnusable);
   EXPECT_EQ(s.mode, Mode::kStopping);
+  EXPECT_EQ(s.stop_reason, StopReason::kLawUnusable);
+  EXPECT_TRUE(s.entered);
+  EXPECT_EQ(s.transitions, before + 1);
+  EXPECT_EQ(s.in_mode, 0.0);  // no time passed
+  sup.stop(s, StopReason::kOverForce);  // not engaged: nothing
+  EXPECT_EQ(s.stop_reason, StopReason::kLawUnusable);
+  EXPECT_EQ(s.transitions, before + 1);
+}
+
+// Every engage condition is checked in one place, in this order, and reported.
+TEST_F(SupervisorTest, EngageConditionsAreReportedInOrder) {
+  SupervisorInput in = input(12.0);
+  EXPECT_EQ(sup.engageBlocker(in), EngageBlocker::kNone);
+  in.joint_margin = 0.01;
+  EXPECT_EQ(sup.engageBlocker(in), EngageBlocker::kNearJointLimit);
+  in.engage.frame_ok = false;
+  EXPECT_EQ(sup.engageBlocker(in), EngageBlocker::kNoFrame);
+  in.engage.sigma_min = 0.01;  // below min_engage_sigma = 0.05 m
+  EXPECT_EQ(sup.engageBlocker(in), EngageBlocker::kIllConditioned);
+  in.engage.sigma_min = 0.2;
+  in.engage.rank = 2;
+  EXPECT_EQ(sup.engageBlocker(in), EngageBlocker::kIllConditioned);
+  in.contact_age = 2.5;  // beyond camera_timeout = 2 s
+  EXPECT_EQ(sup.engageBlocker(in), EngageBlocker::kContactStale);
+  in.engage.contact_available = false;
+  EXPECT_EQ(sup.engageBlocker(in), EngageBlocker::kNoContact);
+  in.engage.observer_ready = false;
+  EXPECT_EQ(sup.engageBlocker(in), EngageBlocker::kObserverNotReady);
+  // a blocked input never engages, whatever the force, and step() reports the blocker
+  run(in, 100);
+  EXPECT_EQ(s.mode, Mode::kIdle);
+  EXPECT_EQ(s.engage_blocker, EngageBlocker::kObserverNotReady);
 }
 
 TEST_F(SupervisorTest, HoldsOnceAtRestThenRearmsAfterTheHandIsGone) {
@@ -163,10 +198,8 @@ TEST_F(SupervisorTest, BrakingEndsAfterMaxBrakeTime) {
   EXPECT_EQ(s.mode, Mode::kHold);
 }
 
-TEST_F(SupervisorTest, FaultOnNonFiniteInputIsLatched) {
-  SupervisorInput bad = input(10.0);
-  bad.inputs_finite = false;
-  sup.step(s, bad);
+TEST_F(SupervisorTest, FaultIsLatched) {
+  sup.fault(s, StopReason::kNonFinite);
   EXPECT_EQ(s.mode, Mode::kFault);
   run(input(10.0), 100);
   EXPECT_EQ(s.mode, Mode::kFault);
@@ -208,8 +241,10 @@ TEST(SupervisorParams, RejectsBadThresholds) {
   p.release_ratio = 1.0;
   EXPECT_THROW(Supervisor{p}, std::invalid_argument);
   p = {};
-  p.dt = 0;
+  p.max_force = 4.0;  // not above engage_force
   EXPECT_THROW(Supervisor{p}, std::invalid_argument);
+  EXPECT_THROW(Supervisor({}, 0.0), std::invalid_argument);  // the period
+  EXPECT_THROW(Supervisor({}, 0.5), std::invalid_argument);
 }
 
 }  // namespace

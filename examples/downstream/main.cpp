@@ -14,7 +14,7 @@ int main(int argc, char** argv) {
   // ---- parameters ----
   const hfvc::RobotModel model = hfvc::RobotModel::fromUrdf(argv[1]);
   const int n = model.n();
-  hfvc::Pipeline pipe(model, hfvc::PipelineParams::defaults(n));
+  hfvc::Pipeline pipe(model, hfvc::PipelineParams::defaults(n), 1e-3);  // dt = 1 ms
   Eigen::VectorXd q = Eigen::VectorXd::Zero(n);
   q.head(std::min(n, 7)) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0;
   const hfvc::ContactPoint contact{6, Eigen::Vector3d(0.0, -0.065, 0.04)};

@@ -1,6 +1,6 @@
 // hfvc — the whole chain in one real-time entry point.
 //
-//   Pipeline pipe(model, params);                 // configuration: validates and allocates
+//   Pipeline pipe(model, PipelineParams::defaults(model.n()), dt);  // configuration: validates, allocates
 //   loop at 1/dt:  const PipelineOutput& out = pipe.update(measurements, references);
 //                  send out.tau to the robot (without gravity if the robot compensates it)
 //
@@ -9,7 +9,7 @@
 //   observer   residual r, eq. (7), from the joint torque and beta = C^T dq - g
 //   estimator  F_hat = (J_c^T)^# r, eq. (9), at the contact point (latched once engaged)
 //   frame      R_t = [u v w], w = F_hat/|F_hat|, eqs. (10)-(15) corrected
-//   supervisor idle / engaged / stopping / hold / fault
+//   supervisor idle / engaged / stopping / hold / fault, stepped once (with every engage condition)
 //   controller engaged: hybrid law (16)-(23) corrected; otherwise hold or brake in joint space
 //
 // update() never allocates, throws, locks or does I/O (tests/test_realtime.cpp checks the
@@ -27,85 +27,85 @@
 
 namespace hfvc {
 
-/// Which torque feeds the residual (docs/method.md#residual-inputs).
-enum class ObserverTorque {
-  kMeasured,   ///< the link-side joint torque sensors (LWR4: msrJntTrq): excludes motor friction
-  kCommanded,  ///< last commanded torque + the gravity compensation the robot adds
-};
-
-/// Which velocity feeds the residual's momentum p = M q' (docs/method.md#residual).
-enum class ObserverVelocity {
-  kMeasured,           ///< Measurements::dq as given (exact in simulation; lags if filtered)
-  kCentralDifference,  ///< (q_k - q_{k-2}) / 2dt at q_{k-1}: no lag; the residual runs one sample late
-};
-
 /// Joint-space laws used outside engagement. Accelerations are scaled by M (computed torque).
 struct HoldParams {
-  Eigen::VectorXd K_p;   ///< n posture stiffness [1/s^2], (0, 1e5]
-  Eigen::VectorXd K_d;   ///< n posture damping [1/s], (0, 1e4]
-  double K_brake = 20.0; ///< braking: ddq = -K_brake dq [1/s], (0, 1e4]
-  void validate(int n) const;
+  Eigen::VectorXd stiffness;  ///< n [1/s^2]
+  Eigen::VectorXd damping;    ///< n [1/s]
+  double brake_gain = 20.0;   ///< [1/s]
+
+  template <class V>
+  static void describe(V& v) {
+    using P = HoldParams;
+    v(&P::stiffness, {"stiffness", "1/s^2", above(0, 1e5), "posture hold stiffness (idle, hold, fault): ddq = -stiffness (q - q_hold) - damping dq", 2500.0});
+    v(&P::damping, {"damping", "1/s", above(0, 1e4), "posture hold damping (idle, hold, fault)", 100.0});
+    v(&P::brake_gain, {"brake_gain", "1/s", above(0, 1e4), "braking while stopping: ddq = -brake_gain dq"});
+  }
+  void validate(int n) const { validateParams(*this, "hold.", n); }
 };
 
 /// Plausibility bounds on the measurements (docs/safety.md#input-guard). A sample outside them is
 /// invalid input, exactly like a NaN: no real arm reports it, so it is a sensor or bus fault.
 /// Limits the model does not give (0 or infinite in the URDF) are replaced by kUnboundedLimit.
+/// |g_robot,i| <= tau_max,i always (an arm cannot hold a posture whose gravity exceeds its torques).
 struct InputBounds {
   static constexpr double kUnboundedLimit = 1e4;
-  double position_margin = 0.5;  ///< [rad] q_i within [q_min,i - margin, q_max,i + margin], [0, 10]
-  double velocity_factor = 3.0;  ///< |dq_i| <= factor dq_max,i, (0, 100]
-  double torque_factor = 3.0;    ///< |tau_msr,i| <= factor tau_max,i, (0, 100]; |g_robot,i| <= tau_max,i always
-                                 ///< (an arm cannot hold a posture whose gravity exceeds its torques)
-  void validate() const;
+  double position_margin = 0.5;  ///< [rad]
+  double velocity_factor = 3.0;
+  double torque_factor = 3.0;
+
+  template <class V>
+  static void describe(V& v) {
+    using P = InputBounds;
+    v(&P::position_margin, {"position_margin", "rad", within(0, 10), "a measured q outside the joint limits by more than this is invalid input (fault: implausible_input)"});
+    v(&P::velocity_factor, {"velocity_factor", "", above(0, 100), "a measured |dq_i| above this multiple of the joint's velocity limit is invalid input"});
+    v(&P::torque_factor, {"torque_factor", "", above(0, 100), "a measured |tau_i| above this multiple of the joint's torque limit is invalid input"});
+  }
+  void validate() const { validateParams(*this, "input_bounds.", -1); }
 };
 
+/// Every parameter of the chain. Start from PipelineParams::defaults(n): the per-joint gains
+/// need the robot's n. The control period is not a parameter: it is Pipeline's constructor
+/// argument, handed to every stage.
 struct PipelineParams {
-  double dt = 1e-3;  ///< control period [s], [1e-5, 0.1]; copied into every stage
   ResidualObserverParams observer;
   ForceEstimatorParams estimator;
   TaskFrameParams frame;
   HybridControllerParams control;
   SupervisorParams supervisor;
   HoldParams hold;
-  ObserverTorque observer_torque = ObserverTorque::kMeasured;
-  ObserverVelocity observer_velocity = ObserverVelocity::kMeasured;
-  /// Use the robot's reported gravity vector (Measurements::g_robot) in the residual and for
-  /// the commanded-torque input; false: the model's g(q).
-  bool use_robot_gravity = true;
-  /// The robot adds its own gravity compensation to the command (LWR4 FRI): tau excludes g.
-  bool robot_compensates_gravity = true;
-  /// Bias taring at start-up, at rest before contact [s], [0, 60]. 0: no taring.
-  double tare_time = 0.2;
-  /// [m] a located contact must lie within this distance of the link's collision surface, (0, 1];
-  /// a farther one is invalid input (kFault, StopReason::kInvalidContact).
-  double contact_max_distance = 0.05;
-  /// [N] cap on the desired force F_d, (0, supervisor.max_force). A larger ControlReference::F_d
-  /// is replaced by the cap and PipelineOutput::F_d_capped says so. The default is well below
-  /// the ISO/TS 15066 quasi-static limit for the hand (140 N).
-  double max_desired_force = 50.0;
-  /// [m] the estimator's smallest singular value of J_c needed to engage, (0, 1]: below it the
-  /// force estimate amplifies the residual's noise by 1/sigma_min, and engagement is refused
-  /// (PipelineOutput::engage_blocker = kIllConditioned).
-  double min_engage_sigma = 0.05;
   InputBounds input_bounds;
-  /// Camera fixes averaged into the contact point, [0, 1e6]. The contact does not move on the
-  /// link, so each fix of one touch measures the same point of the link frame: the pipeline uses
-  /// the running mean of the fixes (in the link frame, on the link most of them were located on)
-  /// while idle and keeps averaging while engaged. Beyond this many fixes on a link the mean
-  /// forgets with weight 1/contact_fixes. 0: the paper's single fix, latched at engagement.
+  bool robot_compensates_gravity = true;
+  double contact_max_distance = 0.05;  ///< [m]
+  double max_desired_force = 50.0;     ///< [N]
   int contact_fixes = 300;
-  /// [s] while not engaged, a fix arriving more than this after the previous one starts a new
-  /// touch (a new mean), (0, 60]. Leaving engagement (entering hold) also starts a new one.
-  double contact_gap = 0.2;
+  double contact_gap = 0.2;            ///< [s]
 
-  /// `control` with the fields the pipeline owns filled in: dt, include_gravity (from
-  /// robot_compensates_gravity) and stiffness.observer_rate (the smallest observer gain K_I).
-  /// Use it to run a HybridController on its own with the same gains as the pipeline.
-  HybridControllerParams controllerParams() const;
+  template <class V>
+  static void describe(V& v) {
+    using P = PipelineParams;
+    v.group(&P::observer, "observer");
+    v.group(&P::estimator, "estimator");
+    v.group(&P::frame, "frame");
+    v.group(&P::control, "control");
+    v.group(&P::supervisor, "supervisor");
+    v.group(&P::hold, "hold");
+    v.group(&P::input_bounds, "input_bounds");
+    v(&P::robot_compensates_gravity, {"robot_compensates_gravity", "", {}, "the robot adds g(q) to the command (LWR4 FRI, Franka): tau excludes g"});
+    v(&P::contact_max_distance, {"contact_max_distance", "m", above(0, 1), "a located contact farther than this from its link's collision surface is invalid input (fault: invalid_contact)"});
+    v(&P::max_desired_force, {"max_desired_force", "N", above(0, 1e4), "cap on F_d, below supervisor.max_force (ISO/TS 15066 hand: 140 N); a larger F_d is replaced by the cap and F_d_capped set"});
+    v(&P::contact_fixes, {"contact_fixes", "", within(0, 1e6), "camera fixes averaged into the contact point (link frame), also while engaged; beyond this many the mean forgets with weight 1/contact_fixes (0: the paper's single fix latched at engagement)"});
+    v(&P::contact_gap, {"contact_gap", "s", above(0, 60), "while not engaged, a camera fix after a longer gap starts a new contact mean (a new touch)"});
+    v.rule("max_desired_force", [](const P& p, const std::string& at) {
+      return p.max_desired_force < p.supervisor.max_force
+                 ? std::string()
+                 : "must be below " + at + "supervisor.max_force (got " + detail::str(p.max_desired_force) +
+                       " >= " + detail::str(p.supervisor.max_force) + ")";
+    });
+  }
 
-  /// Defaults of the paper's experiment 1 for an n-joint robot.
-  static PipelineParams defaults(int n);
-  void validate(int n) const;  ///< throws ConfigError naming the key and its range
+  /// The defaults (the paper's experiment 1) with every per-joint vector sized for n joints.
+  static PipelineParams defaults(int n) { return defaultsFor<PipelineParams>(n); }
+  void validate(int n) const { validateParams(*this, "", n); }  ///< throws ConfigError naming the key and its range
 };
 
 /// One cycle's measurements. Vectors have size n.
@@ -118,23 +118,11 @@ struct Measurements {
   ContactPoint contact;        ///< latest located contact (link k, p_c in link frame)
   /// [s] since the camera located `contact` (0 when it is this cycle's fix), >= 0. While
   /// engaged the latched point is kept; supervisor.camera_timeout bounds how old it may get.
+  /// While contact_valid is false, the pipeline counts the age on from the last one reported.
   double contact_age = 0.0;
 
   void resize(int n);  ///< allocates: call at configuration
 };
-
-/// Why the pipeline would not engage this cycle (kNone: nothing stops it; the force threshold
-/// and its dwell still apply). Reported in every mode; meaningful in kIdle.
-enum class EngageBlocker {
-  kNone = 0,
-  kObserverNotReady = 1,  ///< the residual's start-up taring is not finished
-  kNoContact = 2,         ///< no located contact point
-  kContactStale = 3,      ///< the last camera fix is older than supervisor.camera_timeout
-  kIllConditioned = 4,    ///< estimator rank < 3 or sigma_min < min_engage_sigma
-  kNoFrame = 5,           ///< |F_hat| too small for a task frame
-  kNearJointLimit = 6,    ///< a joint within supervisor.min_joint_margin of a limit
-};
-const char* toString(EngageBlocker b);
 
 /// Everything the pipeline computed this cycle.
 struct PipelineOutput {
@@ -159,9 +147,9 @@ struct PipelineOutput {
 
 class Pipeline {
  public:
-  /// Validates every parameter and sizes every buffer. Throws ConfigError. `model` must
-  /// outlive the pipeline.
-  Pipeline(const RobotModel& model, PipelineParams params);
+  /// Validates every parameter and sizes every buffer. Throws ConfigError. dt: the control
+  /// period [s], [1e-5, 0.1], handed to every stage. `model` must outlive the pipeline.
+  Pipeline(const RobotModel& model, PipelineParams params, double dt);
 
   /// Runs the whole chain for one period. No allocation; never throws. On invalid input (a wrong
   /// size, a non-finite value, a value outside PipelineParams::input_bounds, an invalid contact)
@@ -178,22 +166,32 @@ class Pipeline {
   void reset() noexcept;
 
   const PipelineParams& params() const { return params_; }
+  double dt() const { return dt_; }
   const RobotModel& model() const { return model_; }
   const RobotData& data() const { return data_; }
   const ResidualObserverState& observerState() const { return obs_state_; }
+  const HybridController& controller() const { return controller_; }
   const PipelineOutput& output() const { return out_; }
 
  private:
+  // the chain, one stage per function, in the order update() calls them
+  StopReason checkInputs(const Measurements& meas, const ControlReference& ref) const;
+  void updateResidual(const Measurements& meas) noexcept;    ///< model and observer
+  void updateContact(const Measurements& meas) noexcept;     ///< the contact point to use
+  void estimateForce() noexcept;                             ///< estimator and task frame
+  Mode supervise(const Measurements& meas, const ControlReference& ref) noexcept;  ///< limits, supervisor
+  void commandTorque(Mode mode, const Measurements& meas) noexcept;  ///< law, brake or hold
+  void limitTorque() noexcept;                               ///< torque limits, applied torque
+  const PipelineOutput& fault(StopReason why) noexcept;      ///< zero torque, kFault
+
   void holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq);
   void brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& dq);
-  /// StopReason::kNone if the inputs are valid, else why not (non-finite, implausible, contact).
-  StopReason checkInputs(const Measurements& meas, const ControlReference& ref) const;
-  const PipelineOutput& fault(StopReason why) noexcept;  ///< zero torque, kFault
   void addContactFix(const ContactPoint& c) noexcept;
   void clearContactMean() noexcept;
 
   const RobotModel& model_;
   PipelineParams params_;
+  double dt_;
   DynamicsRequest dynamics_;  ///< the terms this configuration uses (fixed at construction)
   RobotData data_;
   ResidualObserver observer_;
@@ -210,12 +208,7 @@ class Pipeline {
   PipelineOutput out_;
   ControlReference ref_;  ///< the reference after the F_d cap
   Eigen::VectorXd tau_in_, beta_, g_used_, q_hold_, acc_, tau_applied_prev_;
-  // residual one sample late (kCentralDifference): q_{k-1}, q_{k-2}, M, torque and gravity at
-  // k-1 (all from the previous cycle); C^T dq at (q_{k-1}, central-difference velocity) is in
-  // data_.CTdq (computeDynamics is asked not to touch it in that mode)
-  Eigen::MatrixXd M_h1_;
-  Eigen::VectorXd q_h1_, q_h2_, tau_h1_, g_h1_, dq_c_, p_c_;
-  int history_ = 0;
+  bool saturated_prev_ = false;  ///< the last torque was clipped: the law's anti-windup input
   double contact_age_ = 0.0;  ///< [s] age of the camera fix (see Measurements::contact_age)
   ContactPoint latched_;
   // running mean of the camera fixes of the current touch, per link (link frame), and the counts

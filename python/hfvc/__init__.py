@@ -2,20 +2,37 @@
 
 The C++ library's stages with NumPy arrays in and out (RobotModel, RobotData,
 compute_dynamics, compute_contact_kinematics, ResidualObserver, ForceEstimator, TaskFrame,
-HybridController, Supervisor, and the whole Pipeline) and the scenario runner:
+HybridController, Supervisor, and the whole Pipeline), their parameters (PipelineParams and
+its nested structs: the attributes are the YAML keys' struct paths) and the scenario runner:
 
     import hfvc
     result = hfvc.run("experiments/exp1_link6_line.yaml", {"controller.control.k_f": "4"})
     result["metrics"]["rms_force_error"], result["log"]["F_norm"]
+
+    params = hfvc.PipelineParams.defaults(7)
+    params.supervisor.rest_time = 0.08                 # checked on assignment
+    pipe = hfvc.Pipeline(model, params, dt=1e-3)
+    out = pipe.update(q, dq, tau_msr, g_robot)         # a PipelineOutput: out.tau, out.mode, ...
 
 Units and frames as in docs/conventions.md. Invalid input raises ValueError naming the key.
 """
 from pathlib import Path
 
 from ._hfvc import (  # noqa: F401
+    ContactStiffnessParams,
     ForceEstimator,
+    ForceEstimatorParams,
+    HoldParams,
     HybridController,
+    HybridControllerParams,
+    InputBounds,
     Pipeline,
+    PipelineOutput,
+    PipelineParams,
+    ResidualObserverParams,
+    SupervisorParams,
+    TaskFrameParams,
+    scenario_params,
     ResidualObserver,
     Supervisor,
     RobotData,

@@ -4,6 +4,7 @@
 //
 // Units and frames are the C++ library's (docs/conventions.md): rad, rad/s, N m, N, m, world
 // frame = robot base. Errors: hfvc::ConfigError and std::invalid_argument become ValueError.
+#include "hfvc/common/params.hpp"
 #include "hfvc/common/validation.hpp"
 #include "hfvc/estimator/force_estimator.hpp"
 #include "hfvc/frame/task_frame.hpp"
@@ -25,7 +26,9 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <deque>
 #include <memory>
+#include <span>
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -111,6 +114,182 @@ void requireLink(const char* name, int link, int n) {
     argError(std::string(name) + ": must be in [1, " + std::to_string(n) + "] (got " + std::to_string(link) + ")");
 }
 
+/// arg as a 1-D float64 vector of any length (per-joint parameters: n is checked by the stage).
+Vec anyVecArg(const std::string& name, nb::handle arg) {
+  const nb::module_ np = nb::module_::import_("numpy");
+  nb::object a;
+  try {
+    a = np.attr("asarray")(arg);
+  } catch (const nb::python_error& e) {
+    argError(name + ": expected a 1-D float array (not convertible: " + e.what() + ")");
+  }
+  const auto shape = nb::cast<std::vector<Eigen::Index>>(a.attr("shape"));
+  if (shape.size() != 1) argError(name + ": expected a 1-D float array (got shape " + shapeText(shape) + ")");
+  return vecArg(name.c_str(), arg, shape[0], false);
+}
+
+/// Docstrings outlive the module's definition: nanobind keeps the pointers.
+const char* keep(std::string text) {
+  static std::deque<std::string> texts;
+  texts.push_back(std::move(text));
+  return texts.back().c_str();
+}
+
+std::string fieldDoc(const FieldSpec& spec, const std::string& type, bool ranged) {
+  std::string d = spec.doc;
+  d += " [" + type + (spec.unit[0] ? std::string(", ") + spec.unit : std::string()) +
+       (ranged ? ", " + spec.range.text() : std::string()) + "]";
+  return d;
+}
+
+// ---- parameter structs: one Python attribute per described field (common/params.hpp), with
+// the field's own checks on assignment (ValueError naming the path, its range and the value)
+
+template <class T>
+class BindVisitor {
+ public:
+  BindVisitor(nb::class_<T>& cls, std::string path) : cls_(cls), path_(std::move(path)) {}
+
+  template <class F>
+  void operator()(F T::*m, const FieldSpec& spec) const {
+    const std::string key = path_ + spec.name;
+    if constexpr (std::is_same_v<F, bool>) {
+      cls_.def_rw(spec.name, m, keep(fieldDoc(spec, "bool", false)));
+    } else if constexpr (std::is_arithmetic_v<F>) {
+      const bool integral = std::is_integral_v<F>;
+      cls_.def_prop_rw(
+          spec.name, [m](const T& o) { return o.*m; },
+          [m, key, spec](T& o, double x) {
+            if constexpr (std::is_integral_v<F>) checkInteger(key, x, spec);
+            else checkNumber(key, x, spec);
+            o.*m = static_cast<F>(x);
+          },
+          keep(fieldDoc(spec, integral ? "int" : "float", true)));
+    } else if constexpr (F::SizeAtCompileTime == Eigen::Dynamic) {
+      cls_.def_prop_rw(
+          spec.name, [m](const T& o) { return Vec(o.*m); },
+          [m, key, spec](T& o, nb::handle h) {
+            const Vec x = anyVecArg(key, h);
+            checkVector(key, x, spec, -1);
+            o.*m = x;
+          },
+          keep(fieldDoc(spec, "float array (n,)", true)));
+    } else {
+      constexpr int N = F::SizeAtCompileTime;
+      cls_.def_prop_rw(
+          spec.name, [m](const T& o) { return F(o.*m); },
+          [m, key, spec](T& o, nb::handle h) {
+            const Vec x = vecArg(key.c_str(), h, N, false);
+            checkVector(key, x, spec, N);
+            o.*m = x;
+          },
+          keep(fieldDoc(spec, "float array (" + std::to_string(N) + ",)", true)));
+    }
+  }
+  template <class E>
+  void operator()(E T::*m, const FieldSpec& spec, std::span<const Choice<E>> options) const {
+    const std::string key = path_ + spec.name;
+    const std::vector<Choice<E>> opts(options.begin(), options.end());
+    cls_.def_prop_rw(
+        spec.name, [m, opts](const T& o) { return std::string(choiceName(std::span<const Choice<E>>(opts), o.*m)); },
+        [m, key, opts](T& o, const std::string& x) {
+          for (const auto& c : opts)
+            if (x == c.name) {
+              o.*m = c.value;
+              return;
+            }
+          argError(key + ": must be one of " + choiceList(std::span<const Choice<E>>(opts)) + " (got '" + x + "')");
+        },
+        keep(std::string(spec.doc) + " [" + choiceList(options) + "]"));
+  }
+  template <class S>
+  void group(S T::*m, const char* name) const {
+    cls_.def_prop_rw(
+        name, [m](T& o) -> S& { return o.*m; }, [m](T& o, const S& v) { o.*m = v; }, nb::rv_policy::reference_internal,
+        keep("the " + path_ + name + " parameters"));
+  }
+  template <class Check>
+  void rule(const char*, Check) const {}
+
+ private:
+  nb::class_<T>& cls_;
+  std::string path_;
+};
+
+/// A flat {path: value} dict of a described struct (vectors as arrays, choices as names).
+template <class T>
+class DictVisitor {
+ public:
+  DictVisitor(const T& obj, std::string path, nb::dict& out) : obj_(obj), path_(std::move(path)), out_(out) {}
+  template <class F>
+  void operator()(F T::*m, const FieldSpec& spec) const {
+    const std::string key = path_ + spec.name;
+    if constexpr (std::is_arithmetic_v<F>) out_[key.c_str()] = obj_.*m;
+    else out_[key.c_str()] = Vec(obj_.*m);
+  }
+  template <class E>
+  void operator()(E T::*m, const FieldSpec& spec, std::span<const Choice<E>> options) const {
+    out_[(path_ + spec.name).c_str()] = std::string(choiceName(options, obj_.*m));
+  }
+  template <class S>
+  void group(S T::*m, const char* name) const {
+    DictVisitor<S> sub(obj_.*m, path_ + name + ".", out_);
+    S::describe(sub);
+  }
+  template <class Check>
+  void rule(const char*, Check) const {}
+
+ private:
+  const T& obj_;
+  std::string path_;
+  nb::dict& out_;
+};
+
+template <class T>
+nb::class_<T> bindParams(nb::module_& m, const char* name, const char* path, const char* doc) {
+  nb::class_<T> cls(m, name, doc);
+  cls.def(nb::init<>(), "The defaults (per-joint vectors empty: see PipelineParams.defaults(n)).");
+  BindVisitor<T> v(cls, path);
+  T::describe(v);
+  cls.def("to_dict", [](const T& o) {
+    nb::dict d;
+    DictVisitor<T> dv(o, "", d);
+    T::describe(dv);
+    return d;
+  }, "{field path: value}, every field of the description");
+  cls.def("__copy__", [](const T& o) { return T(o); });
+  cls.def("__deepcopy__", [](const T& o, nb::handle) { return T(o); }, "memo"_a);
+  cls.def("__eq__", [](const T& a, const T& b) { return firstDifference(a, b).empty(); });
+  cls.def("__repr__", [name](const T& o) {
+    nb::dict d;
+    DictVisitor<T> dv(o, "", d);
+    T::describe(dv);
+    return std::string(name) + "(" + nb::cast<std::string>(nb::repr(d)) + ")";
+  });
+  return cls;
+}
+
+const char* frameStatusName(FrameStatus s) {
+  switch (s) {
+    case FrameStatus::kOk: return "ok";
+    case FrameStatus::kFallback: return "fallback";
+    case FrameStatus::kNoFrame: return "no_frame";
+  }
+  return "unknown";
+}
+
+StopReason stopReasonFrom(const std::string& name) {
+  for (int i = 0; i <= static_cast<int>(StopReason::kInvalidReference); ++i)
+    if (name == toString(static_cast<StopReason>(i))) return static_cast<StopReason>(i);
+  argError("reason: not a stop reason (got '" + name + "')");
+}
+
+/// One cycle's PipelineOutput, with the residual it used (a copy: Python keeps it).
+struct PyOutput {
+  PipelineOutput out;
+  Vec residual;
+};
+
 std::vector<std::pair<std::string, std::string>> overrides(const std::map<std::string, std::string>& sets) {
   return {sets.begin(), sets.end()};
 }
@@ -122,15 +301,15 @@ struct PyPipeline {
   Measurements meas;
   ControlReference ref;
 
-  PyPipeline(std::shared_ptr<const RobotModel> m, const PipelineParams& p)
-      : model(std::move(m)), pipe(std::make_unique<Pipeline>(*model, p)) {
+  PyPipeline(std::shared_ptr<const RobotModel> m, const PipelineParams& p, double dt)
+      : model(std::move(m)), pipe(std::make_unique<Pipeline>(*model, p, dt)) {
     meas.resize(model->n());
   }
 
   // Shapes and dtypes are checked here (ValueError). Values are the pipeline's to judge, as in
   // C++: a NaN, an implausible sample or a contact on no link is a fault (mode "fault", zero
   // torque, the stop reason says which), never an exception in the control loop.
-  nb::dict update(nb::handle q, nb::handle dq, nb::handle tau_msr, nb::handle g_robot, int contact_link,
+  PyOutput update(nb::handle q, nb::handle dq, nb::handle tau_msr, nb::handle g_robot, int contact_link,
                   nb::handle contact_point, double contact_age, double F_d, nb::handle nu_d, nb::handle dnu_d) {
     const int n = model->n();
     meas.q = vecArg("q", q, n, false);
@@ -143,30 +322,7 @@ struct PyPipeline {
     ref.F_d = F_d;
     ref.nu_d = vecArg("nu_d", nu_d, 2, false);
     ref.dnu_d = vecArg("dnu_d", dnu_d, 2, false);
-    const PipelineOutput& o = pipe->update(meas, ref);
-    nb::dict d;
-    d["tau"] = Vec(o.tau);
-    d["mode"] = std::string(toString(o.mode));
-    d["stop_reason"] = std::string(toString(o.stop_reason));
-    d["engage_blocker"] = std::string(toString(o.engage_blocker));
-    d["F_hat"] = Eigen::Vector3d(o.force.F);
-    d["sigma"] = Eigen::Vector3d(o.force.sigma);
-    d["rank"] = o.force.rank;
-    d["R"] = Eigen::Matrix3d(o.R);
-    d["frame_status"] = static_cast<int>(o.frame_status);
-    d["x_c"] = Eigen::Vector3d(o.x_c);
-    d["xdot_c"] = Eigen::Vector3d(o.xdot_c);
-    d["nu"] = Eigen::Vector2d(o.control.nu);
-    d["K_hat"] = o.control.K_hat;          // estimated contact stiffness [N/m] (engaged only)
-    d["k_f_scale"] = o.control.k_f_scale;  // force-gain scale in (0, 1]
-    d["residual"] = Vec(pipe->observerState().r);
-    d["torque_saturated"] = o.torque_saturated;
-    d["F_d"] = o.F_d;
-    d["F_d_capped"] = o.F_d_capped;
-    d["mode_changed"] = o.mode_changed;
-    d["joint_margin"] = o.joint_margin;
-    d["contact_available"] = o.contact_available;
-    return d;
+    return PyOutput{pipe->update(meas, ref), pipe->observerState().r};
   }
 };
 
@@ -234,20 +390,43 @@ NB_MODULE(_hfvc, m) {
       },
       "model"_a, "data"_a, "link"_a, "p_link"_a, "x_c, xdot_c, J_c, J_c' dq of a point of link k (1..n), after compute_dynamics.");
 
+  // ---- parameters: every field of every struct, from its description ----
+  bindParams<ContactStiffnessParams>(m, "ContactStiffnessParams", "control.stiffness.",
+                                     "Stiffness-aware force gain (docs/method.md#stiffness).");
+  bindParams<ResidualObserverParams>(m, "ResidualObserverParams", "observer.", "The momentum residual, eq. (7), and its inputs.");
+  bindParams<ForceEstimatorParams>(m, "ForceEstimatorParams", "estimator.", "F_hat = (J_c^T)^# r, eq. (9).");
+  bindParams<TaskFrameParams>(m, "TaskFrameParams", "frame.", "The task frame, eqs. (10)-(15) corrected.");
+  bindParams<HybridControllerParams>(m, "HybridControllerParams", "control.", "The hybrid law, eqs. (16)-(23) corrected.");
+  bindParams<SupervisorParams>(m, "SupervisorParams", "supervisor.", "Engage, stop and hold thresholds, and the safety limits.");
+  bindParams<HoldParams>(m, "HoldParams", "hold.", "Joint-space hold and brake outside engagement.");
+  bindParams<InputBounds>(m, "InputBounds", "input_bounds.", "Plausibility bounds on the measurements.");
+  bindParams<PipelineParams>(m, "PipelineParams", "",
+                             "Every parameter of the chain (docs/parameters.md): attributes are the struct paths, e.g. "
+                             "p.supervisor.rest_time; assigning checks the field's range.")
+      .def_static("defaults", &PipelineParams::defaults, "n"_a,
+                  "The defaults (the paper's experiment 1), per-joint vectors sized for n joints.")
+      .def("validate", [](const PipelineParams& p, int n) { p.validate(checkedN(n, 1)); }, "n"_a,
+           "Checks every field and rule for an n-joint robot; ValueError naming the first bad key.");
+
   // ---- observer (keeps its state) ----
   struct PyObserver {
     ResidualObserver obs;
     ResidualObserverState state;
-    PyObserver(int n, const Vec& K_I, double dt) : obs(n, ResidualObserverParams{K_I, dt}), state(obs.makeState()) {}
+    PyObserver(int n, const ResidualObserverParams& p, double dt) : obs(n, p, dt), state(obs.makeState()) {}
   };
   nb::class_<PyObserver>(m, "ResidualObserver", "The momentum residual r, eq. (7); keeps its state.")
       .def(
           "__init__",
-          [](PyObserver* o, int n, nb::handle K_I, double dt) {
-            checkedN(n, 1);  // before K_I's shape, which depends on it
-            new (o) PyObserver(n, vecArg("K_I", K_I, n), dt);
+          [](PyObserver* o, int n, nb::handle gain, double dt, const std::optional<ResidualObserverParams>& params) {
+            checkedN(n, 1);  // before the gain's shape, which depends on it
+            if (params && !gain.is_none()) argError("gain: give the gain or params, not both");
+            ResidualObserverParams p = params ? *params : ResidualObserverParams{};
+            if (!params) p.gain = vecArg("gain", gain, n);
+            new (o) PyObserver(n, p, dt);
           },
-          "n"_a, "K_I"_a, "dt"_a = 1e-3, "K_I [1/s] per joint, dt [s].")
+          "n"_a, "gain"_a = nb::none(), "dt"_a = 1e-3, "params"_a = nb::none(),
+          "gain: K_I [1/s] per joint (the other parameters their defaults, tare_time 0.2 s included), or params: "
+          "a ResidualObserverParams; dt [s].")
       .def(
           "update",
           [](PyObserver& o, nb::handle p, nb::handle tau, nb::handle beta) {
@@ -258,11 +437,14 @@ NB_MODULE(_hfvc, m) {
           },
           "p"_a, "tau"_a, "beta"_a, "One sample: p = M dq, tau over the last sample, beta = C^T dq - g. Returns r.")
       .def("reset", [](PyObserver& o) { o.obs.reset(o.state); })
-      .def_prop_ro("r", [](const PyObserver& o) { return Vec(o.state.r); });
+      .def_prop_ro("r", [](const PyObserver& o) { return Vec(o.state.r); })
+      .def_prop_ro("ready", [](const PyObserver& o) { return o.obs.ready(o.state); }, "the start-up tare is done");
 
   // ---- estimator ----
   nb::class_<ForceEstimator>(m, "ForceEstimator", "F_hat = (J_c^T)^# r, eq. (9).")
-      .def("__init__", [](ForceEstimator* e, int n) { new (e) ForceEstimator(checkedN(n, 3)); }, "n"_a)
+      .def("__init__", [](ForceEstimator* e, int n, const std::optional<ForceEstimatorParams>& p) {
+             new (e) ForceEstimator(checkedN(n, 3), p ? *p : ForceEstimatorParams{});
+           }, "n"_a, "params"_a = nb::none())
       .def(
           "estimate",
           [](ForceEstimator& e, nb::handle J_c, nb::handle r) {
@@ -285,15 +467,16 @@ NB_MODULE(_hfvc, m) {
     Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   };
   nb::class_<PyFrame>(m, "TaskFrame", "The contact task frame R_t = [u v w], w along F_hat; keeps its state.")
-      .def(nb::init<>())
+      .def("__init__", [](PyFrame* f, const std::optional<TaskFrameParams>& p) { new (f) PyFrame{TaskFrame(p ? *p : TaskFrameParams{}), {}}; },
+           "params"_a = nb::none())
       .def(
           "update",
           [](PyFrame& f, nb::handle F_hat) {
             const Eigen::Vector3d F = vecArg("F_hat", F_hat, 3);
             const FrameStatus s = f.frame.update(f.state, F, f.R);
-            return std::make_pair(static_cast<int>(s), Eigen::Matrix3d(f.R));
+            return std::make_pair(std::string(frameStatusName(s)), Eigen::Matrix3d(f.R));
           },
-          "F_hat"_a, "Returns (status: 0 ok, 1 fallback, 2 no frame; R, world <- task).");
+          "F_hat"_a, "Returns (status: 'ok', 'fallback' or 'no_frame'; R, world <- task).");
 
   // ---- controller (keeps its state) ----
   struct PyController {
@@ -301,22 +484,37 @@ NB_MODULE(_hfvc, m) {
     HybridControllerState state;
     HybridControllerDiagnostics diag;
     Vec tau;
-    PyController(int n, const HybridControllerParams& p) : ctrl(n, p), tau(Vec::Zero(n)) { ctrl.reset(state, Vec::Zero(n)); }
+    PyController(int n, const HybridControllerParams& p, double dt, double rate, bool g)
+        : ctrl(n, p, dt, rate, g), tau(Vec::Zero(n)) {
+      ctrl.reset(state, Vec::Zero(n));
+    }
   };
   nb::class_<PyController>(m, "HybridController", "The hybrid force/velocity law, eqs. (16)-(23) corrected.")
       .def(
           "__init__",
-          [](PyController* c, int n, const std::optional<sim::Scenario>& s) {
+          [](PyController* c, int n, const std::optional<HybridControllerParams>& params, double dt,
+             double observer_rate, bool include_gravity, const std::optional<sim::Scenario>& s) {
             checkedN(n, 1);  // before the defaults, which are sized by it
-            new (c) PyController(n, (s ? s->controller : PipelineParams::defaults(n)).controllerParams());
+            if (s && params) argError("params: give params or a scenario, not both");
+            if (s) {
+              new (c) PyController(n, s->controller.control, s->dt, s->controller.observer.gain.minCoeff(),
+                                   !s->controller.robot_compensates_gravity);
+              return;
+            }
+            new (c) PyController(n, params ? *params : defaultsFor<HybridControllerParams>(n), dt, observer_rate,
+                                 include_gravity);
           },
-          "n"_a, "scenario"_a = nb::none(), "Gains from a scenario's controller.control, else the defaults.")
+          "n"_a, "params"_a = nb::none(), "dt"_a = 1e-3, "observer_rate"_a = 50.0, "include_gravity"_a = false,
+          "scenario"_a = nb::none(),
+          "params: HybridControllerParams (else the defaults); dt [s]; observer_rate [1/s]: the residual's gain K_I, "
+          "the lag of F_hat; include_gravity: add g(q) (false: the robot compensates it). A scenario gives all four "
+          "as the pipeline would.")
       .def("reset", [](PyController& c, nb::handle q) { c.ctrl.reset(c.state, vecArg("q", q, c.ctrl.n())); }, "q"_a,
            "Clears the integral; q is the null-space posture reference.")
       .def(
           "compute",
           [](PyController& c, const RobotData& d, nb::handle q, nb::handle dq, nb::handle R, nb::handle F_hat,
-             double F_d, nb::handle nu_d, nb::handle dnu_d) -> std::optional<Vec> {
+             double F_d, nb::handle nu_d, nb::handle dnu_d, bool hold_integral) -> std::optional<Vec> {
             const int n = c.ctrl.n();
             requireJoints("HybridController", n, d.M.rows());
             const Vec qv = vecArg("q", q, n), dqv = vecArg("dq", dq, n);
@@ -326,12 +524,12 @@ NB_MODULE(_hfvc, m) {
             ref.F_d = finiteArg("F_d", F_d);
             ref.nu_d = vecArg("nu_d", nu_d, 2);
             ref.dnu_d = vecArg("dnu_d", dnu_d, 2);
-            if (!c.ctrl.compute(d, qv, dqv, Rm, F, ref, c.state, c.tau, c.diag)) return std::nullopt;
+            if (!c.ctrl.compute(d, qv, dqv, Rm, F, ref, hold_integral, c.state, c.tau, c.diag)) return std::nullopt;
             return Vec(c.tau);
           },
-          "data"_a, "q"_a, "dq"_a, "R"_a, "F_hat"_a, "F_d"_a, "nu_d"_a, "dnu_d"_a,
+          "data"_a, "q"_a, "dq"_a, "R"_a, "F_hat"_a, "F_d"_a, "nu_d"_a, "dnu_d"_a, "hold_integral"_a = false,
           "The joint torque [N m], or None if the contact is singular. data: after compute_dynamics and "
-          "compute_contact_kinematics at (q, dq).");
+          "compute_contact_kinematics at (q, dq). hold_integral: anti-windup (the last torque was clipped).");
 
   // ---- supervisor (keeps its state) ----
   struct PySupervisor {
@@ -339,33 +537,46 @@ NB_MODULE(_hfvc, m) {
     SupervisorState state;
   };
   nb::class_<PySupervisor>(m, "Supervisor", "Engage / stop / hold logic, with the safety limits.")
-      .def(nb::init<>())
+      .def(
+          "__init__",
+          [](PySupervisor* s, const std::optional<SupervisorParams>& params, double dt) {
+            new (s) PySupervisor{Supervisor(params ? *params : SupervisorParams{}, dt), {}};
+          },
+          "params"_a = nb::none(), "dt"_a = 1e-3, "params: SupervisorParams (else the defaults); dt [s].")
       .def(
           "step",
-          [](PySupervisor& s, double force, double F_d, bool can_engage, bool law_ok, double contact_speed,
-             double joint_speed, double joint_margin, double joint_speed_ratio, double contact_age) {
+          [](PySupervisor& s, double force, double F_d, bool observer_ready, bool contact_available, int rank,
+             double sigma_min, bool frame_ok, double contact_speed, double joint_speed, double joint_margin,
+             double joint_speed_ratio, double contact_age) {
             SupervisorInput in;
             in.force = force;
             in.F_d = F_d;
-            in.can_engage = can_engage;
-            in.law_ok = law_ok;
+            in.engage = {observer_ready, contact_available, rank, sigma_min, frame_ok};
             in.contact_speed = contact_speed;
             in.joint_speed = joint_speed;
             in.joint_margin = joint_margin;
             in.joint_speed_ratio = joint_speed_ratio;
             in.contact_age = contact_age;
-            for (const auto& [name, x] : {std::pair{"force", force}, {"F_d", F_d}, {"contact_speed", contact_speed},
-                                          {"joint_speed", joint_speed}, {"joint_margin", joint_margin},
-                                          {"joint_speed_ratio", joint_speed_ratio}, {"contact_age", contact_age}})
+            for (const auto& [name, x] : {std::pair{"force", force}, {"F_d", F_d}, {"sigma_min", sigma_min},
+                                          {"contact_speed", contact_speed}, {"joint_speed", joint_speed},
+                                          {"joint_margin", joint_margin}, {"joint_speed_ratio", joint_speed_ratio},
+                                          {"contact_age", contact_age}})
               finiteArg(name, x);
             // in this order: the mode first, then the stop reason the same step set
             const std::string mode = toString(s.sup.step(s.state, in));
             const std::string reason = toString(s.state.stop_reason);
             return std::make_pair(mode, reason);
           },
-          "force"_a, "F_d"_a = 15.0, "can_engage"_a = true, "law_ok"_a = true, "contact_speed"_a = 0.0,
-          "joint_speed"_a = 0.0, "joint_margin"_a = 1e9, "joint_speed_ratio"_a = 0.0, "contact_age"_a = 0.0,
-          "One period (1 ms by default). Returns (mode, stop_reason).")
+          "force"_a, "F_d"_a = 15.0, "observer_ready"_a = true, "contact_available"_a = true, "rank"_a = 3,
+          "sigma_min"_a = 1.0, "frame_ok"_a = true, "contact_speed"_a = 0.0, "joint_speed"_a = 0.0,
+          "joint_margin"_a = 1e9, "joint_speed_ratio"_a = 0.0, "contact_age"_a = 0.0,
+          "One period (dt). The engage conditions (observer_ready ... frame_ok, contact_age, joint_margin) are "
+          "checked in one place; engage_blocker says which failed. Returns (mode, stop_reason).")
+      .def(
+          "stop", [](PySupervisor& s, const std::string& reason) { s.sup.stop(s.state, stopReasonFrom(reason)); },
+          "reason"_a = std::string("law_unusable"), "engaged -> stopping now, without a step (the law cannot run)")
+      .def_prop_ro("mode", [](const PySupervisor& s) { return std::string(toString(s.state.mode)); })
+      .def_prop_ro("engage_blocker", [](const PySupervisor& s) { return std::string(toString(s.state.engage_blocker)); })
       .def("reset", [](PySupervisor& s) { s.sup.reset(s.state); });
 
   // ---- scenario, pipeline, runner ----
@@ -373,6 +584,8 @@ NB_MODULE(_hfvc, m) {
       .def_ro("name", &sim::Scenario::name)
       .def_ro("urdf", &sim::Scenario::urdf)
       .def_ro("duration", &sim::Scenario::duration)
+      .def_ro("dt", &sim::Scenario::dt, "control period [s]")
+      .def_prop_ro("controller", [](const sim::Scenario& s) { return s.controller; }, "its PipelineParams (a copy)")
       .def_prop_ro("armature", [](const sim::Scenario& s) { return Vec(s.armature); });
   m.def(
       "load_scenario",
@@ -381,18 +594,66 @@ NB_MODULE(_hfvc, m) {
       },
       "path"_a, "sets"_a = std::map<std::string, std::string>{}, "repo_root"_a = std::string("."),
       "Loads and validates a scenario; `sets` as the CLI's --set key=value.");
+  m.def(
+      "scenario_params",
+      []() {
+        std::vector<std::map<std::string, std::string>> rows;
+        for (const auto& p : sim::scenarioSchema())
+          rows.push_back({{"key", p.key}, {"type", p.type}, {"unit", p.unit}, {"default", p.default_value},
+                          {"range", p.range}, {"description", p.description}});
+        return rows;
+      },
+      "Every scenario key with its type, unit, default, range and description (as `hfvc params`).");
+
+  nb::class_<PyOutput>(m, "PipelineOutput", "Everything the pipeline computed in one cycle (a copy).")
+      .def_prop_ro("tau", [](const PyOutput& o) { return Vec(o.out.tau); }, "commanded torque [N m] (without g if the robot adds it)")
+      .def_prop_ro("mode", [](const PyOutput& o) { return std::string(toString(o.out.mode)); })
+      .def_prop_ro("mode_changed", [](const PyOutput& o) { return o.out.mode_changed; })
+      .def_prop_ro("stop_reason", [](const PyOutput& o) { return std::string(toString(o.out.stop_reason)); })
+      .def_prop_ro("engage_blocker", [](const PyOutput& o) { return std::string(toString(o.out.engage_blocker)); })
+      .def_prop_ro("frame_status", [](const PyOutput& o) { return std::string(frameStatusName(o.out.frame_status)); })
+      .def_prop_ro("F_hat", [](const PyOutput& o) { return Eigen::Vector3d(o.out.force.F); }, "estimated force [N, world]")
+      .def_prop_ro("sigma", [](const PyOutput& o) { return Eigen::Vector3d(o.out.force.sigma); }, "singular values of J_c [m]")
+      .def_prop_ro("rank", [](const PyOutput& o) { return o.out.force.rank; })
+      .def_prop_ro("R", [](const PyOutput& o) { return Eigen::Matrix3d(o.out.R); }, "task frame (world <- task)")
+      .def_prop_ro("contact_available", [](const PyOutput& o) { return o.out.contact_available; })
+      .def_prop_ro("contact_link", [](const PyOutput& o) { return o.out.contact.link; })
+      .def_prop_ro("contact_point", [](const PyOutput& o) { return Eigen::Vector3d(o.out.contact.p_link); }, "[m, link frame]")
+      .def_prop_ro("x_c", [](const PyOutput& o) { return Eigen::Vector3d(o.out.x_c); }, "[m, world]")
+      .def_prop_ro("xdot_c", [](const PyOutput& o) { return Eigen::Vector3d(o.out.xdot_c); }, "[m/s, world]")
+      .def_prop_ro("a_c", [](const PyOutput& o) { return Eigen::Vector3d(o.out.control.a_c); }, "task-frame acceleration command [m/s^2]")
+      .def_prop_ro("tx_dot", [](const PyOutput& o) { return Eigen::Vector3d(o.out.control.tx_dot); }, "contact velocity, task frame [m/s]")
+      .def_prop_ro("nu", [](const PyOutput& o) { return Eigen::Vector2d(o.out.control.nu); }, "(u, v) velocity [m/s]")
+      .def_prop_ro("e_f", [](const PyOutput& o) { return o.out.control.e_f; }, "F_d - |F_hat| [N]")
+      .def_prop_ro("lambda_min", [](const PyOutput& o) { return o.out.control.lambda_min; }, "[1/kg]")
+      .def_prop_ro("windup", [](const PyOutput& o) { return o.out.control.windup; })
+      .def_prop_ro("force_speed_limited", [](const PyOutput& o) { return o.out.control.force_speed_limited; })
+      .def_prop_ro("K_hat", [](const PyOutput& o) { return o.out.control.K_hat; }, "estimated contact stiffness [N/m] (engaged)")
+      .def_prop_ro("k_f_scale", [](const PyOutput& o) { return o.out.control.k_f_scale; }, "force-gain scale in (0, 1]")
+      .def_prop_ro("torque_saturated", [](const PyOutput& o) { return o.out.torque_saturated; })
+      .def_prop_ro("F_d", [](const PyOutput& o) { return o.out.F_d; }, "desired force used, after the cap [N]")
+      .def_prop_ro("F_d_capped", [](const PyOutput& o) { return o.out.F_d_capped; })
+      .def_prop_ro("joint_margin", [](const PyOutput& o) { return o.out.joint_margin; }, "[rad]")
+      .def_prop_ro("residual", [](const PyOutput& o) { return o.residual; }, "r [N m]");
 
   nb::class_<PyPipeline>(m, "Pipeline", "The whole chain, one update() per control period.")
       .def(
           "__init__",
-          [](PyPipeline* p, const std::shared_ptr<RobotModel>& model, const std::optional<sim::Scenario>& s) {
-            new (p) PyPipeline(model, s ? s->controller : PipelineParams::defaults(model->n()));
+          [](PyPipeline* p, const std::shared_ptr<RobotModel>& model, const std::optional<PipelineParams>& params,
+             double dt, const std::optional<sim::Scenario>& s) {
+            if (s && params) argError("params: give params or a scenario, not both");
+            if (s) new (p) PyPipeline(model, s->controller, s->dt);
+            else new (p) PyPipeline(model, params ? *params : PipelineParams::defaults(model->n()), dt);
           },
-          "model"_a, "scenario"_a = nb::none(), "Controller parameters from a scenario, else the library defaults.")
+          "model"_a, "params"_a = nb::none(), "dt"_a = 1e-3, "scenario"_a = nb::none(),
+          "params: PipelineParams (else PipelineParams.defaults(model.n)); dt: the control period [s]. A scenario "
+          "gives both.")
       .def("update", &PyPipeline::update, "q"_a, "dq"_a, "tau_msr"_a, "g_robot"_a, "contact_link"_a = 0,
            "contact_point"_a = nb::none(), "contact_age"_a = 0.0, "F_d"_a = 15.0,
            "nu_d"_a = Eigen::Vector2d::Zero(), "dnu_d"_a = Eigen::Vector2d::Zero(),
-           "One cycle; returns a dict (tau, mode, stop_reason, engage_blocker, F_hat, sigma, rank, R, ...).")
+           "One cycle; returns a PipelineOutput (tau, mode, stop_reason, engage_blocker, F_hat, ...).")
+      .def_prop_ro("params", [](const PyPipeline& p) { return p.pipe->params(); }, "its PipelineParams (a copy)")
+      .def_prop_ro("dt", [](const PyPipeline& p) { return p.pipe->dt(); })
       .def("reset", [](PyPipeline& p) { p.pipe->reset(); });
 
   m.def(

@@ -9,34 +9,20 @@
 
 namespace hfvc {
 
-void HybridControllerParams::validate(int n) const {
-  requireRange("control.k_f", k_f, 0.0, 1e3, true, "m/(s^2 N)");
-  requireRange("control.k_df", k_df, 0.0, 1e4, true, "1/s");
-  for (int i = 0; i < 2; ++i) {
-    requireRange("control.K_nu[" + std::to_string(i) + "]", K_nu[i], 0.0, 1e4, true, "1/s");
-    requireRange("control.K_i[" + std::to_string(i) + "]", K_i[i], 0.0, 1e6, true, "1/s^2");
-  }
-  requirePositiveVector("control.K_N", K_N, n, "1/s", 1e4);
-  if (K_PN.size() != 0) requireNonNegativeVector("control.K_PN", K_PN, n, "1/s^2", 1e4);
-  requireRange("control.max_force_speed", max_force_speed, 0.0, 10.0, true, "m/s");
-  requireRange("control.integral_limit", integral_limit, 0.0, 10.0, true, "m");
-  requireRange("control.k_if", k_if, 0.0, 1e4, false, "m/(s^3 N)");
-  requireRange("control.min_inverse_inertia", min_inverse_inertia, 0.0, 1e3, true, "1/kg");
-  requireRange("control.dt", dt, 0.0, 0.1, true, "s");
-  stiffness.validate();
-}
-
-HybridController::HybridController(int n, HybridControllerParams params)
-    : n_(n), params_(std::move(params)), X_(n, 3), Jpinv_(n, 3), q0_(n), a_(n), tau_(n) {
+HybridController::HybridController(int n, HybridControllerParams params, double dt, double observer_rate,
+                                   bool include_gravity)
+    : n_(n), dt_(dt), include_gravity_(include_gravity), params_(std::move(params)), X_(n, 3), Jpinv_(n, 3), q0_(n),
+      a_(n), tau_(n) {
+  if (n < 1) throw ConfigError("control: n must be >= 1 (got " + std::to_string(n) + ")");
+  requireRange("dt", dt, 1e-5, 0.1, false, "s");
   params_.validate(n);
-  if (params_.K_PN.size() == 0) params_.K_PN = Eigen::VectorXd::Zero(n);
+  stiffness_filter_ = ContactStiffnessFilter::make(params_.stiffness, dt, observer_rate);
 }
 
 void HybridController::reset(HybridControllerState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const {
   s.e_nu.setZero();
   s.e_f_int = 0.0;
-  s.hold_integral = false;
-  resetContactStiffness(params_.stiffness, params_.dt, s.stiffness);
+  resetContactStiffness(params_.stiffness, s.stiffness);
   if (s.q_N.size() != n_) s.q_N.resize(n_);
   s.q_N = q;
 }
@@ -44,7 +30,7 @@ void HybridController::reset(HybridControllerState& s, const Eigen::Ref<const Ei
 bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                                const Eigen::Ref<const Eigen::VectorXd>& dq,
                                const Eigen::Matrix3d& R, const Eigen::Vector3d& F_hat, const ControlReference& ref,
-                               HybridControllerState& s, Eigen::Ref<Eigen::VectorXd> tau,
+                               bool hold_integral, HybridControllerState& s, Eigen::Ref<Eigen::VectorXd> tau,
                                HybridControllerDiagnostics& diag) {
   const auto& J = data.J_c;
   const bool sizes = q.size() == n_ && dq.size() == n_ && tau.size() == n_ && J.cols() == n_ && data.M.rows() == n_ &&
@@ -52,7 +38,7 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   if (!sizes || !q.allFinite() || !dq.allFinite() || !R.allFinite() || !F_hat.allFinite() || !std::isfinite(ref.F_d) ||
       !ref.nu_d.allFinite() || !ref.dnu_d.allFinite() || !data.M.allFinite() || !J.allFinite() ||
       !data.xdot_c.allFinite() || !data.dJc_dq.allFinite() || !data.Cdq.allFinite() ||
-      (params_.include_gravity && !data.g.allFinite()))
+      (include_gravity_ && !data.g.allFinite()))
     return false;
   if (!s.e_nu.allFinite()) s.e_nu.setZero();
 
@@ -75,7 +61,7 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
 
   // Velocity PI with a clamped integral, frozen while the torque saturates (anti-windup).
   const Eigen::Vector2d e_nu_dot = ref.nu_d - diag.nu;
-  if (!s.hold_integral) s.e_nu += params_.dt * e_nu_dot;
+  if (!hold_integral) s.e_nu += dt_ * e_nu_dot;
   diag.windup = false;
   for (int i = 0; i < 2; ++i) {
     if (std::abs(s.e_nu[i]) > params_.integral_limit) {
@@ -84,11 +70,11 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
     }
   }
   const Eigen::Vector2d nu_acc =
-      ref.dnu_d + params_.K_nu.cwiseProduct(e_nu_dot) + params_.K_i.cwiseProduct(s.e_nu);
+      ref.dnu_d + params_.K_nu.cwiseProduct(e_nu_dot) + params_.K_nu_i.cwiseProduct(s.e_nu);
 
   // Force loop along -w (into the human): stable sign, see header.
   const double yf_dot = -diag.tx_dot.z();
-  diag.k_f_scale = updateContactStiffness(params_.stiffness, s.stiffness, yf_dot, f, diag.e_f);
+  diag.k_f_scale = updateContactStiffness(params_.stiffness, stiffness_filter_, s.stiffness, yf_dot, f, diag.e_f);
   diag.K_hat = params_.stiffness.enabled ? s.stiffness.K_hat : std::numeric_limits<double>::quiet_NaN();
   const double v_target =
       (diag.k_f_scale * params_.k_f * diag.e_f + diag.k_f_scale * params_.k_if * s.e_f_int) / params_.k_df;
@@ -96,10 +82,10 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   diag.force_speed_limited = v_f != v_target;
   // Force integral: conditional integration (not in large-signal events, not while saturated),
   // bounded so that its own speed target c k_if e_f_int / k_df stays within max_force_speed.
-  if (params_.k_if > 0.0 && !diag.force_speed_limited && !s.hold_integral &&
+  if (params_.k_if > 0.0 && !diag.force_speed_limited && !hold_integral &&
       std::abs(diag.e_f) <= params_.stiffness.max_force_error) {
     const double bound = params_.k_df * params_.max_force_speed / (diag.k_f_scale * params_.k_if);
-    s.e_f_int = std::min(std::max(s.e_f_int + params_.dt * diag.e_f, -bound), bound);
+    s.e_f_int = std::min(std::max(s.e_f_int + dt_ * diag.e_f, -bound), bound);
   }
   const double yf_acc = params_.k_df * (v_f - yf_dot);
   diag.a_c << nu_acc, -yf_acc;
@@ -115,7 +101,7 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
 
   tau_.noalias() = data.M * a_;
   tau_ += data.Cdq;
-  if (params_.include_gravity) tau_ += data.g;
+  if (include_gravity_) tau_ += data.g;
   tau_.noalias() -= J.transpose() * F_hat;
   if (!tau_.allFinite()) {  // overflow somewhere: refuse, and carry nothing to the next cycle
     reset(s, s.q_N);

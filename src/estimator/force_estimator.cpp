@@ -6,11 +6,6 @@
 
 namespace hfvc {
 
-void ForceEstimatorParams::validate() const {
-  requireRange("estimator.rank_tolerance", rank_tolerance, 0.0, 1.0, true);
-  requireRange("estimator.min_singular_value", min_singular_value, 0.0, 1.0, false, "m");
-}
-
 ForceEstimator::ForceEstimator(int n, ForceEstimatorParams params)
     : n_(n), params_(params), qr_(n, 3), Jt_(n, 3), rhs_(n) {
   if (n < 3) throw ConfigError("estimator: needs n >= 3 joints (got " + std::to_string(n) + ")");

@@ -6,12 +6,6 @@
 
 namespace hfvc {
 
-void TaskFrameParams::validate() const {
-  requireRange("frame.min_force", min_force, 0.0, 1e3, true, "N");
-  requireRange("frame.switch_on", switch_on, 0.0, 1.0 - 1e-9, true);
-  requireRange("frame.switch_off", switch_off, 0.0, switch_on - 1e-9, true);
-}
-
 Eigen::Matrix3d taskFrameFromReference(const Eigen::Vector3d& w, const Eigen::Vector3d& a) {
   const double aw = a.dot(w);
   Eigen::Vector3d v = a - aw * w;

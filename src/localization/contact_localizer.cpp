@@ -10,17 +10,16 @@
 namespace hfvc {
 
 void LocalizerParams::validate(int n) const {
-  requireRange("localization.max_distance", max_distance, 0.0, 1.0, true, "m");
-  requireRange("localization.history", history, 0.0, 10.0, true, "s");
-  requireRange("localization.dt", dt, 0.0, 0.1, true, "s");
-  if (min_link < 1 || min_link > n)
+  validateParams(*this, "localization.", n);
+  if (min_link > n)
     throw ConfigError("localization.min_link: must be in [1, " + std::to_string(n) + "] (got " + std::to_string(min_link) + ")");
 }
 
-ContactLocalizer::ContactLocalizer(const RobotModel& model, LocalizerParams params)
+ContactLocalizer::ContactLocalizer(const RobotModel& model, LocalizerParams params, double dt)
     : model_(model), params_(params), data_(model) {
   params_.validate(model.n());
-  const int N = static_cast<int>(std::ceil(params_.history / params_.dt)) + 1;
+  requireRange("dt", dt, 1e-5, 0.1, false, "s");
+  const int N = static_cast<int>(std::ceil(params_.history / dt)) + 1;
   q_hist_ = Eigen::MatrixXd::Zero(model.n(), N);
   t_hist_.assign(static_cast<size_t>(N), 0.0);
 }

@@ -6,21 +6,21 @@
 
 namespace hfvc {
 
-void ResidualObserverParams::validate(int n) const {
-  requirePositiveVector("observer.K_I", K_I, n, "1/s", 1e4);
-  requireRange("observer.dt", dt, 0.0, 0.1, true, "s");
-}
-
-ResidualObserver::ResidualObserver(int n, ResidualObserverParams params) : n_(n), params_(std::move(params)) {
+ResidualObserver::ResidualObserver(int n, ResidualObserverParams params, double dt)
+    : n_(n), dt_(dt), params_(std::move(params)) {
   if (n < 1) throw ConfigError("observer: n must be >= 1 (got " + std::to_string(n) + ")");
+  requireRange("dt", dt, 1e-5, 0.1, false, "s");
   params_.validate(n);
-  a_ = (-params_.K_I * params_.dt).array().exp().matrix();
-  b_ = ((1.0 - a_.array()) / params_.dt).matrix();
+  decay_ = (-params_.gain * dt_).array().exp().matrix();
+  input_ = ((1.0 - decay_.array()) / dt_).matrix();
 }
 
 ResidualObserverState ResidualObserver::makeState() const {
   ResidualObserverState s;
   s.r = s.r_raw = s.bias = s.p_prev = s.beta_prev = s.beta_prev2 = s.delta = s.tare_sum = Eigen::VectorXd::Zero(n_);
+  DelayedSample& d = s.delayed;
+  d.q1 = d.q2 = d.tau1 = d.g1 = d.dq_c = d.p = d.beta = Eigen::VectorXd::Zero(n_);
+  d.M1 = Eigen::MatrixXd::Zero(n_, n_);
   return s;
 }
 
@@ -37,6 +37,7 @@ void ResidualObserver::clear(ResidualObserverState& s) const {
   s.tare_remaining = 0;
   s.tare_count = 0;
   s.tared = false;
+  s.delayed.count = 0;
 }
 
 bool ResidualObserver::update(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& p,
@@ -47,7 +48,10 @@ bool ResidualObserver::update(ResidualObserverState& s, const Eigen::Ref<const E
     clear(s);
     return false;
   }
-  const double dt = params_.dt;
+  // the start-up tare; again after clear() (reset, or a refused sample: the bias is forgotten)
+  if (params_.tare_time > 0.0 && !s.tared && s.tare_remaining == 0)
+    startTare(s, std::max(1, static_cast<int>(std::lround(params_.tare_time / dt_))));
+  const double dt = dt_;
   if (s.samples == 0) {
     s.r_raw.setZero();
   } else {
@@ -57,7 +61,7 @@ bool ResidualObserver::update(ResidualObserverState& s, const Eigen::Ref<const E
       s.delta -= (0.5 * dt) * (beta + s.beta_prev);
     else
       s.delta -= (dt / 12.0) * (5.0 * beta + 8.0 * s.beta_prev - s.beta_prev2);
-    s.r_raw = a_.cwiseProduct(s.r_raw) + b_.cwiseProduct(s.delta);
+    s.r_raw = decay_.cwiseProduct(s.r_raw) + input_.cwiseProduct(s.delta);
     if (!s.r_raw.allFinite()) {
       clear(s);
       return false;
@@ -82,6 +86,40 @@ bool ResidualObserver::update(ResidualObserverState& s, const Eigen::Ref<const E
     return false;
   }
   return true;
+}
+
+bool ResidualObserver::delayedPoint(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const {
+  DelayedSample& d = s.delayed;
+  if (d.count < 2 || q.size() != n_) return false;
+  d.dq_c = (q - d.q2) / (2.0 * dt_);
+  return true;
+}
+
+bool ResidualObserver::updateDelayed(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q,
+                                     const Eigen::MatrixXd& M, const Eigen::Ref<const Eigen::VectorXd>& tau,
+                                     const Eigen::Ref<const Eigen::VectorXd>& g,
+                                     const Eigen::Ref<const Eigen::VectorXd>& CTdq_delayed) const {
+  DelayedSample& d = s.delayed;
+  if (q.size() != n_ || M.rows() != n_ || M.cols() != n_ || tau.size() != n_ || g.size() != n_) {
+    clear(s);
+    return false;
+  }
+  bool ok = true;
+  // Sample k-1, with the lag-free central difference (q_k - q_{k-2}) / 2dt, paired with the
+  // torque that acted over (t_{k-2}, t_{k-1}] and the gravity at q_{k-1}. M(q_{k-1}) is the
+  // previous call's; only the Coriolis terms need the new velocity (the caller's CTdq_delayed).
+  if (d.count >= 2) {
+    d.p.noalias() = d.M1 * d.dq_c;
+    d.beta = CTdq_delayed - d.g1;
+    ok = update(s, d.p, d.tau1, d.beta);
+  }
+  d.q2 = d.q1;
+  d.q1 = q;
+  d.M1 = M;
+  d.tau1 = tau;
+  d.g1 = g;
+  if (d.count < 2) ++d.count;
+  return ok;
 }
 
 void ResidualObserver::startTare(ResidualObserverState& s, int samples) const {

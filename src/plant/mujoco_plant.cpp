@@ -13,7 +13,6 @@
 namespace hfvc::sim {
 
 void PlantParams::validate(int n) const {
-  requireRange("plant.control_dt", control_dt, 0.0, 0.1, true, "s");
   if (substeps < 1 || substeps > 100)
     throw ConfigError("plant.substeps: must be an integer in [1, 100] (got " + std::to_string(substeps) + ")");
   if (viscous.size() != 0) {
@@ -68,8 +67,10 @@ void addPointMass(mjModel* m, int b, double mp, const Eigen::Vector3d& p) {
 }
 }  // namespace
 
-MujocoPlant::MujocoPlant(const std::string& urdf_path, const RobotModel& nominal, PlantParams params)
-    : n_(nominal.n()), params_(std::move(params)), nominal_(nominal), nominal_data_(nominal.pinocchio()), rng_(params_.seed) {
+MujocoPlant::MujocoPlant(const std::string& urdf_path, const RobotModel& nominal, PlantParams params, double dt)
+    : n_(nominal.n()), dt_(dt), params_(std::move(params)), nominal_(nominal), nominal_data_(nominal.pinocchio()),
+      rng_(params_.seed) {
+  requireRange("dt", dt, 1e-5, 0.1, false, "s");
   params_.validate(n_);
   char err[1000] = "";
   m_ = mj_loadXML(urdf_path.c_str(), nullptr, err, sizeof(err));
@@ -79,7 +80,7 @@ MujocoPlant::MujocoPlant(const std::string& urdf_path, const RobotModel& nominal
     mj_deleteModel(m_);
     throw std::runtime_error(msg);
   }
-  m_->opt.timestep = params_.control_dt / params_.substeps;
+  m_->opt.timestep = dt_ / params_.substeps;
   m_->opt.integrator = params_.integrator == Integrator::kRK4 ? mjINT_RK4 : mjINT_EULER;
   m_->opt.disableflags |= mjDSBL_CONTACT;  // the human is a force law, not a MuJoCo contact
   // One arm is one constraint island: discovering islands only costs time (the solution is the same).
@@ -228,7 +229,7 @@ void MujocoPlant::measure() {
     if (params_.encoder_resolution > 0) q = params_.encoder_resolution * std::round(q / params_.encoder_resolution);
     read_.q[i] = q;
   }
-  const double dt = params_.control_dt;
+  const double dt = dt_;
   if (params_.true_velocity) {
     read_.dq = truth_.dq;
   } else if (first_measure_) {

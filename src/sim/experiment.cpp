@@ -273,7 +273,7 @@ std::vector<std::string> logColumnNames(int n) {
 }
 
 std::uint64_t logRows(const Scenario& s) {
-  const long steps = std::lround(s.duration / s.controller.dt);
+  const long steps = std::lround(s.duration / s.dt);
   return static_cast<std::uint64_t>(steps / s.log_decimation + 1);
 }
 
@@ -281,11 +281,11 @@ RunResult runExperiment(const Scenario& s, const RunOptions& options) {
   const auto wall0 = std::chrono::steady_clock::now();
   const RobotModel model = RobotModel::fromUrdf(s.urdf, s.armature);
   const int n = model.n();
-  MujocoPlant plant(s.urdf, model, s.plant);
+  MujocoPlant plant(s.urdf, model, s.plant, s.dt);
   HumanPartner human(s.human);
   DepthCamera camera(s.camera);
-  ContactLocalizer localizer(model, s.localization);
-  Pipeline pipe(model, s.controller);
+  ContactLocalizer localizer(model, s.localization, s.dt);
+  Pipeline pipe(model, s.controller, s.dt);
   plant.setContact(s.touch, [&human](double t, const Eigen::Vector3d& x, const Eigen::Vector3d& xd) {
     return human.force(t, x, xd);
   });
@@ -311,7 +311,7 @@ RunResult runExperiment(const Scenario& s, const RunOptions& options) {
   meas.resize(n);
   ControlReference ref;
   ref.F_d = s.reference.F_d;
-  const double dt = s.controller.dt;
+  const double dt = s.dt;
   const long steps = std::lround(s.duration / dt);
   double t_engage = kNaN, t_located = kNaN, t_touch = kNaN, t_stop = kNaN, t_hold = kNaN, t_fix = kNaN;
 

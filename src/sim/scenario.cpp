@@ -15,15 +15,34 @@ namespace hfvc::sim {
 namespace {
 
 // ---------------------------------------------------------------- schema entries
+// A key: its row in `hfvc params`, how a YAML value is applied to a Scenario, and how the
+// current value is shown (the default column is shown from a default Scenario: the defaults
+// are the structs' own, and a key absent from the file leaves the struct's value).
 struct Entry {
   ParamSpec spec;
   std::function<void(const YAML::Node&, Scenario&, int n, const std::string& root)> apply;
+  std::function<std::string(const Scenario&)> show;
 };
 
 std::string yamlText(const YAML::Node& v) {
   YAML::Emitter e;
   e << YAML::Flow << v;
   return e.c_str();
+}
+
+std::string numberText(double x) {
+  std::ostringstream os;
+  os.precision(12);
+  os << x;
+  return os.str();
+}
+
+std::string vectorText(const Eigen::Ref<const Eigen::VectorXd>& x, bool per_joint) {
+  if (x.size() == 0) return "0";
+  if (per_joint && (x.array() == x[0]).all()) return numberText(x[0]);  // a number for all joints
+  std::string t = "[";
+  for (Eigen::Index i = 0; i < x.size(); ++i) t += (i ? ", " : "") + numberText(x[i]);
+  return t + "]";
 }
 
 double toNumber(const std::string& key, const YAML::Node& v) {
@@ -35,389 +54,291 @@ double toNumber(const std::string& key, const YAML::Node& v) {
   }
 }
 
-void checkRange(const std::string& key, double x, double lo, double hi, bool lo_open, bool hi_open,
-                const std::string& unit) {
-  const bool ok = std::isfinite(x) && (lo_open ? x > lo : x >= lo) && (hi_open ? x < hi : x <= hi);
-  if (!ok) {
-    std::ostringstream os;
-    os.precision(12);
-    os << key << ": must be in " << (lo_open ? "(" : "[") << lo << ", " << hi << (hi_open ? ")" : "]")
-       << (unit.empty() ? "" : " " + unit) << " (got " << x << ")";
-    throw ConfigError(os.str());
-  }
+bool toBool(const std::string& key, const YAML::Node& v) {
+  bool b = false;
+  if (!v.IsScalar() || !YAML::convert<bool>::decode(v, b))
+    throw ConfigError(key + ": must be true or false (got " + yamlText(v) + ")");
+  return b;
 }
 
-std::string rangeText(double lo, double hi, bool lo_open, bool hi_open) {
-  std::ostringstream os;
-  os << (lo_open ? "(" : "[") << lo << ", " << hi << (hi_open ? ")" : "]");
-  return os.str();
+/// A vector of `len` numbers, each in spec's range; a per-joint one also takes one number.
+Eigen::VectorXd toVector(const std::string& key, const YAML::Node& v, int len, bool per_joint, const FieldSpec& spec) {
+  Eigen::VectorXd x(len);
+  if (v.IsScalar() && per_joint) {
+    x.setConstant(toNumber(key, v));
+  } else if (v.IsSequence() && static_cast<int>(v.size()) == len) {
+    for (int i = 0; i < len; ++i) x[i] = toNumber(key + "[" + std::to_string(i) + "]", v[i]);
+  } else {
+    throw ConfigError(key + ": must be a list of " + std::to_string(len) + " numbers" + (per_joint ? " or one number" : "") +
+                      " (got " + yamlText(v) + ")");
+  }
+  checkVector(key, x, spec, len);
+  return x;
+}
+
+template <class F>
+std::string typeName() {
+  if constexpr (std::is_same_v<F, bool>) return "bool";
+  else if constexpr (std::is_integral_v<F>) return "integer";
+  else if constexpr (std::is_floating_point_v<F>) return "number";
+  else if constexpr (F::SizeAtCompileTime == Eigen::Dynamic) return "vector[n] (or a number for all joints)";
+  else return "vector[" + std::to_string(F::SizeAtCompileTime) + "]";
+}
+
+template <class F>
+std::string rangeOf(const FieldSpec& spec) {
+  if constexpr (std::is_same_v<F, bool>) return "true | false";
+  else if constexpr (std::is_arithmetic_v<F>) return spec.range.text();
+  else return spec.range.text() + " each";
 }
 
 struct Schema {
   std::vector<Entry> entries;
-
-  void number(const std::string& key, const std::string& unit, const std::string& def, double lo, double hi,
-              bool lo_open, bool hi_open, const std::string& doc, std::function<double&(Scenario&)> ref) {
-    entries.push_back({{key, "number", unit, def, rangeText(lo, hi, lo_open, hi_open), doc},
-                       [=](const YAML::Node& v, Scenario& s, int, const std::string&) {
-                         const double x = toNumber(key, v);
-                         checkRange(key, x, lo, hi, lo_open, hi_open, unit);
-                         ref(s) = x;
-                       }});
-  }
-  void integer(const std::string& key, const std::string& def, long lo, long hi, const std::string& doc,
-               std::function<void(Scenario&, long)> set) {
-    entries.push_back({{key, "integer", "", def, "[" + std::to_string(lo) + ", " + std::to_string(hi) + "]", doc},
-                       [=](const YAML::Node& v, Scenario& s, int, const std::string&) {
-                         const double x = toNumber(key, v);
-                         if (x != std::floor(x) || x < lo || x > hi)
-                           throw ConfigError(key + ": must be an integer in [" + std::to_string(lo) + ", " +
-                                             std::to_string(hi) + "] (got " + yamlText(v) + ")");
-                         set(s, static_cast<long>(x));
-                       }});
-  }
-  void boolean(const std::string& key, const std::string& def, const std::string& doc,
-               std::function<bool&(Scenario&)> ref) {
-    entries.push_back({{key, "bool", "", def, "true | false", doc},
-                       [=](const YAML::Node& v, Scenario& s, int, const std::string&) {
-                         bool b = false;
-                         if (!v.IsScalar() || !YAML::convert<bool>::decode(v, b))
-                           throw ConfigError(key + ": must be true or false (got " + yamlText(v) + ")");
-                         ref(s) = b;
-                       }});
-  }
-  void choice(const std::string& key, const std::string& def, std::vector<std::string> options, const std::string& doc,
-              std::function<void(Scenario&, const std::string&)> set) {
-    std::string opts;
-    for (const auto& o : options) opts += (opts.empty() ? "" : " | ") + o;
-    entries.push_back({{key, "string", "", def, opts, doc},
-                       [=](const YAML::Node& v, Scenario& s, int, const std::string&) {
-                         const std::string x = v.IsScalar() ? v.Scalar() : yamlText(v);
-                         if (std::find(options.begin(), options.end(), x) == options.end())
-                           throw ConfigError(key + ": must be one of " + opts + " (got '" + x + "')");
-                         set(s, x);
-                       }});
-  }
-  // A vector of fixed length N (N > 0), or of the robot's n joints (N = 0: a scalar broadcasts).
-  void vector(const std::string& key, int N, const std::string& unit, const std::string& def, double lo, double hi,
-              bool lo_open, const std::string& doc, std::function<void(Scenario&, const Eigen::VectorXd&)> set) {
-    entries.push_back({{key, N > 0 ? "vector[" + std::to_string(N) + "]" : "vector[n] (or a number for all joints)", unit,
-                        def, rangeText(lo, hi, lo_open, false) + " each", doc},
-                       [=](const YAML::Node& v, Scenario& s, int n, const std::string&) {
-                         const int len = N > 0 ? N : n;
-                         Eigen::VectorXd x(len);
-                         if (v.IsScalar() && N == 0) {
-                           x.setConstant(toNumber(key, v));
-                         } else if (v.IsSequence() && static_cast<int>(v.size()) == len) {
-                           for (int i = 0; i < len; ++i) x[i] = toNumber(key + "[" + std::to_string(i) + "]", v[i]);
-                         } else {
-                           throw ConfigError(key + ": must be a list of " + std::to_string(len) + " numbers" +
-                                             (N == 0 ? " or one number" : "") + " (got " + yamlText(v) + ")");
-                         }
-                         for (int i = 0; i < len; ++i)
-                           checkRange(key + "[" + std::to_string(i) + "]", x[i], lo, hi, lo_open, false, unit);
-                         set(s, x);
-                       }});
+  void add(ParamSpec spec, decltype(Entry::apply) apply, decltype(Entry::show) show) {
+    entries.push_back({std::move(spec), std::move(apply), std::move(show)});
   }
 };
+
+/// Adds one entry per field of a described struct T (common/params.hpp), reached from the
+/// Scenario by `get`; keys are prefix + the field's path.
+template <class T>
+class SchemaBuilder {
+ public:
+  using Get = std::function<T&(Scenario&)>;
+  SchemaBuilder(Schema& schema, std::string prefix, Get get) : S_(schema), prefix_(std::move(prefix)), get_(std::move(get)) {}
+
+  template <class F>
+  void operator()(F T::*m, const FieldSpec& spec) const {
+    const std::string key = prefix_ + spec.name;
+    const Get get = get_;
+    S_.add({key, typeName<F>(), spec.unit, "", rangeOf<F>(spec), spec.doc},
+           [=](const YAML::Node& v, Scenario& s, int n, const std::string&) {
+             F& x = get(s).*m;
+             if constexpr (std::is_same_v<F, bool>) {
+               x = toBool(key, v);
+             } else if constexpr (std::is_integral_v<F>) {
+               const double d = toNumber(key, v);
+               checkInteger(key, d, spec);
+               x = static_cast<F>(d);
+             } else if constexpr (std::is_floating_point_v<F>) {
+               const double d = toNumber(key, v);
+               checkNumber(key, d, spec);
+               x = d;
+             } else {
+               constexpr bool per_joint = F::SizeAtCompileTime == Eigen::Dynamic;
+               x = toVector(key, v, per_joint ? n : static_cast<int>(F::SizeAtCompileTime), per_joint, spec);
+             }
+           },
+           [=](const Scenario& s) {
+             const F& x = get(const_cast<Scenario&>(s)).*m;
+             if constexpr (std::is_same_v<F, bool>) return std::string(x ? "true" : "false");
+             else if constexpr (std::is_arithmetic_v<F>) return numberText(static_cast<double>(x));
+             else return vectorText(x, F::SizeAtCompileTime == Eigen::Dynamic);
+           });
+  }
+  template <class E>
+  void operator()(E T::*m, const FieldSpec& spec, std::span<const Choice<E>> options) const {
+    const std::string key = prefix_ + spec.name;
+    const Get get = get_;
+    const std::vector<Choice<E>> opts(options.begin(), options.end());
+    S_.add({key, "string", "", "", choiceList(options), spec.doc},
+           [=](const YAML::Node& v, Scenario& s, int, const std::string&) {
+             const std::string x = v.IsScalar() ? v.Scalar() : yamlText(v);
+             for (const auto& o : opts)
+               if (x == o.name) {
+                 get(s).*m = o.value;
+                 return;
+               }
+             throw ConfigError(key + ": must be one of " + choiceList(std::span<const Choice<E>>(opts)) + " (got '" + x + "')");
+           },
+           [=](const Scenario& s) {
+             return std::string(choiceName(std::span<const Choice<E>>(opts), get(const_cast<Scenario&>(s)).*m));
+           });
+  }
+  template <class Sub>
+  void group(Sub T::*m, const char* name) const {
+    const Get get = get_;
+    SchemaBuilder<Sub> sub(S_, prefix_ + name + ".", [get, m](Scenario& s) -> Sub& { return get(s).*m; });
+    Sub::describe(sub);
+  }
+  template <class Check>
+  void rule(const char*, Check) const {}  // checked after loading, by validateParams
+
+ private:
+  Schema& S_;
+  std::string prefix_;
+  Get get_;
+};
+
+// The scenario's own keys (not library parameters): a FieldSpec and an accessor each.
+template <class F>
+void field(Schema& S, const std::string& key, const FieldSpec& spec, std::function<F&(Scenario&)> ref) {
+  const std::string k = key;
+  S.add({k, typeName<F>(), spec.unit, "", rangeOf<F>(spec), spec.doc},
+        [=](const YAML::Node& v, Scenario& s, int n, const std::string&) {
+          F& x = ref(s);
+          if constexpr (std::is_same_v<F, bool>) {
+            x = toBool(k, v);
+          } else if constexpr (std::is_integral_v<F>) {
+            const double d = toNumber(k, v);
+            checkInteger(k, d, spec);
+            x = static_cast<F>(d);
+          } else if constexpr (std::is_floating_point_v<F>) {
+            const double d = toNumber(k, v);
+            checkNumber(k, d, spec);
+            x = d;
+          } else {
+            constexpr bool per_joint = F::SizeAtCompileTime == Eigen::Dynamic;
+            x = toVector(k, v, per_joint ? n : static_cast<int>(F::SizeAtCompileTime), per_joint, spec);
+          }
+        },
+        [=](const Scenario& s) {
+          const F& x = ref(const_cast<Scenario&>(s));
+          if constexpr (std::is_same_v<F, bool>) return std::string(x ? "true" : "false");
+          else if constexpr (std::is_arithmetic_v<F>) return numberText(static_cast<double>(x));
+          else return vectorText(x, F::SizeAtCompileTime == Eigen::Dynamic);
+        });
+}
+
+template <class E>
+void choice(Schema& S, const std::string& key, const char* doc, std::vector<Choice<E>> opts,
+            std::function<E&(Scenario&)> ref) {
+  S.add({key, "string", "", "", choiceList(std::span<const Choice<E>>(opts)), doc},
+        [=](const YAML::Node& v, Scenario& s, int, const std::string&) {
+          const std::string x = v.IsScalar() ? v.Scalar() : yamlText(v);
+          for (const auto& o : opts)
+            if (x == o.name) {
+              ref(s) = o.value;
+              return;
+            }
+          throw ConfigError(key + ": must be one of " + choiceList(std::span<const Choice<E>>(opts)) + " (got '" + x + "')");
+        },
+        [=](const Scenario& s) { return std::string(choiceName(std::span<const Choice<E>>(opts), ref(const_cast<Scenario&>(s)))); });
+}
+
+#define HFVC_REF(T, expr) std::function<T&(Scenario&)>([](Scenario& s) -> T& { return expr; })
 
 Schema buildSchema() {
   Schema S;
   const double inf = 1e12;
-  using V = const Eigen::VectorXd&;
-  // ---- scenario
-  S.entries.push_back({{"name", "string", "", "scenario", "any", "name printed in tables and figures"},
-                       [](const YAML::Node& v, Scenario& s, int, const std::string&) {
-                         if (!v.IsScalar()) throw ConfigError("name: must be a text (got " + yamlText(v) + ")");
-                         s.name = v.Scalar();
-                       }});
-  S.number("duration", "s", "12", 0.0, 3600.0, true, false, "simulated time", [](Scenario& s) -> double& { return s.duration; });
-  S.entries.push_back({{"robot.urdf", "string", "", "models/lwr4.urdf", "an existing file", "robot description (relative to the repository)"},
-                       [](const YAML::Node& v, Scenario& s, int, const std::string& root) {
-                         if (!v.IsScalar() || v.Scalar().empty())
-                           throw ConfigError("robot.urdf: must be a file name (got " + yamlText(v) + ")");
-                         std::filesystem::path p(v.Scalar());
-                         if (p.is_relative()) p = std::filesystem::path(root) / p;
-                         if (!std::filesystem::exists(p))
-                           throw ConfigError("robot.urdf: file does not exist (got '" + p.string() + "')");
-                         s.urdf = p.string();
-                       }});
-  S.vector("robot.armature", 0, "kg m^2", "0", 0.0, 100.0, false,
-           "reflected rotor inertia per joint, added to M in both the controller's model and the plant",
-           [](Scenario& s, V x) { s.armature = x; });
-  S.vector("robot.q0", 0, "rad", "[0, 0.6, 0, -1.2, 0, 0.8, 0]", -M_PI, M_PI, false,
-           "initial joint positions (checked against the joint limits)", [](Scenario& s, V x) { s.q0 = x; });
-  // ---- controller
-  S.number("controller.dt", "s", "0.001", 1e-5, 0.1, false, false, "control period (the paper: 0.005)",
-           [](Scenario& s) -> double& { return s.controller.dt; });
-  S.vector("controller.observer.K_I", 0, "1/s", "50", 0.0, 1e4, true, "residual gains",
-           [](Scenario& s, V x) { s.controller.observer.K_I = x; });
-  S.choice("controller.observer.quadrature", "trapezoid", {"trapezoid", "adams_moulton3"}, "quadrature of beta = C^T dq - g",
-           [](Scenario& s, const std::string& x) {
-             s.controller.observer.quadrature = x == "trapezoid" ? BetaQuadrature::kTrapezoid : BetaQuadrature::kAdamsMoulton3;
-           });
-  S.choice("controller.observer.torque", "measured", {"measured", "commanded"},
-           "residual torque input: link-side sensors, or command + gravity compensation",
-           [](Scenario& s, const std::string& x) {
-             s.controller.observer_torque = x == "measured" ? ObserverTorque::kMeasured : ObserverTorque::kCommanded;
-           });
-  S.choice("controller.observer.velocity", "measured", {"measured", "central_difference"},
-           "residual momentum from the measured dq, or from a lag-free central difference of q (one sample late)",
-           [](Scenario& s, const std::string& x) {
-             s.controller.observer_velocity =
-                 x == "measured" ? ObserverVelocity::kMeasured : ObserverVelocity::kCentralDifference;
-           });
-  S.boolean("controller.observer.use_robot_gravity", "true", "use the robot's reported gravity vector in the residual",
-            [](Scenario& s) -> bool& { return s.controller.use_robot_gravity; });
-  S.number("controller.observer.tare_time", "s", "0.2", 0.0, 60.0, false, false, "bias taring at start-up (0: off)",
-           [](Scenario& s) -> double& { return s.controller.tare_time; });
-  S.number("controller.estimator.rank_tolerance", "", "1e-6", 0.0, 1.0, true, false, "relative singular-value cut",
-           [](Scenario& s) -> double& { return s.controller.estimator.rank_tolerance; });
-  S.number("controller.frame.min_force", "N", "0.5", 0.0, 1e3, true, false, "no task frame below this |F_hat|",
-           [](Scenario& s) -> double& { return s.controller.frame.min_force; });
-  S.number("controller.frame.switch_on", "", "0.99", 0.0, 1.0, true, true, "|w_x| above which the fallback axis is used",
-           [](Scenario& s) -> double& { return s.controller.frame.switch_on; });
-  S.number("controller.frame.switch_off", "", "0.97", 0.0, 1.0, true, true, "|w_x| below which x is used again (< switch_on)",
-           [](Scenario& s) -> double& { return s.controller.frame.switch_off; });
-  S.number("controller.control.k_f", "m/(s^2 N)", "5.3", 0.0, 1e3, true, false, "force error gain, eq. (19)",
-           [](Scenario& s) -> double& { return s.controller.control.k_f; });
-  S.number("controller.control.k_df", "1/s", "18.5", 0.0, 1e4, true, false, "damping along the force, eq. (19)",
-           [](Scenario& s) -> double& { return s.controller.control.k_df; });
-  S.vector("controller.control.K_nu", 2, "1/s", "[60, 60]", 0.0, 1e4, true, "velocity gains, eq. (20)",
-           [](Scenario& s, V x) { s.controller.control.K_nu = x; });
-  S.vector("controller.control.K_i", 2, "1/s^2", "[135, 135]", 0.0, 1e6, true, "velocity integral gains, eq. (20)",
-           [](Scenario& s, V x) { s.controller.control.K_i = x; });
-  S.vector("controller.control.K_N", 0, "1/s", "15", 0.0, 1e4, true, "null-space damping, q0'' = -K_N dq",
-           [](Scenario& s, V x) { s.controller.control.K_N = x; });
-  S.vector("controller.control.K_PN", 0, "1/s^2", "0", 0.0, 1e4, false,
-           "null-space posture gains toward q at engagement, q0'' += K_PN (q_N - q) (0: the paper's law)",
-           [](Scenario& s, V x) { s.controller.control.K_PN = x; });
-  S.number("controller.control.max_force_speed", "m/s", "0.1", 0.0, 10.0, true, false,
-           "bound on the force loop's speed target k_f e_f / k_df along the force",
-           [](Scenario& s) -> double& { return s.controller.control.max_force_speed; });
-  S.number("controller.control.integral_limit", "m", "0.05", 0.0, 10.0, true, false, "anti-windup clamp of int(nu_d - nu)",
-           [](Scenario& s) -> double& { return s.controller.control.integral_limit; });
-  S.boolean("controller.control.stiffness.enabled", "true",
-            "scale k_f down when the estimated contact stiffness exceeds design_stiffness (extension)",
-            [](Scenario& s) -> bool& { return s.controller.control.stiffness.enabled; });
-  S.number("controller.control.stiffness.design_stiffness", "N/m", "500", 0.0, 1e6, true, false,
-           "contact stiffness k_f was tuned for; above it k_f is scaled by (K_d / K_hat)^2",
-           [](Scenario& s) -> double& { return s.controller.control.stiffness.design_stiffness; });
-  S.number("controller.control.stiffness.highpass", "rad/s", "6", 0.0, 1e3, true, false,
-           "high-pass (applied twice) on y_f and |F_hat| before the stiffness fit",
-           [](Scenario& s) -> double& { return s.controller.control.stiffness.highpass; });
-  S.number("controller.control.stiffness.window", "s", "0.5", 0.0, 100.0, true, false,
-           "forgetting time constant of the stiffness fit",
-           [](Scenario& s) -> double& { return s.controller.control.stiffness.window; });
-  S.number("controller.control.stiffness.min_excitation", "m", "0.0002", 0.0, 0.1, true, false,
-           "RMS of the high-passed y_f needed to update the stiffness estimate",
-           [](Scenario& s) -> double& { return s.controller.control.stiffness.min_excitation; });
-  S.number("controller.control.stiffness.release_time", "s", "10", 0.0, 1e4, true, false,
-           "time constant at which the stiffness estimate may fall back",
-           [](Scenario& s) -> double& { return s.controller.control.stiffness.release_time; });
-  S.number("controller.control.stiffness.attack_time", "s", "0.2", 0.0, 100.0, true, false,
-           "time constant at which the stiffness estimate follows a higher fit",
-           [](Scenario& s) -> double& { return s.controller.control.stiffness.attack_time; });
-  S.number("controller.control.stiffness.max_force_error", "N", "5", 0.0, 1e3, true, false,
-           "the stiffness fit is frozen while |F_d - |F_hat|| exceeds this (pushes, releases)",
-           [](Scenario& s) -> double& { return s.controller.control.stiffness.max_force_error; });
-  S.number("controller.control.k_if", "m/(s^3 N)", "10", 0.0, 1e4, false, false,
-           "integral gain of the force loop (extension; 0: the paper's (19)), scaled with k_f by the stiffness schedule",
-           [](Scenario& s) -> double& { return s.controller.control.k_if; });
-  S.boolean("controller.robot_compensates_gravity", "true", "the robot adds g(q) to the command (LWR4 FRI)",
-            [](Scenario& s) -> bool& { return s.controller.robot_compensates_gravity; });
-  S.number("controller.supervisor.engage_force", "N", "5", 0.0, 1e3, true, false, "engage above this |F_hat|",
-           [](Scenario& s) -> double& { return s.controller.supervisor.engage_force; });
-  S.number("controller.supervisor.engage_time", "s", "0.003", 0.0, 1.0, false, false, "dwell above engage_force",
-           [](Scenario& s) -> double& { return s.controller.supervisor.engage_time; });
-  S.number("controller.supervisor.release_ratio", "", "0.5", 0.0, 1.0, true, true, "stop below release_ratio * F_d",
-           [](Scenario& s) -> double& { return s.controller.supervisor.release_ratio; });
-  S.number("controller.supervisor.arm_time", "s", "0.05", 0.0, 10.0, false, false,
-           "the force must stay above release level + margin this long to arm the release test",
-           [](Scenario& s) -> double& { return s.controller.supervisor.arm_time; });
-  S.number("controller.supervisor.release_time", "s", "0.003", 0.0, 1.0, false, false, "dwell below the release level",
-           [](Scenario& s) -> double& { return s.controller.supervisor.release_time; });
-  S.number("controller.supervisor.max_brake_time", "s", "0.3", 0.0, 10.0, true, false,
-           "braking hands over to the posture hold after this long",
-           [](Scenario& s) -> double& { return s.controller.supervisor.max_brake_time; });
-  S.number("controller.supervisor.max_contact_speed", "m/s", "0.25", 0.0, 10.0, true, false,
-           "contact-point speed cap while engaged (ISO 10218-1 reduced speed); above it: stop",
-           [](Scenario& s) -> double& { return s.controller.supervisor.max_contact_speed; });
-  S.number("controller.supervisor.min_joint_margin", "rad", "0.05", 0.0, 1.0, false, false,
-           "while engaged, a joint this close to a limit stops the arm",
-           [](Scenario& s) -> double& { return s.controller.supervisor.min_joint_margin; });
-  S.number("controller.supervisor.max_joint_speed_ratio", "", "0.8", 0.0, 1.0, true, false,
-           "while engaged, a joint faster than this share of its velocity limit stops the arm",
-           [](Scenario& s) -> double& { return s.controller.supervisor.max_joint_speed_ratio; });
-  S.number("controller.supervisor.camera_timeout", "s", "2", 0.0, 60.0, true, false,
-           "while engaged, stop after this long without a camera fix (the latched point is kept until then)",
-           [](Scenario& s) -> double& { return s.controller.supervisor.camera_timeout; });
-  S.number("controller.max_desired_force", "N", "50", 0.0, 1e4, true, false,
-           "cap on F_d (below supervisor.max_force; ISO/TS 15066 hand: 140 N)",
-           [](Scenario& s) -> double& { return s.controller.max_desired_force; });
-  S.number("controller.min_engage_sigma", "m", "0.05", 0.0, 1.0, true, false,
-           "smallest singular value of J_c that may engage",
-           [](Scenario& s) -> double& { return s.controller.min_engage_sigma; });
-  S.number("controller.input_bounds.position_margin", "rad", "0.5", 0.0, 10.0, false, false,
-           "a measured q outside the joint limits by more than this is invalid input (kFault, implausible_input)",
-           [](Scenario& s) -> double& { return s.controller.input_bounds.position_margin; });
-  S.number("controller.input_bounds.velocity_factor", "", "3", 0.0, 100.0, true, false,
-           "a measured |dq_i| above this multiple of the joint's velocity limit is invalid input",
-           [](Scenario& s) -> double& { return s.controller.input_bounds.velocity_factor; });
-  S.number("controller.input_bounds.torque_factor", "", "3", 0.0, 100.0, true, false,
-           "a measured |tau_i| or |g_i| above this multiple of the joint's torque limit is invalid input",
-           [](Scenario& s) -> double& { return s.controller.input_bounds.torque_factor; });
-  S.integer("controller.contact_fixes", "300", 0, 1000000,
-            "camera fixes averaged into the contact point (link frame), also while engaged (0: the paper's single fix latched at engagement)",
-            [](Scenario& s, long x) { s.controller.contact_fixes = static_cast<int>(x); });
-  S.number("controller.contact_gap", "s", "0.2", 0.0, 60.0, true, false,
-           "while not engaged, a camera fix after a longer gap starts a new contact mean",
-           [](Scenario& s) -> double& { return s.controller.contact_gap; });
-  S.number("controller.supervisor.max_force", "N", "80", 0.0, 1e4, true, false,
-           "estimated-force safety threshold while engaged; above it: stop (must exceed engage_force)",
-           [](Scenario& s) -> double& { return s.controller.supervisor.max_force; });
-  S.number("controller.hold.K_brake", "1/s", "20", 0.0, 1e4, true, false, "braking: ddq = -K_brake dq",
-           [](Scenario& s) -> double& { return s.controller.hold.K_brake; });
-  S.vector("controller.hold.K_p", 0, "1/s^2", "2500", 0.0, 1e5, true, "posture hold stiffness (idle, hold)",
-           [](Scenario& s, V x) { s.controller.hold.K_p = x; });
-  S.vector("controller.hold.K_d", 0, "1/s", "100", 0.0, 1e4, true, "posture hold damping (idle, hold)",
-           [](Scenario& s, V x) { s.controller.hold.K_d = x; });
+  using V3 = Eigen::Vector3d;
+  using VX = Eigen::VectorXd;
+  // ---- the scenario
+  S.add({"name", "string", "", "", "any", "name printed in tables and figures"},
+        [](const YAML::Node& v, Scenario& s, int, const std::string&) {
+          if (!v.IsScalar()) throw ConfigError("name: must be a text (got " + yamlText(v) + ")");
+          s.name = v.Scalar();
+        },
+        [](const Scenario& s) { return s.name; });
+  field(S, "duration", {"", "s", above(0, 3600), "simulated time"}, HFVC_REF(double, s.duration));
+  field(S, "dt", {"", "s", within(1e-5, 0.1), "control period, handed to the Pipeline, the plant and the localizer (the paper: 0.005)"},
+        HFVC_REF(double, s.dt));
+  S.add({"robot.urdf", "string", "", "", "an existing file", "robot description (relative to the repository)"},
+        [](const YAML::Node& v, Scenario& s, int, const std::string& root) {
+          if (!v.IsScalar() || v.Scalar().empty()) throw ConfigError("robot.urdf: must be a file name (got " + yamlText(v) + ")");
+          std::filesystem::path p(v.Scalar());
+          if (p.is_relative()) p = std::filesystem::path(root) / p;
+          if (!std::filesystem::is_regular_file(p))
+            throw ConfigError("robot.urdf: must be an existing file (got '" + p.string() + "'" +
+                              (std::filesystem::exists(p) ? ", which is not a regular file)" : ", which does not exist)"));
+          s.urdf = p.string();
+        },
+        [](const Scenario& s) { return s.urdf; });
+  field(S, "robot.armature", {"", "kg m^2", within(0, 100), "reflected rotor inertia per joint, added to M in both the controller's model and the plant"},
+        HFVC_REF(VX, s.armature));
+  field(S, "robot.q0", {"", "rad", within(-M_PI, M_PI), "initial joint positions (checked against the joint limits; required unless the robot has 7 joints)"},
+        HFVC_REF(VX, s.q0));
+  // ---- the library's parameters: generated from their descriptions (common/params.hpp)
+  {
+    SchemaBuilder<PipelineParams> controller(S, "controller.", [](Scenario& s) -> PipelineParams& { return s.controller; });
+    PipelineParams::describe(controller);
+    SchemaBuilder<LocalizerParams> localization(S, "localization.", [](Scenario& s) -> LocalizerParams& { return s.localization; });
+    LocalizerParams::describe(localization);
+  }
   // ---- reference
-  S.number("reference.F_d", "N", "15", 0.0, 140.0, true, false, "desired contact force",
-           [](Scenario& s) -> double& { return s.reference.F_d; });
-  S.choice("reference.type", "constant", {"constant", "circle"}, "nu_d: constant, or the circle of eq. (24)",
-           [](Scenario& s, const std::string& x) {
-             s.reference.type = x == "constant" ? ReferenceType::kConstant : ReferenceType::kCircle;
-           });
-  S.vector("reference.nu_d", 2, "m/s", "[0.015, 0.03]", -0.25, 0.25, false, "constant velocity in the (u, v) plane",
-           [](Scenario& s, V x) { s.reference.nu_d = x; });
-  S.number("reference.radius", "m", "0.12", 0.0, 1.0, true, false, "circle radius rho, eq. (24)",
-           [](Scenario& s) -> double& { return s.reference.radius; });
-  S.number("reference.period", "s", "10", 0.0, 1e3, true, false, "circle period T, eq. (24)",
-           [](Scenario& s) -> double& { return s.reference.period; });
+  field(S, "reference.F_d", {"", "N", above(0, 140), "desired contact force"}, HFVC_REF(double, s.reference.F_d));
+  choice<ReferenceType>(S, "reference.type", "nu_d: constant, or the circle of eq. (24)",
+                        {{"constant", ReferenceType::kConstant}, {"circle", ReferenceType::kCircle}}, HFVC_REF(ReferenceType, s.reference.type));
+  field(S, "reference.nu_d", {"", "m/s", within(-0.25, 0.25), "constant velocity in the (u, v) plane"}, HFVC_REF(Eigen::Vector2d, s.reference.nu_d));
+  field(S, "reference.radius", {"", "m", above(0, 1), "circle radius rho, eq. (24)"}, HFVC_REF(double, s.reference.radius));
+  field(S, "reference.period", {"", "s", above(0, 1e3), "circle period T, eq. (24)"}, HFVC_REF(double, s.reference.period));
   // ---- plant
-  S.integer("plant.substeps", "4", 1, 100, "physics steps per control period",
-            [](Scenario& s, long x) { s.plant.substeps = static_cast<int>(x); });
-  S.choice("plant.integrator", "rk4", {"rk4", "euler"},
-           "RK4 (reference), or MuJoCo's semi-implicit Euler with implicit damping (one model evaluation per step)",
-           [](Scenario& s, const std::string& x) {
-             s.plant.integrator = x == "rk4" ? Integrator::kRK4 : Integrator::kEuler;
-           });
-  S.vector("plant.viscous", 0, "N m s/rad", "0", 0.0, 1e3, false, "joint viscous friction",
-           [](Scenario& s, V x) { s.plant.viscous = x; });
-  S.vector("plant.coulomb", 0, "N m", "0", 0.0, 1e3, false, "joint Coulomb friction",
-           [](Scenario& s, V x) { s.plant.coulomb = x; });
-  S.number("plant.encoder_resolution", "rad", "0", 0.0, 0.1, false, false, "encoder quantization (0: none)",
-           [](Scenario& s) -> double& { return s.plant.encoder_resolution; });
-  S.number("plant.encoder_noise", "rad", "0", 0.0, 0.1, false, false, "encoder noise std",
-           [](Scenario& s) -> double& { return s.plant.encoder_noise; });
-  S.boolean("plant.true_velocity", "false", "report the true dq (ideal) instead of filtered differences",
-            [](Scenario& s) -> bool& { return s.plant.true_velocity; });
-  S.number("plant.velocity_cutoff", "Hz", "100", 0.0, 1e5, true, false, "cut-off of the velocity filter",
-           [](Scenario& s) -> double& { return s.plant.velocity_cutoff; });
-  S.number("plant.torque_noise", "N m", "0", 0.0, 100.0, false, false, "joint torque sensor noise std",
-           [](Scenario& s) -> double& { return s.plant.torque_noise; });
-  S.number("plant.mass_error", "", "0", -0.9, 10.0, false, false, "fractional mass/inertia error on mass_error_links",
-           [](Scenario& s) -> double& { return s.plant.mass_error; });
-  S.entries.push_back({{"plant.mass_error_links", "list of links", "", "[]", "each in [1, n]", "links that carry mass_error"},
-                       [](const YAML::Node& v, Scenario& s, int n, const std::string&) {
-                         if (!v.IsSequence())
-                           throw ConfigError("plant.mass_error_links: must be a list of link indices (got " + yamlText(v) + ")");
-                         s.plant.mass_error_links.clear();
-                         for (std::size_t i = 0; i < v.size(); ++i) {
-                           const double k = toNumber("plant.mass_error_links[" + std::to_string(i) + "]", v[i]);
-                           if (k != std::floor(k) || k < 1 || k > n)
-                             throw ConfigError("plant.mass_error_links[" + std::to_string(i) + "]: must be a link in [1, " +
-                                               std::to_string(n) + "] (got " + yamlText(v[i]) + ")");
-                           s.plant.mass_error_links.push_back(static_cast<int>(k));
-                         }
-                       }});
-  S.number("plant.payload_mass", "kg", "0", 0.0, 100.0, false, false, "unknown payload on the last link",
-           [](Scenario& s) -> double& { return s.plant.payload_mass; });
-  S.vector("plant.payload_com", 3, "m", "[0, 0, 0.05]", -1.0, 1.0, false, "payload position in the last link's frame",
-           [](Scenario& s, V x) { s.plant.payload_com = x; });
-  S.integer("plant.seed", "1", 0, 4294967295L, "sensor noise seed", [](Scenario& s, long x) { s.plant.seed = static_cast<unsigned>(x); });
+  field(S, "plant.substeps", {"", "", within(1, 100), "physics steps per control period"}, HFVC_REF(int, s.plant.substeps));
+  choice<Integrator>(S, "plant.integrator", "RK4 (reference), or MuJoCo's semi-implicit Euler with implicit damping (one model evaluation per step)",
+                     {{"rk4", Integrator::kRK4}, {"euler", Integrator::kEuler}}, HFVC_REF(Integrator, s.plant.integrator));
+  field(S, "plant.viscous", {"", "N m s/rad", within(0, 1e3), "joint viscous friction"}, HFVC_REF(VX, s.plant.viscous));
+  field(S, "plant.coulomb", {"", "N m", within(0, 1e3), "joint Coulomb friction"}, HFVC_REF(VX, s.plant.coulomb));
+  field(S, "plant.encoder_resolution", {"", "rad", within(0, 0.1), "encoder quantization (0: none)"}, HFVC_REF(double, s.plant.encoder_resolution));
+  field(S, "plant.encoder_noise", {"", "rad", within(0, 0.1), "encoder noise std"}, HFVC_REF(double, s.plant.encoder_noise));
+  field(S, "plant.true_velocity", {"", "", {}, "report the true dq (ideal) instead of filtered differences"}, HFVC_REF(bool, s.plant.true_velocity));
+  field(S, "plant.velocity_cutoff", {"", "Hz", above(0, 1e5), "cut-off of the velocity filter"}, HFVC_REF(double, s.plant.velocity_cutoff));
+  field(S, "plant.torque_noise", {"", "N m", within(0, 100), "joint torque sensor noise std"}, HFVC_REF(double, s.plant.torque_noise));
+  field(S, "plant.mass_error", {"", "", within(-0.9, 10), "fractional mass/inertia error on mass_error_links"}, HFVC_REF(double, s.plant.mass_error));
+  S.add({"plant.mass_error_links", "list of links", "", "", "each in [1, n]", "links that carry mass_error"},
+        [](const YAML::Node& v, Scenario& s, int n, const std::string&) {
+          if (!v.IsSequence()) throw ConfigError("plant.mass_error_links: must be a list of link indices (got " + yamlText(v) + ")");
+          s.plant.mass_error_links.clear();
+          for (std::size_t i = 0; i < v.size(); ++i) {
+            const std::string key = "plant.mass_error_links[" + std::to_string(i) + "]";
+            const double k = toNumber(key, v[i]);
+            checkInteger(key, k, {"", "", within(1, n), ""});
+            s.plant.mass_error_links.push_back(static_cast<int>(k));
+          }
+        },
+        [](const Scenario& s) {
+          std::string t = "[";
+          for (std::size_t i = 0; i < s.plant.mass_error_links.size(); ++i) t += (i ? ", " : "") + std::to_string(s.plant.mass_error_links[i]);
+          return t + "]";
+        });
+  field(S, "plant.payload_mass", {"", "kg", within(0, 100), "unknown payload on the last link"}, HFVC_REF(double, s.plant.payload_mass));
+  field(S, "plant.payload_com", {"", "m", within(-1, 1), "payload position in the last link's frame"}, HFVC_REF(V3, s.plant.payload_com));
+  field(S, "plant.seed", {"", "", within(0, 4294967295.0), "sensor noise seed"}, HFVC_REF(unsigned, s.plant.seed));
   // ---- human
-  S.integer("human.link", "6", 1, 1000, "link the hand touches", [](Scenario& s, long x) { s.touch.link = static_cast<int>(x); });
-  S.vector("human.point", 3, "m", "[0, -0.065, 0.04]", -2.0, 2.0, false, "touch point in the link's frame (on its surface)",
-           [](Scenario& s, V x) { s.touch.p_link = x; });
-  S.vector("human.direction", 3, "", "[0, 1, 0]", -1e3, 1e3, false, "push direction (force on the robot), world; normalized",
-           [](Scenario& s, V x) { s.human.direction = x; });
-  S.number("human.stiffness", "N/m", "500", 50.0, 1e4, false, false, "hand stiffness",
-           [](Scenario& s) -> double& { return s.human.stiffness; });
-  S.number("human.damping", "N s/m", "10", 0.0, 200.0, false, false, "hand damping",
-           [](Scenario& s) -> double& { return s.human.damping; });
-  S.number("human.tangential_stiffness", "N/m", "50", 0.0, 1e4, false, false, "drag of the lagging hand",
-           [](Scenario& s) -> double& { return s.human.tangential_stiffness; });
-  S.number("human.friction", "", "0.5", 0.0, 2.0, false, false, "tangential force cap / normal force",
-           [](Scenario& s) -> double& { return s.human.friction; });
-  S.number("human.tangential_lag", "s", "0.1", 0.0, 10.0, true, false, "lag of the hand following the point",
-           [](Scenario& s) -> double& { return s.human.tangential_lag; });
-  S.number("human.t_approach", "s", "0.3", 0.0, inf, false, false, "the hand starts approaching",
-           [](Scenario& s) -> double& { return s.human.t_approach; });
-  S.number("human.approach_time", "s", "0.4", 0.0, 100.0, true, false, "duration of the approach",
-           [](Scenario& s) -> double& { return s.human.approach_time; });
-  S.number("human.approach_gap", "m", "0.03", 0.0, 1.0, true, false, "starting gap",
-           [](Scenario& s) -> double& { return s.human.approach_gap; });
-  S.number("human.push_force", "N", "10", 0.0, 200.0, true, false, "force the hand presses with at the end of the push",
-           [](Scenario& s) -> double& { return s.human.push_force; });
-  S.number("human.push_time", "s", "0.3", 0.0, 100.0, true, false, "duration of the push",
-           [](Scenario& s) -> double& { return s.human.push_time; });
-  S.number("human.t_extra_push", "s", "10", 0.0, inf, false, false, "start of the sudden extra push (metrics end here)",
-           [](Scenario& s) -> double& { return s.human.t_extra_push; });
-  S.number("human.extra_push_depth", "m", "0.03", 0.0, 0.2, false, false, "added indentation",
-           [](Scenario& s) -> double& { return s.human.extra_push_depth; });
-  S.number("human.extra_push_time", "s", "0.15", 0.0, 100.0, true, false, "duration of the extra push",
-           [](Scenario& s) -> double& { return s.human.extra_push_time; });
-  S.integer("human.extra_pushes", "1", 1, 10, "number of extra pushes, each extra_push_depth deeper",
-            [](Scenario& s, long x) { s.human.extra_pushes = static_cast<int>(x); });
-  S.number("human.extra_push_interval", "s", "0.5", 0.0, 100.0, true, false, "between the starts of the extra pushes",
-           [](Scenario& s) -> double& { return s.human.extra_push_interval; });
-  S.number("human.t_release", "s", "11", 0.0, inf, false, false, "start of the release (after the extra push)",
-           [](Scenario& s) -> double& { return s.human.t_release; });
-  S.number("human.release_time", "s", "0.05", 0.0, 100.0, true, false, "duration of the withdrawal",
-           [](Scenario& s) -> double& { return s.human.release_time; });
-  S.number("human.release_distance", "m", "0.1", 0.0, 1.0, true, false, "withdrawal past the surface",
-           [](Scenario& s) -> double& { return s.human.release_distance; });
-  S.number("human.direction_wander", "deg", "2", 0.0, 30.0, false, false, "slow wander of the push direction",
-           [](Scenario& s) -> double& { return s.human.direction_wander; });
-  S.number("human.wander_frequency", "Hz", "0.15", 0.0, 100.0, false, false, "frequency of the wander",
-           [](Scenario& s) -> double& { return s.human.wander_frequency; });
-  S.number("human.tremor_amplitude", "m", "0.0003", 0.0, 0.01, false, false, "physiological tremor along the push",
-           [](Scenario& s) -> double& { return s.human.tremor_amplitude; });
-  S.number("human.tremor_frequency", "Hz", "9", 0.0, 100.0, false, false, "tremor frequency",
-           [](Scenario& s) -> double& { return s.human.tremor_frequency; });
-  S.integer("human.seed", "2", 0, 4294967295L, "seed of the wander phase", [](Scenario& s, long x) { s.human.seed = static_cast<unsigned>(x); });
+  field(S, "human.link", {"", "", within(1, 1000), "link the hand touches"}, HFVC_REF(int, s.touch.link));
+  field(S, "human.point", {"", "m", within(-2, 2), "touch point in the link's frame (on its surface)"}, HFVC_REF(V3, s.touch.p_link));
+  field(S, "human.direction", {"", "", within(-1e3, 1e3), "push direction (force on the robot), world; normalized"}, HFVC_REF(V3, s.human.direction));
+  field(S, "human.stiffness", {"", "N/m", within(50, 1e4), "hand stiffness"}, HFVC_REF(double, s.human.stiffness));
+  field(S, "human.damping", {"", "N s/m", within(0, 200), "hand damping"}, HFVC_REF(double, s.human.damping));
+  field(S, "human.tangential_stiffness", {"", "N/m", within(0, 1e4), "drag of the lagging hand"}, HFVC_REF(double, s.human.tangential_stiffness));
+  field(S, "human.friction", {"", "", within(0, 2), "tangential force cap / normal force"}, HFVC_REF(double, s.human.friction));
+  field(S, "human.tangential_lag", {"", "s", above(0, 10), "lag of the hand following the point"}, HFVC_REF(double, s.human.tangential_lag));
+  field(S, "human.t_approach", {"", "s", within(0, inf), "the hand starts approaching"}, HFVC_REF(double, s.human.t_approach));
+  field(S, "human.approach_time", {"", "s", above(0, 100), "duration of the approach"}, HFVC_REF(double, s.human.approach_time));
+  field(S, "human.approach_gap", {"", "m", above(0, 1), "starting gap"}, HFVC_REF(double, s.human.approach_gap));
+  field(S, "human.push_force", {"", "N", above(0, 200), "force the hand presses with at the end of the push"}, HFVC_REF(double, s.human.push_force));
+  field(S, "human.push_time", {"", "s", above(0, 100), "duration of the push"}, HFVC_REF(double, s.human.push_time));
+  field(S, "human.t_extra_push", {"", "s", within(0, inf), "start of the sudden extra push (metrics end here)"}, HFVC_REF(double, s.human.t_extra_push));
+  field(S, "human.extra_push_depth", {"", "m", within(0, 0.2), "added indentation"}, HFVC_REF(double, s.human.extra_push_depth));
+  field(S, "human.extra_push_time", {"", "s", above(0, 100), "duration of the extra push"}, HFVC_REF(double, s.human.extra_push_time));
+  field(S, "human.extra_pushes", {"", "", within(1, 10), "number of extra pushes, each extra_push_depth deeper"}, HFVC_REF(int, s.human.extra_pushes));
+  field(S, "human.extra_push_interval", {"", "s", above(0, 100), "between the starts of the extra pushes"}, HFVC_REF(double, s.human.extra_push_interval));
+  field(S, "human.t_release", {"", "s", within(0, inf), "start of the release (after the extra push)"}, HFVC_REF(double, s.human.t_release));
+  field(S, "human.release_time", {"", "s", above(0, 100), "duration of the withdrawal"}, HFVC_REF(double, s.human.release_time));
+  field(S, "human.release_distance", {"", "m", above(0, 1), "withdrawal past the surface"}, HFVC_REF(double, s.human.release_distance));
+  field(S, "human.direction_wander", {"", "deg", within(0, 30), "slow wander of the push direction"}, HFVC_REF(double, s.human.direction_wander));
+  field(S, "human.wander_frequency", {"", "Hz", within(0, 100), "frequency of the wander"}, HFVC_REF(double, s.human.wander_frequency));
+  field(S, "human.tremor_amplitude", {"", "m", within(0, 0.01), "physiological tremor along the push"}, HFVC_REF(double, s.human.tremor_amplitude));
+  field(S, "human.tremor_frequency", {"", "Hz", within(0, 100), "tremor frequency"}, HFVC_REF(double, s.human.tremor_frequency));
+  field(S, "human.seed", {"", "", within(0, 4294967295.0), "seed of the wander phase"}, HFVC_REF(unsigned, s.human.seed));
   // ---- camera
-  S.number("camera.rate", "Hz", "30", 0.0, 1000.0, true, false, "frame rate",
-           [](Scenario& s) -> double& { return s.camera.rate; });
-  S.number("camera.latency", "s", "0.05", 0.0, 1.0, false, false, "capture-to-delivery delay",
-           [](Scenario& s) -> double& { return s.camera.latency; });
-  S.vector("camera.position", 3, "m", "[3.2, 0, 1.0]", -100.0, 100.0, false, "camera position, world",
-           [](Scenario& s, V x) { s.camera.position = x; });
-  S.vector("camera.look_at", 3, "m", "[0, 0, 0.8]", -100.0, 100.0, false, "point on the optical axis, world",
-           [](Scenario& s, V x) { s.camera.look_at = x; });
-  S.boolean("camera.noise", "true", "Kinect-like depth and lateral noise", [](Scenario& s) -> bool& { return s.camera.noise; });
-  S.number("camera.lateral_noise_px", "px", "0.8", 0.0, 100.0, false, false, "lateral noise",
-           [](Scenario& s) -> double& { return s.camera.lateral_noise_px; });
-  S.integer("camera.seed", "3", 0, 4294967295L, "camera noise seed", [](Scenario& s, long x) { s.camera.seed = static_cast<unsigned>(x); });
-  S.number("camera.dropout_start", "s", "0", 0.0, 1e6, false, false, "start of a localization dropout (fault injection)",
-           [](Scenario& s) -> double& { return s.camera.dropout_start; });
-  S.number("camera.dropout_duration", "s", "0", 0.0, 1e6, false, false, "no camera frames for this long (0: none)",
-           [](Scenario& s) -> double& { return s.camera.dropout_duration; });
+  field(S, "camera.rate", {"", "Hz", above(0, 1000), "frame rate"}, HFVC_REF(double, s.camera.rate));
+  field(S, "camera.latency", {"", "s", within(0, 1), "capture-to-delivery delay"}, HFVC_REF(double, s.camera.latency));
+  field(S, "camera.position", {"", "m", within(-100, 100), "camera position, world"}, HFVC_REF(V3, s.camera.position));
+  field(S, "camera.look_at", {"", "m", within(-100, 100), "point on the optical axis, world"}, HFVC_REF(V3, s.camera.look_at));
+  field(S, "camera.noise", {"", "", {}, "Kinect-like depth and lateral noise"}, HFVC_REF(bool, s.camera.noise));
+  field(S, "camera.lateral_noise_px", {"", "px", within(0, 100), "lateral noise"}, HFVC_REF(double, s.camera.lateral_noise_px));
+  field(S, "camera.seed", {"", "", within(0, 4294967295.0), "camera noise seed"}, HFVC_REF(unsigned, s.camera.seed));
+  field(S, "camera.dropout_start", {"", "s", within(0, 1e6), "start of a localization dropout (fault injection)"}, HFVC_REF(double, s.camera.dropout_start));
+  field(S, "camera.dropout_duration", {"", "s", within(0, 1e6), "no camera frames for this long (0: none)"}, HFVC_REF(double, s.camera.dropout_duration));
   // ---- faults (injected by the runner; docs/safety.md)
-  S.number("faults.period_jitter", "", "0", 0.0, 0.5, false, true, "actual period = dt (1 + U(-j, j))",
-           [](Scenario& s) -> double& { return s.faults.period_jitter; });
-  S.integer("faults.miss_every", "0", 0, 1000000, "every k-th cycle the controller is skipped (0: never)",
-            [](Scenario& s, long x) { s.faults.miss_every = static_cast<int>(x); });
-  S.number("faults.nan_dq_at", "s", "-1", -1.0, 1e6, false, false, "dq_1 is NaN for one cycle at this time (< 0: never)",
-           [](Scenario& s) -> double& { return s.faults.nan_dq_at; });
-  S.integer("faults.seed", "4", 0, 4294967295L, "jitter seed", [](Scenario& s, long x) { s.faults.seed = static_cast<unsigned>(x); });
-  S.number("localization.max_distance", "m", "0.05", 0.0, 1.0, true, false, "reject camera points farther from the robot",
-           [](Scenario& s) -> double& { return s.localization.max_distance; });
-  S.integer("log.decimation", "1", 1, 1000, "log every k-th control cycle", [](Scenario& s, long x) { s.log_decimation = static_cast<int>(x); });
+  field(S, "faults.period_jitter", {"", "", from_below(0, 0.5), "actual period = dt (1 + U(-j, j))"}, HFVC_REF(double, s.faults.period_jitter));
+  field(S, "faults.miss_every", {"", "", within(0, 1e6), "every k-th cycle the controller is skipped (0: never)"}, HFVC_REF(int, s.faults.miss_every));
+  field(S, "faults.nan_dq_at", {"", "s", within(-1, 1e6), "dq_1 is NaN for one cycle at this time (< 0: never)"}, HFVC_REF(double, s.faults.nan_dq_at));
+  field(S, "faults.seed", {"", "", within(0, 4294967295.0), "jitter seed"}, HFVC_REF(unsigned, s.faults.seed));
+  field(S, "log.decimation", {"", "", within(1, 1000), "log every k-th control cycle"}, HFVC_REF(int, s.log_decimation));
   return S;
 }
+#undef HFVC_REF
 
 const Schema& schema() {
   static const Schema s = buildSchema();
@@ -473,16 +394,38 @@ const std::map<std::string, std::string>& removedKeys() {
   static const std::map<std::string, std::string> m = {
       {"controller.control.use_frame_rate",
        "removed: the R_t' term of a noisy frame stopped the arm, and is neglected as in the paper (docs/method.md#frame-rate)"},
+      {"controller.dt", "renamed to dt (the period is the Pipeline's constructor argument, not a controller parameter)"},
+      {"controller.observer.K_I", "renamed to controller.observer.gain (K_I of eq. (7))"},
+      {"controller.control.K_i", "renamed to controller.control.K_nu_i (K_i of eq. (20))"},
+      {"controller.hold.K_p", "renamed to controller.hold.stiffness"},
+      {"controller.hold.K_d", "renamed to controller.hold.damping"},
+      {"controller.hold.K_brake", "renamed to controller.hold.brake_gain"},
+      {"controller.min_engage_sigma", "renamed to controller.supervisor.min_engage_sigma"},
   };
   return m;
 }
 
 }  // namespace
 
+/// The scenario before the file is applied: every struct's own defaults, per-joint vectors
+/// sized for n joints.
+Scenario defaultScenario(int n, const std::string& urdf) {
+  Scenario s;
+  s.urdf = urdf;
+  s.controller = PipelineParams::defaults(n);
+  s.armature = Eigen::VectorXd::Zero(n);
+  if (n == 7) s.q0 = (Eigen::VectorXd(7) << 0, 0.6, 0, -1.2, 0, 0.8, 0).finished();
+  return s;
+}
+
 const std::vector<ParamSpec>& scenarioSchema() {
   static const std::vector<ParamSpec> specs = [] {
+    const Scenario d = defaultScenario(7, "models/lwr4.urdf");  // the defaults shown: the LWR4's
     std::vector<ParamSpec> v;
-    for (const auto& e : schema().entries) v.push_back(e.spec);
+    for (const auto& e : schema().entries) {
+      v.push_back(e.spec);
+      v.back().default_value = e.show(d);
+    }
     return v;
   }();
   return specs;
@@ -546,17 +489,25 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
     }
   }
 
+  // the robot first: the defaults of per-joint vectors depend on its n
   Scenario s;
-  s.controller = PipelineParams::defaults(7);
-  auto nodeFor = [&](const Entry& e) { return values.count(e.spec.key) ? values[e.spec.key] : YAML::Load(e.spec.default_value); };
-  // the robot first: vectors of n depend on it
-  int n = 7;
+  s.urdf = (std::filesystem::path(repo_root) / "models/lwr4.urdf").string();
   for (const auto& e : schema().entries)
-    if (e.spec.key == "robot.urdf") e.apply(nodeFor(e), s, n, repo_root);
-  const RobotModel model = RobotModel::fromUrdf(s.urdf);
-  n = model.n();
-  s.controller = PipelineParams::defaults(n);
-  for (const auto& e : schema().entries) e.apply(nodeFor(e), s, n, repo_root);
+    if (e.spec.key == "robot.urdf" && values.count(e.spec.key)) e.apply(values[e.spec.key], s, 7, repo_root);
+  const RobotModel model = [&] {
+    try {
+      return RobotModel::fromUrdf(s.urdf);
+    } catch (const std::invalid_argument& e) {
+      throw ConfigError(std::string("robot.urdf: ") + e.what());
+    }
+  }();
+  const int n = model.n();
+  s = defaultScenario(n, s.urdf);
+  for (const auto& e : schema().entries)
+    if (values.count(e.spec.key)) e.apply(values[e.spec.key], s, n, repo_root);
+  if (s.q0.size() != n)
+    throw ConfigError("robot.q0: must be given, " + std::to_string(n) + " joint positions for this robot (" +
+                      std::to_string(n) + " joints; the default posture is the 7-joint LWR4's)");
 
   // cross-checks that need the robot or several keys
   for (int i = 0; i < n; ++i)
@@ -571,9 +522,6 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   } catch (const std::invalid_argument& e) {
     throw ConfigError(std::string("human.point: ") + e.what());
   }
-  if (s.controller.frame.switch_off >= s.controller.frame.switch_on)
-    throw ConfigError("controller.frame.switch_off: must be below controller.frame.switch_on (got " +
-                      std::to_string(s.controller.frame.switch_off) + " >= " + std::to_string(s.controller.frame.switch_on) + ")");
   const auto& h = s.human;
   if (h.t_extra_push < h.t_approach + h.approach_time + h.push_time)
     throw ConfigError("human.t_extra_push: must come after the push ends at t_approach + approach_time + push_time = " +
@@ -591,10 +539,9 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   if (s.duration <= h.t_release)
     throw ConfigError("duration: must be longer than human.t_release = " + std::to_string(h.t_release) + " s (got " +
                       std::to_string(s.duration) + ")");
-  s.plant.control_dt = s.controller.dt;
-  s.localization.dt = s.controller.dt;
+  // the library's cross-field rules, under the YAML keys
+  validateParams(s.controller, "controller.", n);
   // the stages' own checks (same ranges; names are the stage keys)
-  s.controller.validate(n);
   s.plant.validate(n);
   s.human.validate();
   s.camera.validate();

@@ -33,27 +33,38 @@ const char* toString(StopReason r) {
   return "unknown";
 }
 
-void SupervisorParams::validate() const {
-  requireRange("supervisor.engage_force", engage_force, 0.0, 1e3, true, "N");
-  requireRange("supervisor.engage_time", engage_time, 0.0, 1.0, false, "s");
-  requireRange("supervisor.release_ratio", release_ratio, 0.0, 1.0 - 1e-12, true);
-  requireRange("supervisor.arm_margin", arm_margin, 0.0, 1e3, false, "N");
-  requireRange("supervisor.arm_time", arm_time, 0.0, 10.0, false, "s");
-  requireRange("supervisor.release_time", release_time, 0.0, 1.0, false, "s");
-  requireRange("supervisor.rest_speed", rest_speed, 0.0, 1.0, true, "m/s");
-  requireRange("supervisor.rest_joint_speed", rest_joint_speed, 0.0, 10.0, true, "rad/s");
-  requireRange("supervisor.rest_time", rest_time, 0.0, 10.0, false, "s");
-  requireRange("supervisor.max_brake_time", max_brake_time, 0.0, 10.0, true, "s");
-  requireRange("supervisor.rearm_time", rearm_time, 0.0, 1e3, false, "s");
-  requireRange("supervisor.dt", dt, 0.0, 0.1, true, "s");
-  requireRange("supervisor.max_contact_speed", max_contact_speed, 0.0, 10.0, true, "m/s");
-  requireRange("supervisor.max_force", max_force, engage_force, 1e4, true, "N");
-  requireRange("supervisor.min_joint_margin", min_joint_margin, 0.0, 1.0, false, "rad");
-  requireRange("supervisor.max_joint_speed_ratio", max_joint_speed_ratio, 0.0, 1.0, true);
-  requireRange("supervisor.camera_timeout", camera_timeout, 0.0, 60.0, true, "s");
+const char* toString(EngageBlocker b) {
+  switch (b) {
+    case EngageBlocker::kNone: return "none";
+    case EngageBlocker::kObserverNotReady: return "observer_not_ready";
+    case EngageBlocker::kNoContact: return "no_contact";
+    case EngageBlocker::kContactStale: return "contact_stale";
+    case EngageBlocker::kIllConditioned: return "ill_conditioned";
+    case EngageBlocker::kNoFrame: return "no_frame";
+    case EngageBlocker::kNearJointLimit: return "near_joint_limit";
+  }
+  return "unknown";
 }
 
-Supervisor::Supervisor(SupervisorParams params) : params_(params) { params_.validate(); }
+Supervisor::Supervisor(SupervisorParams params, double dt) : params_(params), dt_(dt) {
+  params_.validate();
+  requireRange("dt", dt, 1e-5, 0.1, false, "s");
+}
+
+EngageBlocker Supervisor::engageBlocker(const SupervisorInput& in) const {
+  const EngageConditions& c = in.engage;
+  if (!c.observer_ready) return EngageBlocker::kObserverNotReady;
+  if (!c.contact_available) return EngageBlocker::kNoContact;
+  if (!(in.contact_age <= params_.camera_timeout)) return EngageBlocker::kContactStale;
+  if (c.rank < 3 || !(c.sigma_min >= params_.min_engage_sigma)) return EngageBlocker::kIllConditioned;
+  if (!c.frame_ok) return EngageBlocker::kNoFrame;
+  if (!(in.joint_margin >= params_.min_joint_margin)) return EngageBlocker::kNearJointLimit;
+  return EngageBlocker::kNone;
+}
+
+void Supervisor::stop(SupervisorState& s, StopReason why) const {
+  if (s.mode == Mode::kEngaged) enter(s, Mode::kStopping, why);
+}
 
 void Supervisor::enter(SupervisorState& s, Mode m, StopReason why) const {
   if (why != StopReason::kNone) s.stop_reason = why;
@@ -74,11 +85,8 @@ void Supervisor::fault(SupervisorState& s, StopReason why) const {
 Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
   const auto& p = params_;
   s.entered = false;
-  s.in_mode += p.dt;
-  if (!in.inputs_finite) {
-    if (s.mode != Mode::kFault) enter(s, Mode::kFault, StopReason::kNonFinite);
-    return s.mode;
-  }
+  s.in_mode += dt_;
+  s.engage_blocker = engageBlocker(in);
   // A dwell timer: counts while `cond` holds, resets otherwise; true once it reaches `time`.
   // Conditions are checked before the timer increments, so a dwell of 0 fires at once.
   auto dwell = [&](bool cond, double time) {
@@ -87,19 +95,16 @@ Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
       return false;
     }
     if (s.timer + 1e-12 >= time) return true;
-    s.timer += p.dt;
+    s.timer += dt_;
     return s.timer + 1e-12 >= time;
   };
   const double release_level = p.release_ratio * in.F_d;
   switch (s.mode) {
     case Mode::kIdle:
-      if (dwell(in.can_engage && in.force > p.engage_force, p.engage_time)) enter(s, Mode::kEngaged);
+      if (dwell(s.engage_blocker == EngageBlocker::kNone && in.force > p.engage_force, p.engage_time))
+        enter(s, Mode::kEngaged);
       break;
     case Mode::kEngaged:
-      if (!in.law_ok) {
-        enter(s, Mode::kStopping, StopReason::kLawUnusable);
-        break;
-      }
       if (!(in.force <= p.max_force)) {
         enter(s, Mode::kStopping, StopReason::kOverForce);
         break;
@@ -117,7 +122,7 @@ Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
         break;
       }
       if (!s.release_armed) {
-        s.arm_timer = in.force >= release_level + p.arm_margin ? s.arm_timer + p.dt : 0.0;
+        s.arm_timer = in.force >= release_level + p.arm_margin ? s.arm_timer + dt_ : 0.0;
         if (s.arm_timer + 1e-12 >= p.arm_time) s.release_armed = true;
       }
       if (s.release_armed && dwell(in.force < release_level, p.release_time))

@@ -51,23 +51,23 @@ def test_estimator_and_frame_from_python_equal_the_pipelines():
         pushed = k >= 300
         tau = g - J.T @ push if pushed else g
         out = pipe.update(Q0, zero, tau, g, contact_link=link, contact_point=point if pushed else None)
-        status, R = frame.update(out["F_hat"])
-        np.testing.assert_array_equal(R, out["R"])
-        assert status == out["frame_status"]
+        status, R = frame.update(out.F_hat)
+        np.testing.assert_array_equal(R, out.R)
+        assert status == out.frame_status
         if pushed:
             hfvc.compute_dynamics(model, data, Q0, zero)
             hfvc.compute_contact_kinematics(model, data, link, point)
-            e = est.estimate(data.J_c, out["residual"])
-            np.testing.assert_allclose(e["F"], out["F_hat"], rtol=0, atol=1e-12)
-            np.testing.assert_allclose(e["sigma"], out["sigma"], rtol=0, atol=1e-15)
+            e = est.estimate(data.J_c, out.residual)
+            np.testing.assert_allclose(e["F"], out.F_hat, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(e["sigma"], out.sigma, rtol=0, atol=1e-15)
             compared += 1
-    assert out["mode"] == "engaged"
-    assert np.linalg.norm(out["F_hat"] - push) < 0.01 * np.linalg.norm(push)
+    assert out.mode == "engaged"
+    assert np.linalg.norm(out.F_hat - push) < 0.01 * np.linalg.norm(push)
     assert compared == 500
 
 
 def test_bad_input_raises_value_error_naming_it():
-    with pytest.raises(ValueError, match=r"^controller\.control\.k_f: must be in"):
+    with pytest.raises(ValueError, match=r"^controller\.control\.k_f: must be a finite number in \(0, 1000\] m/\(s\^2 N\) \(got -1\)"):
         hfvc.load(EXP1, {"controller.control.k_f": "-1"})
     with pytest.raises(ValueError, match=r"^controller\.control\.k_ff: unknown key"):
         hfvc.load(EXP1, {"controller.control.k_ff": "1"})
@@ -79,7 +79,7 @@ def test_bad_input_raises_value_error_naming_it():
         hfvc.compute_contact_kinematics(model, hfvc.RobotData(model), 9, np.zeros(3))
     # a NaN is not an exception: the pipeline goes to its fault state, with a zero torque
     out = pipe.update(np.full(7, np.nan), np.zeros(7), np.zeros(7), np.zeros(7))
-    assert out["mode"] == "fault" and not np.any(out["tau"])
+    assert out.mode == "fault" and not np.any(out.tau)
 
 
 def test_the_stages_compose_into_the_pipelines_chain():
@@ -92,7 +92,9 @@ def test_the_stages_compose_into_the_pipelines_chain():
     hfvc.compute_dynamics(model, data, Q0, zero)
     hfvc.compute_contact_kinematics(model, data, 6, np.array([0.0, -0.065, 0.04]))
     push = np.array([0.0, 12.0, 0.0])
-    obs = hfvc.ResidualObserver(7, np.full(7, 50.0))
+    op = hfvc.ResidualObserverParams()
+    op.gain, op.tare_time = np.full(7, 50.0), 0.0  # pushed from the start: no start-up tare
+    obs = hfvc.ResidualObserver(7, params=op)
     for _ in range(600):  # 0.6 s at 50/s: e^-30
         r = obs.update(data.p, data.g - data.J_c.T @ push, data.CTdq - data.g)
     np.testing.assert_allclose(r, data.J_c.T @ push, atol=1e-9)  # the external torque J_c^T F
@@ -100,10 +102,85 @@ def test_the_stages_compose_into_the_pipelines_chain():
     np.testing.assert_allclose(F, push, atol=1e-8)
     status, R = hfvc.TaskFrame().update(F)
     np.testing.assert_allclose(R[:, 2], push / np.linalg.norm(push), atol=1e-12)
-    ctrl = hfvc.HybridController(7, hfvc.load(EXP1))
+    ctrl = hfvc.HybridController(7, scenario=hfvc.load(EXP1))
     ctrl.reset(Q0)
     tau = ctrl.compute(data, Q0, zero, R, F, 15.0, np.zeros(2), np.zeros(2))
     assert tau is not None and np.all(np.isfinite(tau))
     sup = hfvc.Supervisor()
     modes = [sup.step(force=12.0)[0] for _ in range(5)]
     assert modes[-1] == "engaged"
+
+
+def _value(text):
+    """A default as `hfvc params` prints it: a number, a list, true/false or a name."""
+    if text in ("true", "false"):
+        return text == "true"
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    if text.startswith("["):
+        return np.array([float(x) for x in text.strip("[]").split(",")])
+    return text
+
+
+def _same(a, b):
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    a, b = np.atleast_1d(np.asarray(a, dtype=float)), np.atleast_1d(np.asarray(b, dtype=float))
+    return a.shape == b.shape and np.array_equal(a, b) or (b.size == 1 and np.all(a == b[0]))
+
+
+def test_params_everywhere(tmp_path):
+    """Every controller default is the same in C++ (PipelineParams.defaults), in a loaded YAML
+    scenario that sets nothing, in `hfvc params` (the CLI) and in scenario_params() (Python)."""
+    cpp = hfvc.PipelineParams.defaults(7).to_dict()
+    minimal = tmp_path / "minimal.yaml"
+    minimal.write_text("name: minimal\n")
+    yaml = hfvc.load_scenario(str(minimal), {}, str(ROOT)).controller.to_dict()
+    assert cpp.keys() == yaml.keys() and len(cpp) >= 57
+    for k in cpp:
+        assert _same(cpp[k], yaml[k]), k
+    cli_rows = {}
+    for line in subprocess.run([CLI, "params"], check=True, capture_output=True, text=True).stdout.splitlines():
+        cells = [c.strip() for c in line.split(" | ")]
+        if line.startswith("| `controller."):
+            cli_rows[cells[0].strip("|` ")[len("controller."):]] = cells[3].strip("`")
+    py_rows = {r["key"][len("controller."):]: r["default"] for r in hfvc.scenario_params() if r["key"].startswith("controller.")}
+    assert cli_rows == py_rows
+    assert set(cli_rows) == set(cpp), set(cli_rows) ^ set(cpp)
+    for k, text in cli_rows.items():
+        assert _same(cpp[k], _value(text)), (k, cpp[k], text)
+
+
+def test_a_pipeline_is_built_and_tuned_from_python_without_a_scenario():
+    model = hfvc.RobotModel.from_urdf(str(ROOT / "models" / "lwr4.urdf"))
+    p = hfvc.PipelineParams.defaults(7)
+    p.supervisor.rest_time = 0.08          # nested attributes write through
+    p.observer.velocity = "central_difference"
+    p.control.K_nu_i = [100.0, 120.0]
+    assert p.supervisor.rest_time == 0.08 and list(p.control.K_nu_i) == [100.0, 120.0]
+    with pytest.raises(ValueError, match=r"^supervisor\.rest_time: must be a finite number in \[0, 10\] s \(got -1\)"):
+        p.supervisor.rest_time = -1.0
+    with pytest.raises(ValueError, match=r"^observer\.velocity: must be one of measured \| central_difference \(got 'x'\)"):
+        p.observer.velocity = "x"
+    with pytest.raises(ValueError, match=r"^observer\.gain\[2\]: must be a finite number in \(0, 10000\] 1/s"):
+        p.observer.gain = [50, 50, -1, 50, 50, 50, 50]
+    p.max_desired_force = 90.0             # within its own range, but above supervisor.max_force
+    with pytest.raises(ValueError, match=r"^max_desired_force: must be below supervisor\.max_force \(got 90 >= 80\)"):
+        hfvc.Pipeline(model, p)
+    p.max_desired_force = 50.0
+    pipe = hfvc.Pipeline(model, p, dt=2e-3)
+    assert pipe.dt == 2e-3 and pipe.params == p and pipe.params.supervisor.rest_time == 0.08
+    with pytest.raises(ValueError, match=r"^dt: must be a finite number in \[1e-05, 0.1\] s \(got 0\)"):
+        hfvc.Pipeline(model, p, dt=0.0)
+    out = pipe.update(Q0, np.zeros(7), np.zeros(7), np.zeros(7))
+    assert isinstance(out, hfvc.PipelineOutput)
+    assert out.mode == "idle" and out.engage_blocker == "observer_not_ready" and out.tau.shape == (7,)
+    for name in ("mode_changed", "F_d_capped", "joint_margin", "contact_available", "a_c", "e_f", "lambda_min",
+                 "windup", "force_speed_limited", "K_hat", "k_f_scale", "residual", "contact_link", "frame_status"):
+        getattr(out, name)  # every diagnostic is there
+    # a scenario's parameters are a PipelineParams too
+    s = hfvc.load(EXP1)
+    assert s.controller.observer.velocity == "central_difference" and s.dt == 1e-3
+    assert hfvc.Pipeline(model, scenario=s).params == s.controller

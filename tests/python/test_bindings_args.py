@@ -49,8 +49,8 @@ CALLABLES = {
     "compute_contact_kinematics": (
         lambda **a: (lambda d: (hfvc.compute_contact_kinematics(MODEL, d, 6, a["p_link"]), d.J_c)[1])(ready_data()),
         {"p_link": POINT}),
-    "ResidualObserver": (lambda **a: hfvc.ResidualObserver(7, a["K_I"]).update(np.ones(7), np.ones(7), np.ones(7)),
-                         {"K_I": np.full(7, 50.0)}),
+    "ResidualObserver": (lambda **a: hfvc.ResidualObserver(7, a["gain"]).update(np.ones(7), np.ones(7), np.ones(7)),
+                         {"gain": np.full(7, 50.0)}),
     "ResidualObserver.update": (lambda **a: hfvc.ResidualObserver(7, np.full(7, 50.0)).update(a["p"], a["tau"], a["beta"]),
                                 {"p": np.full(7, 0.1), "tau": np.full(7, 2.0), "beta": np.full(7, -1.0)}),
     "ForceEstimator.estimate": (lambda **a: hfvc.ForceEstimator(7).estimate(a["J_c"], a["r"])["F"],
@@ -68,9 +68,14 @@ PIPELINE_ARRAYS = {"q": Q0, "dq": np.zeros(7), "tau_msr": np.zeros(7), "g_robot"
                    "nu_d": np.array([0.015, 0.03]), "dnu_d": np.zeros(2)}
 
 
+def fields(out):
+    """Every attribute of a PipelineOutput, as a dict."""
+    return {k: getattr(out, k) for k in dir(out) if not k.startswith("_")}
+
+
 def pipeline_update(**a):
-    return hfvc.Pipeline(MODEL).update(a["q"], a["dq"], a["tau_msr"], a["g_robot"], contact_link=6,
-                                       contact_point=a["contact_point"], nu_d=a["nu_d"], dnu_d=a["dnu_d"])
+    return fields(hfvc.Pipeline(MODEL).update(a["q"], a["dq"], a["tau_msr"], a["g_robot"], contact_link=6,
+                                              contact_point=a["contact_point"], nu_d=a["nu_d"], dnu_d=a["dnu_d"]))
 
 
 CALLABLES["Pipeline.update"] = (pipeline_update, PIPELINE_ARRAYS)
@@ -170,10 +175,10 @@ def test_size_mismatch_between_objects_is_an_error():
 
 def test_pipeline_reports_an_out_of_range_link_with_its_own_reason():
     out = hfvc.Pipeline(MODEL).update(Q0, np.zeros(7), np.zeros(7), np.zeros(7), contact_link=9, contact_point=POINT)
-    assert (out["mode"], out["stop_reason"]) == ("fault", "invalid_contact")
+    assert (out.mode, out.stop_reason) == ("fault", "invalid_contact")
     out = hfvc.Pipeline(MODEL).update(Q0, np.full(7, 1e155), np.zeros(7), np.zeros(7))  # the reviewer's case
-    assert (out["mode"], out["stop_reason"]) == ("fault", "implausible_input")
-    assert np.all(np.isfinite(out["tau"])) and not np.any(out["tau"])
+    assert (out.mode, out.stop_reason) == ("fault", "implausible_input")
+    assert np.all(np.isfinite(out.tau)) and not np.any(out.tau)
 
 
 def test_finite_but_huge_jacobian_gives_a_clean_refusal():
@@ -184,7 +189,7 @@ def test_finite_but_huge_jacobian_gives_a_clean_refusal():
 
 def test_pipeline_reports_a_non_positive_desired_force_as_an_invalid_reference():
     out = hfvc.Pipeline(MODEL).update(Q0, np.zeros(7), np.zeros(7), np.zeros(7), F_d=0.0)
-    assert (out["mode"], out["stop_reason"]) == ("fault", "invalid_reference")
+    assert (out.mode, out.stop_reason) == ("fault", "invalid_reference")
 
 
 def test_supervisor_returns_the_stop_reason_of_the_same_step():

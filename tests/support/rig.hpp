@@ -8,8 +8,8 @@
 namespace hfvc::test {
 
 struct Rig {
-  explicit Rig(const RobotModel& m, const PipelineParams& p, const Eigen::VectorXd& q0)
-      : model(m), plant(m), pipe(m, p) {
+  explicit Rig(const RobotModel& m, const PipelineParams& p, const Eigen::VectorXd& q0, double period = 1e-3)
+      : model(m), plant(m), pipe(m, p, period) {
     plant.q = q0;
     plant.dq.setZero();
     meas.resize(m.n());
@@ -24,8 +24,8 @@ struct Rig {
     meas.g_robot = plant.gravity(plant.q);
     const PipelineOutput& out = pipe.update(meas, ref);
     tau_applied = out.tau + meas.g_robot;
-    plant.step(tau_applied, pipe.params().dt, substeps);
-    t += pipe.params().dt;
+    plant.step(tau_applied, pipe.dt(), substeps);
+    t += pipe.dt();
     return out;
   }
 

@@ -9,8 +9,8 @@
 // of 1.8, a 5000 N/m hand does not (a 9 Hz limit cycle was measured).
 //
 // What. y_f is the contact point's displacement into the person (along -w). Each cycle:
-//   v_lag  <- a v_lag + (1 - a) y_f'                a = exp(-K_I dt): y_f' lagged as F_hat is
-//   y_1    <- b y_1 + v_lag dt                      b = exp(-omega_hp dt): high-passed y_f
+//   v_lag  <- a v_lag + (1 - a) y_f'                a = exp(-K_I dt): y_f' lagged as F_hat is (lag_decay)
+//   y_1    <- b y_1 + v_lag dt                      b = exp(-omega_hp dt): high-passed y_f (highpass_decay)
 //   y_hp   <- b y_hp + (y_1,k - y_1,k-1)            and high-passed again (second order)
 //   f_1, f_hp: the same two high-passes on |F_hat|
 // The second order matters: while the velocity loop slides the point along u, a frame tilted
@@ -19,7 +19,7 @@
 // 0.3-0.4 K on a 5000 N/m hand. Twice high-passed, a ramp gives nothing (offline on the same
 // logs the median fit was 0.83-1.12 K over 100-5000 N/m). In closed loop the hand's own motion
 // still biases the fit low (0.6 K held at 5000 N/m); the schedule's margin covers it.
-//   S_yf   <- l S_yf + y_hp f_hp,  S_yy <- l S_yy + y_hp^2     l = exp(-dt / window)
+//   S_yf   <- l S_yf + y_hp f_hp,  S_yy <- l S_yy + y_hp^2     l = exp(-dt / window) (forget)
 //             (the sums are frozen while |e_f| > max_force_error: engagement, pushes and
 //             releases are large-signal events the person drives, not the hand's stiffness)
 //   K_fit   = S_yf / S_yy, clamped to [0, 100 K_d], updated only while the excitation
@@ -43,25 +43,49 @@
 // Everything uses only the robot's own signals.
 #pragma once
 
+#include "hfvc/common/params.hpp"
+
 namespace hfvc {
 
 struct ContactStiffnessParams {
-  bool enabled = true;               ///< false: k_f is used as given (the paper's law)
-  double design_stiffness = 500.0;   ///< K_d: the contact stiffness k_f was tuned for [N/m], (0, 1e6]
-  /// Rate of the lag of |F_hat| behind the contact force [1/s], (0, 1e4]: the residual
-  /// observer's gain K_I (its smallest, if they differ). Required when enabled: 0 (the
-  /// default, unset) is rejected by validate(). The Pipeline copies it from its observer; set
-  /// it yourself when calling the controller directly. A wrong value biases K_hat at the
-  /// tremor frequency (in a review's offline port of the fit, K_I 25 against 50 gave 0.58 K).
-  double observer_rate = 0.0;
-  double highpass = 6.0;             ///< omega_hp: removes slow drift of y_f and |F_hat| [rad/s], (0, 1e3]
-  double window = 0.5;               ///< forgetting time constant of the fit [s], (0, 100]
-  double min_excitation = 2e-4;      ///< windowed RMS of y_hp needed to update K_fit [m], (0, 0.1]
-  double release_time = 10.0;        ///< time constant at which K_hat may fall back [s], (0, 1e4]
-  double attack_time = 0.2;          ///< time constant at which K_hat follows a higher fit [s], (0, 100]
-  /// The fit's sums are frozen while |F_d - |F_hat|| exceeds this [N], (0, 1e3].
-  double max_force_error = 5.0;
-  void validate() const;             ///< throws ConfigError naming the key and its range
+  bool enabled = true;
+  double design_stiffness = 500.0;   ///< K_d [N/m]
+  double highpass = 6.0;             ///< omega_hp [rad/s]
+  double window = 0.5;               ///< [s]
+  double min_excitation = 2e-4;      ///< [m]
+  double release_time = 10.0;        ///< [s]
+  double attack_time = 0.2;          ///< [s]
+  double max_force_error = 5.0;      ///< [N]
+
+  template <class V>
+  static void describe(V& v) {
+    using P = ContactStiffnessParams;
+    v(&P::enabled, {"enabled", "", {}, "scale k_f down when the estimated contact stiffness exceeds design_stiffness (extension; false: the paper's law)"});
+    v(&P::design_stiffness, {"design_stiffness", "N/m", above(0, 1e6), "K_d, the contact stiffness k_f was tuned for; above it k_f is scaled by (K_d / K_hat)^2"});
+    v(&P::highpass, {"highpass", "rad/s", above(0, 1e3), "omega_hp: high-pass (applied twice) on y_f and |F_hat| before the fit"});
+    v(&P::window, {"window", "s", above(0, 100), "forgetting time constant of the stiffness fit"});
+    v(&P::min_excitation, {"min_excitation", "m", above(0, 0.1), "windowed RMS of the high-passed y_f needed to update the fit"});
+    v(&P::release_time, {"release_time", "s", above(0, 1e4), "time constant at which the estimate K_hat may fall back"});
+    v(&P::attack_time, {"attack_time", "s", above(0, 100), "time constant at which K_hat follows a higher fit"});
+    v(&P::max_force_error, {"max_force_error", "N", above(0, 1e3), "the fit is frozen while |F_d - |F_hat|| exceeds this (pushes, releases)"});
+  }
+  void validate() const { validateParams(*this, "control.stiffness.", -1); }  ///< throws ConfigError
+};
+
+/// The filters' coefficients for one control period: constants, made once at configuration.
+struct ContactStiffnessFilter {
+  double dt = 0.0;              ///< control period [s]
+  double lag_decay = 0.0;       ///< exp(-observer_rate dt): y_f' lagged as |F_hat| lags the force
+  double highpass_decay = 0.0;  ///< exp(-highpass dt)
+  double forget = 0.0;          ///< exp(-dt / window): the fit's forgetting factor
+  double release_decay = 0.0;   ///< exp(-dt / release_time)
+  double attack_decay = 0.0;    ///< exp(-dt / attack_time)
+
+  /// dt [s], (0, 0.1]; observer_rate [1/s], (0, 1e4]: the rate of the lag of |F_hat| behind the
+  /// contact force, i.e. the residual observer's gain K_I (its smallest, if they differ). A
+  /// wrong value biases K_hat at the tremor frequency (in a review's offline port of the fit,
+  /// K_I 25 against 50 gave 0.58 K). Throws ConfigError.
+  static ContactStiffnessFilter make(const ContactStiffnessParams& p, double dt, double observer_rate);
 };
 
 /// Filter memories of the estimate (one per engagement; reset by resetContactStiffness, which
@@ -78,20 +102,17 @@ struct ContactStiffnessState {
   double K_fit = 0.0;    ///< least-squares fit, held without excitation [N/m]
   double K_hat = 0.0;    ///< the estimate the gain uses: K_fit through the attack/release filter [N/m]
   bool started = false;  ///< f_prev holds a sample
-  double dt = 0;                                   ///< control period [s], set by reset
-  double a = 0, b = 0, l = 0, r = 0, r_attack = 0;  ///< filter coefficients for dt, set by reset
 };
 
-/// Sets K_fit = K_hat = K_d, clears the filters and computes their coefficients from p for the
-/// control period dt [s] (the controller's, validated there).
-void resetContactStiffness(const ContactStiffnessParams& p, double dt, ContactStiffnessState& s);
+/// Sets K_fit = K_hat = K_d and clears the filters.
+void resetContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s);
 
 /// One cycle: y_f' = displacement rate into the person [m/s], f = |F_hat| [N], e_f = F_d - f [N].
 /// Updates s in place; returns the gain scale min(1, (K_d / K_hat)^2) in (0, 1] (1 when disabled).
 /// No allocation, no throw; non-finite inputs leave s unchanged, and if the sums overflow (finite
 /// but absurd input) the filters restart with K_hat kept.
-double updateContactStiffness(const ContactStiffnessParams& p, ContactStiffnessState& s, double yf_dot, double f,
-                              double e_f);
+double updateContactStiffness(const ContactStiffnessParams& p, const ContactStiffnessFilter& c,
+                              ContactStiffnessState& s, double yf_dot, double f, double e_f);
 
 /// The gain scale for a given estimate: min(1, (K_d / K_hat)^2).
 double forceGainScale(const ContactStiffnessParams& p, double K_hat);

@@ -11,7 +11,7 @@
 // of R_t a_c, which couples the task axes through the contact inertia; it is dropped here.
 //
 // a_c = [nu'_u, nu'_v, a_z] in the task frame [u v w], w along F_hat:
-//   velocity PI (20):  nu' = nud' + K_nu (nud - nu) + K_i e_nu,  e_nu = int (nud - nu) dt
+//   velocity PI (20):  nu' = nud' + K_nu (nud - nu) + K_nu_i e_nu   (the paper's K_i),  e_nu = int (nud - nu) dt
 //   force loop (19):   y_f is the displacement INTO the human, along -w (y_f' = -w.x_c'):
 //                      y_f'' = k_df (sat(s k_f/k_df (F_d - |F_hat|)) - y_f'),   a_z = -y_f''
 //                      s in (0, 1] scales k_f down against a stiff hand (contact_stiffness.hpp)
@@ -33,6 +33,7 @@
 #pragma once
 
 #include "hfvc/controller/contact_stiffness.hpp"
+#include "hfvc/common/params.hpp"
 #include "hfvc/model/robot_model.hpp"
 
 #include <Eigen/Cholesky>
@@ -42,35 +43,43 @@
 namespace hfvc {
 
 struct HybridControllerParams {
-  double k_f = 5.3;                                  ///< force error gain [m/(s^2 N)], (0, 1e3]
-  double k_df = 18.5;                                ///< damping along w [1/s], (0, 1e4]
-  Eigen::Vector2d K_nu = Eigen::Vector2d(60, 60);    ///< velocity gains [1/s], (0, 1e4]
-  Eigen::Vector2d K_i = Eigen::Vector2d(135, 135);   ///< integral gains [1/s^2], (0, 1e6]
-  Eigen::VectorXd K_N;                               ///< n null-space damping gains [1/s], (0, 1e4]
-  /// n null-space posture gains [1/s^2], [0, 1e4]; pulls q toward the posture q_N held in the
-  /// state (the pipeline sets it to q at engagement). Empty means all zero (the paper's law).
-  Eigen::VectorXd K_PN;
-  /// Bound on the force loop's speed target |k_f e_f / k_df| along w [m/s], (0, 10].
-  double max_force_speed = 0.1;
-  /// Anti-windup: each component of e_nu is clamped to +-integral_limit [m], (0, 10].
-  double integral_limit = 0.05;
-  /// Integral gain of the force loop [m/(s^3 N)], [0, 1e4] (an extension; 0: the paper's (19)).
-  /// Scaled with k_f by the stiffness schedule. The integral of e_f is frozen while
-  /// |e_f| > stiffness.max_force_error (engagement, pushes, releases), while the speed target
-  /// saturates or the torque was clipped, and bounded so that its own speed target stays
-  /// within max_force_speed. Linear loop against a hand (K, D) with the residual's lag (rate
-  /// K_I): s^4/K_I + (1 + k_df/K_I) s^3 + (k_df + c k_f D) s^2 + c (k_f K + k_if D) s + c k_if K,
+  double k_f = 5.3;                                  ///< [m/(s^2 N)]
+  double k_df = 18.5;                                ///< [1/s]
+  Eigen::Vector2d K_nu = Eigen::Vector2d(60, 60);    ///< [1/s]
+  Eigen::Vector2d K_nu_i = Eigen::Vector2d(135, 135);  ///< [1/s^2]
+  Eigen::VectorXd K_N;                               ///< n [1/s]
+  Eigen::VectorXd K_PN;                              ///< n [1/s^2]
+  double max_force_speed = 0.1;                      ///< [m/s]
+  double integral_limit = 0.05;                      ///< [m]
+  /// Integral gain of the force loop (an extension; 0: the paper's (19)). Scaled with k_f by the
+  /// stiffness schedule. The integral of e_f is frozen while |e_f| > stiffness.max_force_error
+  /// (engagement, pushes, releases), while the speed target saturates or the torque was
+  /// clipped, and bounded so that its own speed target stays within max_force_speed. Linear
+  /// loop against a hand (K, D) with the residual's lag (rate K_I):
+  /// s^4/K_I + (1 + k_df/K_I) s^3 + (k_df + c k_f D) s^2 + c (k_f K + k_if D) s + c k_if K,
   /// c the schedule's scale (docs/method.md#force-integral).
-  double k_if = 10.0;
-  bool include_gravity = false;   ///< add g(q) to tau (false: the robot compensates gravity itself)
-  /// Refuse to compute when the smallest eigenvalue of J_c M^-1 J_c^T is below this
-  /// [1/kg], (0, 1e3]: the contact is at a (near-)singular configuration.
-  double min_inverse_inertia = 1e-4;
+  double k_if = 10.0;                                ///< [m/(s^3 N)]
+  double min_inverse_inertia = 1e-4;                 ///< [1/kg]
   /// Stiffness-aware force gain (an extension): k_f is scaled down when the estimated contact
   /// stiffness exceeds the design value (contact_stiffness.hpp, docs/method.md#stiffness).
   ContactStiffnessParams stiffness;
-  double dt = 1e-3;               ///< control period [s] (integral, Rdot, stiffness), (0, 0.1]
-  void validate(int n) const;
+
+  template <class V>
+  static void describe(V& v) {
+    using P = HybridControllerParams;
+    v(&P::k_f, {"k_f", "m/(s^2 N)", above(0, 1e3), "force error gain k_f, eq. (19)"});
+    v(&P::k_df, {"k_df", "1/s", above(0, 1e4), "damping k_df along the force, eq. (19)"});
+    v(&P::K_nu, {"K_nu", "1/s", above(0, 1e4), "velocity gains K_nu, eq. (20)"});
+    v(&P::K_nu_i, {"K_nu_i", "1/s^2", above(0, 1e6), "velocity integral gains K_i of eq. (20)"});
+    v(&P::K_N, {"K_N", "1/s", above(0, 1e4), "null-space damping, q0'' = -K_N dq", 15.0});
+    v(&P::K_PN, {"K_PN", "1/s^2", within(0, 1e4), "null-space posture gains toward q at engagement, q0'' += K_PN (q_N - q) (extension; 0: the paper's law)", 0.0});
+    v(&P::max_force_speed, {"max_force_speed", "m/s", above(0, 10), "bound on the force loop's speed target |k_f e_f / k_df| along the force"});
+    v(&P::integral_limit, {"integral_limit", "m", above(0, 10), "anti-windup clamp of each entry of int(nu_d - nu)"});
+    v(&P::k_if, {"k_if", "m/(s^3 N)", within(0, 1e4), "integral gain of the force loop (extension; 0: the paper's (19)), scaled with k_f by the stiffness schedule"});
+    v(&P::min_inverse_inertia, {"min_inverse_inertia", "1/kg", above(0, 1e3), "the law refuses a contact whose smallest eigenvalue of J_c M^-1 J_c^T is below this (singular)"});
+    v.group(&P::stiffness, "stiffness");
+  }
+  void validate(int n) const { validateParams(*this, "control.", n); }
 };
 
 /// Reference for one cycle. F_d [N] > 0, nu_d [m/s] and nud' [m/s^2] in the (u, v) plane.
@@ -84,9 +93,6 @@ struct HybridControllerState {
   Eigen::Vector2d e_nu = Eigen::Vector2d::Zero();   ///< int (nud - nu) dt [m]
   double e_f_int = 0.0;                             ///< int e_f dt of the force loop [N s]
   Eigen::VectorXd q_N;       ///< n null-space posture reference [rad] (sized by reset())
-  /// Anti-windup by conditional integration: when set (the caller clipped last cycle's torque
-  /// at the actuator limits), compute() does not integrate the velocity error this cycle.
-  bool hold_integral = false;
   ContactStiffnessState stiffness;  ///< the online stiffness estimate (reset by reset())
 };
 
@@ -105,15 +111,24 @@ struct HybridControllerDiagnostics {
 
 class HybridController {
  public:
-  HybridController(int n, HybridControllerParams params);  ///< validates; allocates workspace
+  /// Validates; allocates workspace. dt: the control period [s], [1e-5, 0.1]. observer_rate
+  /// [1/s]: the rate at which |F_hat| lags the contact force, the residual observer's gain K_I
+  /// (its smallest); the stiffness fit lags y_f' alike. include_gravity: add g(q) to tau (false:
+  /// the robot compensates gravity itself, as the LWR4 and the Franka arms do).
+  HybridController(int n, HybridControllerParams params, double dt, double observer_rate, bool include_gravity = false);
   int n() const { return n_; }
+  double dt() const { return dt_; }
+  bool includesGravity() const { return include_gravity_; }
+  const ContactStiffnessFilter& stiffnessFilter() const { return stiffness_filter_; }
 
   /// Clears the velocity and force integrals and sets the posture reference q_N to `q` (size n,
   /// [rad]). Sizes q_N on its first call only: later calls do not allocate.
   void reset(HybridControllerState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const;
 
   /// One cycle. `data` holds computeDynamics + computeContactKinematics at (q [rad], dq [rad/s]);
-  /// R is the task frame (world <- task), F_hat the estimated force [N, world].
+  /// R is the task frame (world <- task), F_hat the estimated force [N, world]. hold_integral:
+  /// anti-windup by conditional integration; the caller sets it when it clipped the previous
+  /// cycle's torque at the actuator limits, and then neither integral advances this cycle.
   /// Writes tau (size n) [N m]. Returns false (tau untouched) if the contact is singular, if an
   /// input (q, dq, R, F_hat, the reference, data's M, J_c, xdot_c, J_c' dq) has a wrong size or a
   /// non-finite entry, or if the torque would not be finite; in the last case the integral and
@@ -121,14 +136,17 @@ class HybridController {
   /// Precondition: reset(s, ...) was called once. No allocation.
   bool compute(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                const Eigen::Ref<const Eigen::VectorXd>& dq, const Eigen::Matrix3d& R,
-               const Eigen::Vector3d& F_hat, const ControlReference& ref, HybridControllerState& s,
-               Eigen::Ref<Eigen::VectorXd> tau, HybridControllerDiagnostics& diag);
+               const Eigen::Vector3d& F_hat, const ControlReference& ref, bool hold_integral,
+               HybridControllerState& s, Eigen::Ref<Eigen::VectorXd> tau, HybridControllerDiagnostics& diag);
 
   const HybridControllerParams& params() const { return params_; }
 
  private:
   int n_;
+  double dt_;
+  bool include_gravity_;
   HybridControllerParams params_;
+  ContactStiffnessFilter stiffness_filter_;
   Eigen::Matrix<double, Eigen::Dynamic, 3> X_;      ///< M^-1 J_c^T
   Eigen::Matrix<double, Eigen::Dynamic, 3> Jpinv_;  ///< J_c^# (inertia-weighted)
   Eigen::VectorXd q0_, a_, tau_;

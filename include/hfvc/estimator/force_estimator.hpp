@@ -9,6 +9,8 @@
 // the observable part, and `rank` < 3 says so. The result is always finite.
 #pragma once
 
+#include "hfvc/common/params.hpp"
+
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
@@ -21,7 +23,14 @@ struct ForceEstimatorParams {
   double rank_tolerance = 1e-6;
   /// Absolute floor [m] for a singular value of J_c to count. Range [0, 1].
   double min_singular_value = 1e-9;
-  void validate() const;
+
+  template <class V>
+  static void describe(V& v) {
+    using P = ForceEstimatorParams;
+    v(&P::rank_tolerance, {"rank_tolerance", "", between(0, 1), "singular values of J_c below this share of the largest are truncated"});
+    v(&P::min_singular_value, {"min_singular_value", "m", within(0, 1), "absolute floor for a singular value of J_c to count"});
+  }
+  void validate() const { validateParams(*this, "estimator.", -1); }
 };
 
 /// Output of one estimate, also reported to the user.

@@ -13,16 +13,31 @@
 // So no division is ever by less than sqrt(1 - switch_on^2), and the frame cannot chatter.
 #pragma once
 
+#include "hfvc/common/params.hpp"
+
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
 namespace hfvc {
 
 struct TaskFrameParams {
-  double min_force = 0.5;    ///< below this |F_hat| [N] there is no frame. Range (0, 1e3].
-  double switch_on = 0.99;   ///< |w_x| above which the fallback axis is used. Range (0, 1).
-  double switch_off = 0.97;  ///< |w_x| below which the x axis is used again. Range (0, switch_on).
-  void validate() const;
+  double min_force = 0.5;    ///< [N]
+  double switch_on = 0.99;
+  double switch_off = 0.97;
+
+  template <class V>
+  static void describe(V& v) {
+    using P = TaskFrameParams;
+    v(&P::min_force, {"min_force", "N", above(0, 1e3), "no task frame below this |F_hat|"});
+    v(&P::switch_on, {"switch_on", "", between(0, 1), "|w_x| above which the fallback axis is used"});
+    v(&P::switch_off, {"switch_off", "", between(0, 1), "|w_x| below which the x axis is used again (below switch_on)"});
+    v.rule("switch_off", [](const P& p, const std::string& at) {
+      return p.switch_off < p.switch_on ? std::string()
+                                        : "must be below " + at + "switch_on (got " + detail::str(p.switch_off) +
+                                              " >= " + detail::str(p.switch_on) + ")";
+    });
+  }
+  void validate() const { validateParams(*this, "frame.", -1); }
 };
 
 enum class FrameStatus {

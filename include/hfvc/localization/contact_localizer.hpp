@@ -6,6 +6,7 @@
 // Real-time safe: the history is a preallocated ring buffer; no call allocates.
 #pragma once
 
+#include "hfvc/common/params.hpp"
 #include "hfvc/model/robot_model.hpp"
 
 #include <vector>
@@ -13,11 +14,18 @@
 namespace hfvc {
 
 struct LocalizerParams {
-  double max_distance = 0.05;  ///< [m] reject points farther than this from every link, (0, 1]
-  double history = 0.5;        ///< [s] how far back recordState() remembers, (0, 10]
-  double dt = 1e-3;            ///< [s] period of recordState() calls, (0, 0.1]
-  int min_link = 1;            ///< only links min_link..n are candidates, [1, n]
-  void validate(int n) const;
+  double max_distance = 0.05;  ///< [m]
+  double history = 0.5;        ///< [s]
+  int min_link = 1;
+
+  template <class V>
+  static void describe(V& v) {
+    using P = LocalizerParams;
+    v(&P::max_distance, {"max_distance", "m", above(0, 1), "reject camera points farther than this from every link surface"});
+    v(&P::history, {"history", "s", above(0, 10), "how far back the posture history reaches (at least the camera's latency)"});
+    v(&P::min_link, {"min_link", "", within(1, 1000), "only links min_link..n are candidates (at most n)"});
+  }
+  void validate(int n) const;  ///< throws ConfigError; min_link must be at most n
 };
 
 struct LocalizationResult {
@@ -28,7 +36,8 @@ struct LocalizationResult {
 
 class ContactLocalizer {
  public:
-  ContactLocalizer(const RobotModel& model, LocalizerParams params);
+  /// Validates; allocates the history. dt: the period of recordState() calls [s], [1e-5, 0.1].
+  ContactLocalizer(const RobotModel& model, LocalizerParams params, double dt);
 
   /// Records the robot's posture at time t [s]. Call every cycle. No allocation.
   void recordState(double t, const Eigen::Ref<const Eigen::VectorXd>& q);

@@ -18,11 +18,21 @@
 // stays second order in practice. r starts at 0 with p(0), the first sample's momentum, as
 // the integral's initial condition.
 //
-// Bias taring: while the robot is at rest before contact, startTare(N) averages the next N
-// raw residuals; from then on r = r_raw - bias. See docs/method.md for which bias this removes.
+// Bias taring: while the robot is at rest before contact, the first tare_time of samples (or the
+// next N after startTare(N)) are averaged into a bias; from then on r = r_raw - bias. See
+// docs/method.md for which bias this removes.
+//
+// Central-difference momentum (ObserverVelocity::kCentralDifference, docs/method.md#residual):
+// the state keeps sample k-1 (q, M, torque, gravity) and q_{k-2}; the caller computes
+// C^T dq at (q_{k-1}, (q_k - q_{k-2}) / 2dt) between delayedPoint() and updateDelayed(), and the
+// residual runs one sample late with a lag-free velocity.
 #pragma once
 
+#include "hfvc/common/params.hpp"
+
 #include <Eigen/Core>
+
+#include <array>
 
 namespace hfvc {
 
@@ -31,12 +41,57 @@ enum class BetaQuadrature {
   kTrapezoid,     ///< dt/2 (beta_k + beta_{k-1}): uses only the current sample interval
   kAdamsMoulton3, ///< dt/12 (5 beta_k + 8 beta_{k-1} - beta_{k-2}): 3rd order for smooth beta
 };
+inline constexpr std::array<Choice<BetaQuadrature>, 2> kBetaQuadratureChoices{
+    {{"trapezoid", BetaQuadrature::kTrapezoid}, {"adams_moulton3", BetaQuadrature::kAdamsMoulton3}}};
+
+/// Which torque feeds the residual (docs/method.md#residual-inputs). Chosen by the Pipeline.
+enum class ObserverTorque {
+  kMeasured,   ///< the link-side joint torque sensors (LWR4: msrJntTrq): excludes motor friction
+  kCommanded,  ///< last commanded torque + the gravity compensation the robot adds
+};
+inline constexpr std::array<Choice<ObserverTorque>, 2> kObserverTorqueChoices{
+    {{"measured", ObserverTorque::kMeasured}, {"commanded", ObserverTorque::kCommanded}}};
+
+/// Which velocity feeds the residual's momentum p = M q' (docs/method.md#residual).
+enum class ObserverVelocity {
+  kMeasured,           ///< Measurements::dq as given (exact in simulation; lags if filtered)
+  kCentralDifference,  ///< (q_k - q_{k-2}) / 2dt at q_{k-1}: no lag; the residual runs one sample late
+};
+inline constexpr std::array<Choice<ObserverVelocity>, 2> kObserverVelocityChoices{
+    {{"measured", ObserverVelocity::kMeasured}, {"central_difference", ObserverVelocity::kCentralDifference}}};
 
 struct ResidualObserverParams {
-  Eigen::VectorXd K_I;  ///< n diagonal gains [1/s], each in (0, 1e4]
-  double dt = 1e-3;     ///< sample period [s], in (0, 0.1]
+  Eigen::VectorXd gain;  ///< K_I of eq. (7): n diagonal gains [1/s]
   BetaQuadrature quadrature = BetaQuadrature::kTrapezoid;
-  void validate(int n) const;  ///< throws ConfigError naming the key
+  ObserverTorque torque = ObserverTorque::kMeasured;
+  ObserverVelocity velocity = ObserverVelocity::kMeasured;
+  bool use_robot_gravity = true;
+  double tare_time = 0.2;  ///< [s]
+
+  template <class V>
+  static void describe(V& v) {
+    using P = ResidualObserverParams;
+    v(&P::gain, {"gain", "1/s", above(0, 1e4), "residual gain K_I of eq. (7), per joint: r is J_c^T F low-passed at this rate", 50.0});
+    v(&P::quadrature, {"quadrature", "", {}, "quadrature of beta = C^T dq - g over one sample"},
+      std::span<const Choice<BetaQuadrature>>(kBetaQuadratureChoices));
+    v(&P::torque, {"torque", "", {}, "residual torque input: the link-side sensors, or the command + the robot's gravity compensation (Pipeline)"},
+      std::span<const Choice<ObserverTorque>>(kObserverTorqueChoices));
+    v(&P::velocity, {"velocity", "", {}, "residual momentum from the measured dq, or from a lag-free central difference of q, one sample late"},
+      std::span<const Choice<ObserverVelocity>>(kObserverVelocityChoices));
+    v(&P::use_robot_gravity, {"use_robot_gravity", "", {}, "use the robot's reported gravity vector in the residual (false: the model's g(q)) (Pipeline)"});
+    v(&P::tare_time, {"tare_time", "s", within(0, 60), "bias taring at start-up, at rest and untouched: the first tare_time of samples (0: off)"});
+  }
+  void validate(int n) const { validateParams(*this, "observer.", n); }  ///< throws ConfigError naming the key
+};
+
+/// Sample k-1 of the central-difference residual, and q_{k-2} (ObserverVelocity::kCentralDifference).
+struct DelayedSample {
+  Eigen::VectorXd q1, q2;   ///< q_{k-1}, q_{k-2} [rad]
+  Eigen::MatrixXd M1;       ///< M(q_{k-1})
+  Eigen::VectorXd tau1, g1; ///< torque over (t_{k-2}, t_{k-1}], gravity at q_{k-1} [N m]
+  Eigen::VectorXd dq_c;     ///< (q_k - q_{k-2}) / 2dt [rad/s], written by delayedPoint()
+  Eigen::VectorXd p, beta;  ///< workspace: M1 dq_c, C^T dq - g1
+  int count = 0;            ///< samples held (0..2)
 };
 
 /// Everything the observer integrates. Create with ResidualObserver::makeState().
@@ -49,6 +104,7 @@ struct ResidualObserverState {
   Eigen::VectorXd beta_prev2; ///< beta at k-2 [N m]
   Eigen::VectorXd delta;      ///< workspace: last momentum innovation [N m s]
   Eigen::VectorXd tare_sum;   ///< running sum of r_raw during a tare [N m]
+  DelayedSample delayed;      ///< the central-difference history (sized by makeState)
   long samples = 0;           ///< updates since reset
   int tare_remaining = 0;     ///< samples left in the current tare (0: not taring)
   int tare_count = 0;         ///< samples accumulated in the current tare
@@ -57,34 +113,51 @@ struct ResidualObserverState {
 
 class ResidualObserver {
  public:
-  ResidualObserver(int n, ResidualObserverParams params);  ///< validates; throws ConfigError
+  /// Validates; throws ConfigError. dt: the sample period [s], [1e-5, 0.1].
+  ResidualObserver(int n, ResidualObserverParams params, double dt);
 
   int n() const { return n_; }
+  double dt() const { return dt_; }
   const ResidualObserverParams& params() const { return params_; }
 
   /// A zeroed state of the right sizes (allocates: call at configuration).
   ResidualObserverState makeState() const;
   /// Restarts the integral: the next update() takes its momentum as p(0). Keeps the bias.
   void reset(ResidualObserverState& s) const;
-  /// reset() and forgets the bias and any tare in progress (s.tared = false). No allocation.
+  /// reset() and forgets the bias, any tare in progress (s.tared = false) and the
+  /// central-difference history; the start-up tare runs again. No allocation.
   void clear(ResidualObserverState& s) const;
+  /// r is usable: the start-up tare is done (or tare_time = 0).
+  bool ready(const ResidualObserverState& s) const { return params_.tare_time <= 0.0 || s.tared; }
 
   /// One sample. p = M dq [N m s]; tau = torque that acted on the joints over the last
   /// sample [N m]; beta = C^T dq - g [N m]. All of size n. Writes s.r. No allocation.
+  /// While not tared (tare_time > 0), it starts the tare of tare_time / dt samples first.
   /// Refuses a sample of the wrong size or with a non-finite entry, and a sample that would make
   /// the residual non-finite (overflow): it then clear()s the state (r = 0, the bias and the tare
   /// forgotten, the next sample restarts the integral) and returns false.
   bool update(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& p,
               const Eigen::Ref<const Eigen::VectorXd>& tau, const Eigen::Ref<const Eigen::VectorXd>& beta) const;
 
+  /// Central difference, step 1 of 2, with q_k: true once two earlier samples are held; then
+  /// s.delayed.q1 and s.delayed.dq_c are the point at which the caller computes C^T dq.
+  bool delayedPoint(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const;
+  /// Step 2: updates the residual at sample k-1 (if delayedPoint() was true) with CTdq_delayed
+  /// = C^T dq at that point, and stores sample k (q, M, tau over (t_{k-1}, t_k], gravity g).
+  /// Returns false if the update refused its sample (as update()). No allocation.
+  bool updateDelayed(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::MatrixXd& M,
+                     const Eigen::Ref<const Eigen::VectorXd>& tau, const Eigen::Ref<const Eigen::VectorXd>& g,
+                     const Eigen::Ref<const Eigen::VectorXd>& CTdq_delayed) const;
+
   /// Averages the next `samples` (>= 1) raw residuals into the bias. No allocation.
   void startTare(ResidualObserverState& s, int samples) const;
 
  private:
   int n_;
+  double dt_;
   ResidualObserverParams params_;
-  Eigen::VectorXd a_;  ///< exp(-K_I dt)
-  Eigen::VectorXd b_;  ///< (1 - a) / dt
+  Eigen::VectorXd decay_;  ///< a = exp(-K_I dt)
+  Eigen::VectorXd input_;  ///< (1 - a) / dt
 };
 
 }  // namespace hfvc

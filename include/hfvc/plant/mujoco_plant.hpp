@@ -33,8 +33,7 @@ namespace hfvc::sim {
 enum class Integrator { kRK4, kEuler };
 
 struct PlantParams {
-  double control_dt = 1e-3;       ///< [s] control period, (0, 0.1]
-  int substeps = 4;               ///< physics steps per period (physics dt = control_dt/substeps), [1, 100]
+  int substeps = 4;               ///< physics steps per control period (physics dt = dt/substeps), [1, 100]
   Integrator integrator = Integrator::kRK4;  ///< RK4, or semi-implicit Euler (implicit damping)
   Eigen::VectorXd viscous;        ///< n joint viscous friction [N m s/rad], >= 0 (empty: 0)
   Eigen::VectorXd coulomb;        ///< n joint Coulomb friction [N m], >= 0 (empty: 0)
@@ -80,7 +79,7 @@ class MujocoPlant {
   /// Loads `urdf_path` into MuJoCo, applies the mismatch and friction. `nominal` is the robot's
   /// own model (for g_robot): normally the same URDF loaded by hfvc. Throws ConfigError or
   /// std::runtime_error naming the problem.
-  MujocoPlant(const std::string& urdf_path, const RobotModel& nominal, PlantParams params);
+  MujocoPlant(const std::string& urdf_path, const RobotModel& nominal, PlantParams params, double dt);
   ~MujocoPlant();
   MujocoPlant(const MujocoPlant&) = delete;
   MujocoPlant& operator=(const MujocoPlant&) = delete;
@@ -92,8 +91,8 @@ class MujocoPlant {
   void setContact(const ContactPoint& c, ContactForceLaw law);
   /// Applies tau_cmd [N m] (without gravity: the plant adds g_robot) for one control period.
   void step(const Eigen::VectorXd& tau_cmd);
-  /// The same over an actual period [s] that differs from control_dt (jitter injection): the
-  /// physics runs for `period`, the sensors still assume control_dt, as the robot would.
+  /// The same over an actual period [s] that differs from dt (jitter injection): the
+  /// physics runs for `period`, the sensors still assume dt, as the robot would.
   void step(const Eigen::VectorXd& tau_cmd, double period);
 
   const RobotReadings& readings() const { return read_; }
@@ -115,6 +114,7 @@ class MujocoPlant {
   void contactKinematics(Eigen::Vector3d& x, Eigen::Vector3d& xd);
 
   int n_;
+  double dt_;  ///< control period [s]
   PlantParams params_;
   const RobotModel& nominal_;
   pinocchio::Data nominal_data_;  ///< for g_robot only

@@ -1,8 +1,10 @@
 // hfvc simulation — a scenario: everything one experiment needs, loaded from YAML.
 //
-// Every parameter has a key, a type, a unit, a default, a range and a description in one
-// table (scenarioSchema()); loading checks each of them and rejects unknown keys, so a typo
-// is an error naming the key, not a silently ignored default. `hfvc params` prints the table.
+// Every key has a type, a unit, a default, a range and a description (scenarioSchema()); loading
+// checks each of them and rejects unknown keys, so a typo is an error naming the key, not a
+// silently ignored default. `hfvc params` prints the table. The controller.* and localization.*
+// keys are generated from the library's own parameter descriptions (common/params.hpp), with
+// the struct paths as keys; the defaults everywhere are the structs' own.
 #pragma once
 
 #include "hfvc/localization/contact_localizer.hpp"
@@ -41,8 +43,9 @@ struct Scenario {
   std::string urdf;           ///< absolute path, resolved at load
   Eigen::VectorXd armature;   ///< [kg m^2] reflected rotor inertia per joint
   double duration = 12.0;     ///< [s]
+  double dt = 1e-3;           ///< [s] control period (Pipeline, plant, localizer)
   Eigen::VectorXd q0;         ///< [rad]
-  ContactPoint touch;         ///< where the hand touches (ground truth)
+  ContactPoint touch{6, Eigen::Vector3d(0.0, -0.065, 0.04)};  ///< where the hand touches (ground truth)
   PipelineParams controller;
   ReferenceParams reference;
   PlantParams plant;

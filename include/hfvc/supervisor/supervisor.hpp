@@ -1,8 +1,8 @@
 // hfvc — supervisor stage: when the hybrid law runs (paper Sec. V, last paragraph).
 //
-//   kIdle ──|F_hat| > engage_force for engage_time, estimator and frame usable──► kEngaged
+//   kIdle ──|F_hat| > engage_force for engage_time, and the EngageConditions hold──► kEngaged
 //   kEngaged ──|F_hat| < release_ratio·F_d for release_time (once armed)──────────► kStopping
-//   kEngaged ──law unusable (singular contact, contact lost)───────────────────────► kStopping
+//   kEngaged ──law unusable (singular contact, contact lost): stop()───────────────► kStopping
 //   kEngaged ──|x_c'| > max_contact_speed, or |F_hat| > max_force──────────────────► kStopping
 //   kEngaged ──a joint within min_joint_margin of a limit, or faster than
 //              max_joint_speed_ratio of its limit; or no camera fix for camera_timeout──► kStopping
@@ -15,6 +15,8 @@
 // threshold is paired with a dwell time, so a noisy force hovering at a threshold gives one
 // transition, not a chatter. kFault is left only by reset.
 #pragma once
+
+#include "hfvc/common/params.hpp"
 
 namespace hfvc {
 
@@ -39,48 +41,86 @@ enum class StopReason {
 const char* toString(StopReason r);
 
 struct SupervisorParams {
-  double engage_force = 5.0;     ///< [N], (0, 1e3]
-  double engage_time = 0.003;    ///< [s] dwell above engage_force, [0, 1]
-  double release_ratio = 0.5;    ///< stop below release_ratio·F_d, (0, 1)
-  double arm_margin = 0.5;       ///< [N] above the release level to arm the release test, [0, 1e3]
-  double arm_time = 0.05;        ///< [s] the force must stay above that for this long to arm, [0, 10]
-  double release_time = 0.003;   ///< [s] dwell below the release level, [0, 1]
-  double rest_speed = 0.002;     ///< [m/s] contact-point speed counted as rest, (0, 1]
-  double rest_joint_speed = 0.01;///< [rad/s] largest joint speed counted as rest, (0, 10]
-  double rest_time = 0.05;       ///< [s] dwell at rest before kHold, [0, 10]
-  /// [s] braking ends after this long even if not at rest, (0, 10]: pure damping cannot
-  /// stop a drift (e.g. from a gravity-model error); the hold's posture PD does.
-  double max_brake_time = 0.3;
-  double rearm_time = 0.5;       ///< [s] below engage_force in kHold before kIdle, [0, 1e3]
-  /// [m/s] contact-point speed cap while engaged, (0, 10]; above it the arm stops at once.
-  /// Default: the ISO 10218-1 reduced speed.
-  double max_contact_speed = 0.25;
-  /// [N] estimated-force safety threshold while engaged, (0, 1e4]; above it the arm stops
-  /// at once (it removes its force command and brakes). Must exceed engage_force.
-  double max_force = 80.0;
-  /// [rad] while engaged, a joint closer than this to a position limit stops the arm, [0, 1]
-  double min_joint_margin = 0.05;
-  /// while engaged, a joint faster than this fraction of its velocity limit stops the arm, (0, 1]
+  double engage_force = 5.0;      ///< [N]
+  double engage_time = 0.003;     ///< [s]
+  double release_ratio = 0.5;
+  double arm_margin = 0.5;        ///< [N]
+  double arm_time = 0.05;         ///< [s]
+  double release_time = 0.003;    ///< [s]
+  double rest_speed = 0.002;      ///< [m/s]
+  double rest_joint_speed = 0.01; ///< [rad/s]
+  double rest_time = 0.05;        ///< [s]
+  double max_brake_time = 0.3;    ///< [s]
+  double rearm_time = 0.5;        ///< [s]
+  double max_contact_speed = 0.25;///< [m/s]
+  double max_force = 80.0;        ///< [N]
+  double min_joint_margin = 0.05; ///< [rad]
   double max_joint_speed_ratio = 0.8;
-  /// [s] while engaged, the latched contact point is kept while the camera has no fix; after
-  /// this long without one the arm stops, (0, 60]. Also the oldest fix that may engage.
-  double camera_timeout = 2.0;
-  double dt = 1e-3;              ///< [s] supervisor period, (0, 0.1]
-  void validate() const;
+  double camera_timeout = 2.0;    ///< [s]
+  double min_engage_sigma = 0.05; ///< [m]
+
+  template <class V>
+  static void describe(V& v) {
+    using P = SupervisorParams;
+    v(&P::engage_force, {"engage_force", "N", above(0, 1e3), "engage above this |F_hat| (after engage_time)"});
+    v(&P::engage_time, {"engage_time", "s", within(0, 1), "dwell above engage_force before engaging"});
+    v(&P::release_ratio, {"release_ratio", "", between(0, 1), "stop below release_ratio * F_d (the person let go)"});
+    v(&P::arm_margin, {"arm_margin", "N", within(0, 1e3), "the release test is armed once |F_hat| stayed this far above the release level..."});
+    v(&P::arm_time, {"arm_time", "s", within(0, 10), "...for this long after engagement"});
+    v(&P::release_time, {"release_time", "s", within(0, 1), "dwell below the release level before stopping"});
+    v(&P::rest_speed, {"rest_speed", "m/s", above(0, 1), "contact-point speed counted as rest while stopping"});
+    v(&P::rest_joint_speed, {"rest_joint_speed", "rad/s", above(0, 10), "largest joint speed counted as rest while stopping"});
+    v(&P::rest_time, {"rest_time", "s", within(0, 10), "dwell at rest before the hold"});
+    v(&P::max_brake_time, {"max_brake_time", "s", above(0, 10), "braking hands over to the posture hold after this long even if not at rest (damping cannot stop a drift)"});
+    v(&P::rearm_time, {"rearm_time", "s", within(0, 1e3), "below engage_force this long in the hold before idle (the person has let go)"});
+    v(&P::max_contact_speed, {"max_contact_speed", "m/s", above(0, 10), "contact-point speed cap while engaged (ISO 10218-1 reduced speed); above it: stop"});
+    v(&P::max_force, {"max_force", "N", above(0, 1e4), "estimated-force safety threshold while engaged; above it: stop (must exceed engage_force)"});
+    v(&P::min_joint_margin, {"min_joint_margin", "rad", within(0, 1), "a joint this close to a limit stops the arm while engaged, and blocks engagement"});
+    v(&P::max_joint_speed_ratio, {"max_joint_speed_ratio", "", above(0, 1), "while engaged, a joint faster than this share of its velocity limit stops the arm"});
+    v(&P::camera_timeout, {"camera_timeout", "s", above(0, 60), "while engaged, stop after this long without a camera fix (the latched point is kept until then); also the oldest fix that may engage"});
+    v(&P::min_engage_sigma, {"min_engage_sigma", "m", above(0, 1), "smallest singular value of J_c that may engage (below it F_hat amplifies the residual's noise by 1/sigma_min)"});
+    v.rule("max_force", [](const P& p, const std::string& at) {
+      return p.max_force > p.engage_force ? std::string()
+                                          : "must exceed " + at + "engage_force (got " + detail::str(p.max_force) +
+                                                " <= " + detail::str(p.engage_force) + ")";
+    });
+  }
+  void validate() const { validateParams(*this, "supervisor.", -1); }
+};
+
+/// Why the supervisor would not engage this cycle (kNone: nothing stops it; the force threshold
+/// and its dwell still apply). Reported in every mode; meaningful in kIdle.
+enum class EngageBlocker {
+  kNone = 0,
+  kObserverNotReady = 1,  ///< the residual's start-up taring is not finished
+  kNoContact = 2,         ///< no located contact point
+  kContactStale = 3,      ///< the last camera fix is older than camera_timeout
+  kIllConditioned = 4,    ///< estimator rank < 3 or sigma_min < min_engage_sigma
+  kNoFrame = 5,           ///< |F_hat| too small for a task frame
+  kNearJointLimit = 6,    ///< a joint within min_joint_margin of a limit
+};
+const char* toString(EngageBlocker b);
+
+/// Everything engagement needs besides the force threshold: the supervisor checks them all,
+/// in this order, and reports the first that fails (Supervisor::engageBlocker).
+struct EngageConditions {
+  bool observer_ready = false;     ///< the residual's start-up tare is done
+  bool contact_available = false;  ///< a located contact point
+  int rank = 0;                    ///< estimator rank of J_c
+  double sigma_min = 0.0;          ///< its smallest singular value [m]
+  bool frame_ok = false;           ///< a task frame could be built
 };
 
 /// What the supervisor looks at each cycle.
 struct SupervisorInput {
   double force = 0.0;          ///< |F_hat| [N]
   double F_d = 15.0;           ///< desired force [N]
-  bool can_engage = false;     ///< observer ready, contact located, estimator rank 3, frame ok
-  bool law_ok = true;          ///< the hybrid law computed a torque this cycle
+  EngageConditions engage;     ///< what engagement needs besides the force
   double contact_speed = 0.0;  ///< |x_c'| [m/s]
   double joint_speed = 0.0;    ///< max_i |dq_i| [rad/s]
   double joint_margin = 1e9;   ///< min_i distance of q_i to its nearer limit [rad]
   double joint_speed_ratio = 0.0;  ///< max_i |dq_i| / dq_max,i
   double contact_age = 0.0;    ///< [s] since the camera last located the contact
-  bool inputs_finite = true;   ///< all measurements finite (Pipeline uses Supervisor::fault() for its reasons)
 };
 
 struct SupervisorState {
@@ -90,24 +130,34 @@ struct SupervisorState {
   double arm_timer = 0.0;     ///< time above the arming level [s]
   bool release_armed = false;
   StopReason stop_reason = StopReason::kNone;  ///< reason of the last stop or fault
-  bool entered = false;       ///< the mode changed in the last step
+  EngageBlocker engage_blocker = EngageBlocker::kNone;  ///< of the last step
+  bool entered = false;       ///< the mode changed in the last step (or stop/fault after it)
   long transitions = 0;       ///< number of mode changes since reset
 };
 
 class Supervisor {
  public:
-  explicit Supervisor(SupervisorParams params = {});  ///< validates; throws ConfigError
-  /// Advances one period. Returns the new mode; sets s.entered when it changed. No allocation.
+  /// Validates; throws ConfigError. dt: the period of step() [s], [1e-5, 0.1].
+  explicit Supervisor(SupervisorParams params = {}, double dt = 1e-3);
+  /// Advances one period: writes s.engage_blocker, and returns the new mode; sets s.entered
+  /// when it changed. Called once per cycle. No allocation.
   Mode step(SupervisorState& s, const SupervisorInput& in) const;
   void reset(SupervisorState& s) const { s = SupervisorState{}; }
-  /// Enters kFault at once with `why` (a fault found after step() in the same cycle, e.g. a
-  /// non-finite torque). No allocation.
+  /// The first engage condition that fails (kNone: only the force threshold remains).
+  EngageBlocker engageBlocker(const SupervisorInput& in) const;
+  /// kEngaged -> kStopping at once with `why`, without advancing time: the law found, after
+  /// step(), that it cannot run this cycle (kLawUnusable). No-op in other modes. No allocation.
+  void stop(SupervisorState& s, StopReason why) const;
+  /// Enters kFault at once with `why` (invalid input, or a non-finite torque found after
+  /// step() in the same cycle). No allocation.
   void fault(SupervisorState& s, StopReason why) const;
   const SupervisorParams& params() const { return params_; }
+  double dt() const { return dt_; }
 
  private:
   void enter(SupervisorState& s, Mode m, StopReason why = StopReason::kNone) const;
   SupervisorParams params_;
+  double dt_;
 };
 
 }  // namespace hfvc

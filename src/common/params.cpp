@@ -1,0 +1,37 @@
+#include "hfvc/common/params.hpp"
+
+#include <cmath>
+#include <sstream>
+
+namespace hfvc {
+
+bool Range::contains(double x) const {
+  return std::isfinite(x) && (lo_open ? x > lo : x >= lo) && (hi_open ? x < hi : x <= hi);
+}
+
+std::string Range::text() const {
+  std::ostringstream os;
+  os.precision(12);
+  os << (lo_open ? "(" : "[") << lo << ", " << hi << (hi_open ? ")" : "]");
+  return os.str();
+}
+
+void checkNumber(const std::string& key, double x, const FieldSpec& spec) {
+  if (spec.range.contains(x)) return;
+  const std::string unit = spec.unit[0] ? std::string(" ") + spec.unit : std::string();
+  throw ConfigError(key + ": must be a finite number in " + spec.range.text() + unit + " (got " + detail::str(x) + ")");
+}
+
+void checkInteger(const std::string& key, double x, const FieldSpec& spec) {
+  if (spec.range.contains(x) && x == std::floor(x)) return;
+  throw ConfigError(key + ": must be an integer in " + spec.range.text() + " (got " + detail::str(x) + ")");
+}
+
+void checkVector(const std::string& key, const Eigen::Ref<const Eigen::VectorXd>& x, const FieldSpec& spec,
+                 Eigen::Index n) {
+  if (n >= 0 && x.size() != n)
+    throw ConfigError(key + ": must have " + std::to_string(n) + " entries (got " + std::to_string(x.size()) + ")");
+  for (Eigen::Index i = 0; i < x.size(); ++i) checkNumber(key + "[" + std::to_string(i) + "]", x[i], spec);
+}
+
+}  // namespace hfvc
