@@ -52,6 +52,16 @@ add_library(hfvc
   src/pipeline.cpp
 )
 add_library(hfvc::hfvc ALIAS hfvc)
+# Layering, checked before the core compiles: no core header or source includes sim/, plant/,
+# MuJoCo, yaml-cpp or nlohmann-json (cmake/check_layering.cmake, docs/conventions.md#layering).
+file(GLOB_RECURSE _hfvc_core_files CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/include/hfvc/*" "${CMAKE_CURRENT_SOURCE_DIR}/src/*")
+add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/hfvc_layering.stamp
+                   COMMAND ${CMAKE_COMMAND} -DROOT=${CMAKE_CURRENT_SOURCE_DIR}
+                           -DSTAMP=${CMAKE_CURRENT_BINARY_DIR}/hfvc_layering.stamp -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/check_layering.cmake
+                   DEPENDS ${_hfvc_core_files} ${CMAKE_CURRENT_SOURCE_DIR}/cmake/check_layering.cmake
+                   COMMENT "Checking that the core library includes no simulation code")
+add_custom_target(hfvc_layering DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/hfvc_layering.stamp)
+add_dependencies(hfvc hfvc_layering)
 target_include_directories(hfvc PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:include>)

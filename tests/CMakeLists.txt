@@ -6,7 +6,8 @@ target_include_directories(hfvc_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DI
 target_compile_definitions(hfvc_test_support INTERFACE HFVC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(hfvc_test_support INTERFACE hfvc GTest::gtest GTest::gtest_main)
 
-set(HFVC_TESTS
+# Core tests link only the core library (hfvc): they test the chain as a user's loop links it.
+set(HFVC_CORE_TESTS
   test_model
   test_observer
   test_estimator
@@ -17,16 +18,31 @@ set(HFVC_TESTS
   test_pipeline
   test_params
   test_realtime
+  test_fuzz
+)
+# Simulation tests: the plant, the scenario loader, the runner and the output folder.
+set(HFVC_SIM_TESTS
   test_plant
   test_experiments
-  test_fuzz
+  test_scenario_fuzz
   test_result_dir
 )
-foreach(t IN LISTS HFVC_TESTS)
+foreach(t IN LISTS HFVC_CORE_TESTS HFVC_SIM_TESTS)
   add_executable(${t} ${t}.cpp)
-  target_link_libraries(${t} PRIVATE hfvc_test_support hfvc_sim)
+  if(t IN_LIST HFVC_CORE_TESTS)
+    target_link_libraries(${t} PRIVATE hfvc_test_support)
+  else()
+    target_link_libraries(${t} PRIVATE hfvc_test_support hfvc_sim)
+  endif()
   gtest_discover_tests(${t} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endforeach()
+
+# The layering check fires on a planted violation (a core header including the simulation).
+add_test(NAME layering_check_catches_a_violation
+         COMMAND ${CMAKE_COMMAND} -DPLANT_ROOT=${CMAKE_BINARY_DIR}/layering_violation
+                 -DCHECK=${PROJECT_SOURCE_DIR}/cmake/check_layering.cmake -P ${CMAKE_CURRENT_SOURCE_DIR}/plant_layering_violation.cmake)
+add_test(NAME layering_check_passes_on_the_sources
+         COMMAND ${CMAKE_COMMAND} -DROOT=${PROJECT_SOURCE_DIR} -P ${PROJECT_SOURCE_DIR}/cmake/check_layering.cmake)
 
 # docs/parameters.md is generated from the scenario schema and must not go stale.
 add_test(NAME docs_parameters_current

@@ -326,28 +326,17 @@ struct PyPipeline {
   }
 };
 
-}  // namespace
 
-NB_MODULE(_hfvc, m) {
-  m.doc() = "hfvc: hybrid force/velocity control for physical human-robot collaboration (C++ core)";
-  nb::register_exception_translator([](const std::exception_ptr& p, void*) {
-    try {
-      std::rethrow_exception(p);
-    } catch (const ConfigError& e) {
-      PyErr_SetString(PyExc_ValueError, e.what());
-    } catch (const std::invalid_argument& e) {
-      PyErr_SetString(PyExc_ValueError, e.what());
-    }
-  });
-
+// the model stage: RobotModel, RobotData, compute_*
+void bindModel(nb::module_& m) {
   // ---- model ----
   nb::class_<RobotModel>(m, "RobotModel", "The robot's constant description (Pinocchio model, limits, geometry).")
       .def_static(
           "from_urdf",
           [](const std::string& path, nb::handle armature) {
-            if (armature.is_none()) return std::make_shared<RobotModel>(RobotModel::fromUrdf(path));
-            const int n = RobotModel::fromUrdf(path).n();
-            return std::make_shared<RobotModel>(RobotModel::fromUrdf(path, vecArg("armature", armature, n)));
+            RobotModel parsed = RobotModel::fromUrdf(path);  // the file is read once
+            if (armature.is_none()) return std::make_shared<RobotModel>(std::move(parsed));
+            return std::make_shared<RobotModel>(parsed.withArmature(vecArg("armature", armature, parsed.n())));
           },
           "urdf_path"_a, "armature"_a = nb::none(), "Loads a serial chain; armature [kg m^2] per joint.")
       .def_prop_ro("n", &RobotModel::n)
@@ -389,7 +378,10 @@ NB_MODULE(_hfvc, m) {
         computeContactKinematics(*model, d, c);
       },
       "model"_a, "data"_a, "link"_a, "p_link"_a, "x_c, xdot_c, J_c, J_c' dq of a point of link k (1..n), after compute_dynamics.");
+}
 
+// the parameter structs
+void bindParameters(nb::module_& m) {
   // ---- parameters: every field of every struct, from its description ----
   bindParams<ContactStiffnessParams>(m, "ContactStiffnessParams", "control.stiffness.",
                                      "Stiffness-aware force gain (docs/method.md#stiffness).");
@@ -407,7 +399,10 @@ NB_MODULE(_hfvc, m) {
                   "The defaults (the paper's experiment 1), per-joint vectors sized for n joints.")
       .def("validate", [](const PipelineParams& p, int n) { p.validate(checkedN(n, 1)); }, "n"_a,
            "Checks every field and rule for an n-joint robot; ValueError naming the first bad key.");
+}
 
+// the residual observer
+void bindObserver(nb::module_& m) {
   // ---- observer (keeps its state) ----
   struct PyObserver {
     ResidualObserver obs;
@@ -440,6 +435,10 @@ NB_MODULE(_hfvc, m) {
       .def_prop_ro("r", [](const PyObserver& o) { return Vec(o.state.r); })
       .def_prop_ro("ready", [](const PyObserver& o) { return o.obs.ready(o.state); }, "the start-up tare is done");
 
+}
+
+// the estimator and the task frame
+void bindEstimatorAndFrame(nb::module_& m) {
   // ---- estimator ----
   nb::class_<ForceEstimator>(m, "ForceEstimator", "F_hat = (J_c^T)^# r, eq. (9).")
       .def("__init__", [](ForceEstimator* e, int n, const std::optional<ForceEstimatorParams>& p) {
@@ -478,6 +477,10 @@ NB_MODULE(_hfvc, m) {
           },
           "F_hat"_a, "Returns (status: 'ok', 'fallback' or 'no_frame'; R, world <- task).");
 
+}
+
+// the hybrid law
+void bindController(nb::module_& m) {
   // ---- controller (keeps its state) ----
   struct PyController {
     HybridController ctrl;
@@ -531,6 +534,10 @@ NB_MODULE(_hfvc, m) {
           "The joint torque [N m], or None if the contact is singular. data: after compute_dynamics and "
           "compute_contact_kinematics at (q, dq). hold_integral: anti-windup (the last torque was clipped).");
 
+}
+
+// the supervisor
+void bindSupervisor(nb::module_& m) {
   // ---- supervisor (keeps its state) ----
   struct PySupervisor {
     Supervisor sup;
@@ -578,7 +585,10 @@ NB_MODULE(_hfvc, m) {
       .def_prop_ro("mode", [](const PySupervisor& s) { return std::string(toString(s.state.mode)); })
       .def_prop_ro("engage_blocker", [](const PySupervisor& s) { return std::string(toString(s.state.engage_blocker)); })
       .def("reset", [](PySupervisor& s) { s.sup.reset(s.state); });
+}
 
+// the scenario and the runner
+void bindScenario(nb::module_& m) {
   // ---- scenario, pipeline, runner ----
   nb::class_<sim::Scenario>(m, "Scenario", "A loaded, validated scenario (YAML).")
       .def_ro("name", &sim::Scenario::name)
@@ -586,6 +596,8 @@ NB_MODULE(_hfvc, m) {
       .def_ro("duration", &sim::Scenario::duration)
       .def_ro("dt", &sim::Scenario::dt, "control period [s]")
       .def_prop_ro("controller", [](const sim::Scenario& s) { return s.controller; }, "its PipelineParams (a copy)")
+      .def_prop_ro("model", [](const sim::Scenario& s) { return std::const_pointer_cast<RobotModel>(s.model); },
+                   "its RobotModel (parsed once at load, with the armature)")
       .def_prop_ro("armature", [](const sim::Scenario& s) { return Vec(s.armature); });
   m.def(
       "load_scenario",
@@ -605,6 +617,10 @@ NB_MODULE(_hfvc, m) {
       },
       "Every scenario key with its type, unit, default, range and description (as `hfvc params`).");
 
+}
+
+// the pipeline, its output, and the scenario runner
+void bindPipelineClass(nb::module_& m) {
   nb::class_<PyOutput>(m, "PipelineOutput", "Everything the pipeline computed in one cycle (a copy).")
       .def_prop_ro("tau", [](const PyOutput& o) { return Vec(o.out.tau); }, "commanded torque [N m] (without g if the robot adds it)")
       .def_prop_ro("mode", [](const PyOutput& o) { return std::string(toString(o.out.mode)); })
@@ -681,4 +697,28 @@ NB_MODULE(_hfvc, m) {
         return out;
       },
       "scenario"_a, "Runs the closed-loop simulation; returns {log: {column: array}, metrics, events, wall_time}.");
+}
+
+}  // namespace
+
+NB_MODULE(_hfvc, m) {
+  m.doc() = "hfvc: hybrid force/velocity control for physical human-robot collaboration (C++ core)";
+  nb::register_exception_translator([](const std::exception_ptr& p, void*) {
+    try {
+      std::rethrow_exception(p);
+    } catch (const ConfigError& e) {
+      PyErr_SetString(PyExc_ValueError, e.what());
+    } catch (const std::invalid_argument& e) {
+      PyErr_SetString(PyExc_ValueError, e.what());
+    }
+  });
+
+  bindModel(m);
+  bindParameters(m);
+  bindObserver(m);
+  bindEstimatorAndFrame(m);
+  bindController(m);
+  bindSupervisor(m);
+  bindScenario(m);
+  bindPipelineClass(m);
 }

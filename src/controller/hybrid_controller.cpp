@@ -27,22 +27,22 @@ void HybridController::reset(HybridControllerState& s, const Eigen::Ref<const Ei
   s.q_N = q;
 }
 
-bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
-                               const Eigen::Ref<const Eigen::VectorXd>& dq,
-                               const Eigen::Matrix3d& R, const Eigen::Vector3d& F_hat, const ControlReference& ref,
-                               bool hold_integral, HybridControllerState& s, Eigen::Ref<Eigen::VectorXd> tau,
-                               HybridControllerDiagnostics& diag) {
+bool HybridController::inputsUsable(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+                                    const Eigen::Ref<const Eigen::VectorXd>& dq, const Eigen::Matrix3d& R,
+                                    const Eigen::Vector3d& F_hat, const ControlReference& ref,
+                                    const HybridControllerState& s, const Eigen::Ref<Eigen::VectorXd>& tau) const {
   const auto& J = data.J_c;
   const bool sizes = q.size() == n_ && dq.size() == n_ && tau.size() == n_ && J.cols() == n_ && data.M.rows() == n_ &&
                      data.M.cols() == n_ && s.q_N.size() == n_;
-  if (!sizes || !q.allFinite() || !dq.allFinite() || !R.allFinite() || !F_hat.allFinite() || !std::isfinite(ref.F_d) ||
-      !ref.nu_d.allFinite() || !ref.dnu_d.allFinite() || !data.M.allFinite() || !J.allFinite() ||
-      !data.xdot_c.allFinite() || !data.dJc_dq.allFinite() || !data.Cdq.allFinite() ||
-      (include_gravity_ && !data.g.allFinite()))
-    return false;
-  if (!s.e_nu.allFinite()) s.e_nu.setZero();
+  return sizes && q.allFinite() && dq.allFinite() && R.allFinite() && F_hat.allFinite() && std::isfinite(ref.F_d) &&
+         ref.nu_d.allFinite() && ref.dnu_d.allFinite() && data.M.allFinite() && J.allFinite() &&
+         data.xdot_c.allFinite() && data.dJc_dq.allFinite() && data.Cdq.allFinite() &&
+         (!include_gravity_ || data.g.allFinite());
+}
 
-  // Natural inertia at the contact, M_d = (J M^-1 J^T)^-1, and J^# = M^-1 J^T M_d.
+// Natural inertia at the contact, M_d = (J M^-1 J^T)^-1, and J^# = M^-1 J^T M_d.
+bool HybridController::contactPseudoInverse(const RobotData& data, HybridControllerDiagnostics& diag) {
+  const auto& J = data.J_c;
   X_ = J.transpose();
   data.M_llt.solveInPlace(X_);
   const Eigen::Matrix3d lambda_inv = J * X_;
@@ -52,14 +52,12 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   lambda_llt_.compute(lambda_inv);
   const Eigen::Matrix3d M_d = lambda_llt_.solve(Eigen::Matrix3d::Identity());
   Jpinv_.noalias() = X_ * M_d;
+  return true;
+}
 
-  // Task-frame quantities.
-  diag.tx_dot = R.transpose() * data.xdot_c;
-  diag.nu = diag.tx_dot.head<2>();
-  const double f = F_hat.norm();
-  diag.e_f = ref.F_d - f;
-
-  // Velocity PI with a clamped integral, frozen while the torque saturates (anti-windup).
+// Velocity PI (20) with a clamped integral, frozen while the torque saturates (anti-windup).
+Eigen::Vector2d HybridController::velocityLoop(const ControlReference& ref, bool hold_integral,
+                                               HybridControllerState& s, HybridControllerDiagnostics& diag) const {
   const Eigen::Vector2d e_nu_dot = ref.nu_d - diag.nu;
   if (!hold_integral) s.e_nu += dt_ * e_nu_dot;
   diag.windup = false;
@@ -69,10 +67,12 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
       diag.windup = true;
     }
   }
-  const Eigen::Vector2d nu_acc =
-      ref.dnu_d + params_.K_nu.cwiseProduct(e_nu_dot) + params_.K_nu_i.cwiseProduct(s.e_nu);
+  return ref.dnu_d + params_.K_nu.cwiseProduct(e_nu_dot) + params_.K_nu_i.cwiseProduct(s.e_nu);
+}
 
-  // Force loop along -w (into the human): stable sign, see header.
+// Force loop (19) along -w (into the human): stable sign, see header. Returns y_f''.
+double HybridController::forceLoop(double f, bool hold_integral, HybridControllerState& s,
+                                   HybridControllerDiagnostics& diag) const {
   const double yf_dot = -diag.tx_dot.z();
   diag.k_f_scale = updateContactStiffness(params_.stiffness, stiffness_filter_, s.stiffness, yf_dot, f, diag.e_f);
   diag.K_hat = params_.stiffness.enabled ? s.stiffness.K_hat : std::numeric_limits<double>::quiet_NaN();
@@ -87,11 +87,30 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
     const double bound = params_.k_df * params_.max_force_speed / (diag.k_f_scale * params_.k_if);
     s.e_f_int = std::min(std::max(s.e_f_int + dt_ * diag.e_f, -bound), bound);
   }
-  const double yf_acc = params_.k_df * (v_f - yf_dot);
+  return params_.k_df * (v_f - yf_dot);
+}
+
+bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+                               const Eigen::Ref<const Eigen::VectorXd>& dq,
+                               const Eigen::Matrix3d& R, const Eigen::Vector3d& F_hat, const ControlReference& ref,
+                               bool hold_integral, HybridControllerState& s, Eigen::Ref<Eigen::VectorXd> tau,
+                               HybridControllerDiagnostics& diag) {
+  if (!inputsUsable(data, q, dq, R, F_hat, ref, s, tau)) return false;
+  if (!s.e_nu.allFinite()) s.e_nu.setZero();
+  if (!contactPseudoInverse(data, diag)) return false;
+
+  // Task-frame quantities.
+  diag.tx_dot = R.transpose() * data.xdot_c;
+  diag.nu = diag.tx_dot.head<2>();
+  const double f = F_hat.norm();
+  diag.e_f = ref.F_d - f;
+  const Eigen::Vector2d nu_acc = velocityLoop(ref, hold_integral, s, diag);
+  const double yf_acc = forceLoop(f, hold_integral, s, diag);
   diag.a_c << nu_acc, -yf_acc;
 
   // Cartesian acceleration of the contact point, world frame.
   // (R_t' tx_c' is neglected, as in the paper: docs/method.md#frame-rate)
+  const auto& J = data.J_c;
   const Eigen::Vector3d x_acc = R * diag.a_c - data.dJc_dq;
 
   // a = J^# (x_acc - J q0) + q0,  q0 = -K_N dq + K_PN (q_N - q)   (= J^# x_acc + P_c q0).

@@ -67,16 +67,20 @@ RobotModel RobotModel::fromUrdf(const std::string& urdf_path, const Eigen::Vecto
       geometry[static_cast<size_t>(joint - 1)].push_back(c);
     }
   }
-  if (armature.size() != 0) {
-    if (armature.size() != model.nv)
-      throw std::invalid_argument("robot.armature: must have " + std::to_string(model.nv) + " entries (got " +
-                                  std::to_string(armature.size()) + ")");
-    for (Eigen::Index i = 0; i < armature.size(); ++i)
-      if (!(armature[i] >= 0.0) || !std::isfinite(armature[i]))
-        throw std::invalid_argument("robot.armature[" + std::to_string(i) + "]: must be finite and >= 0 kg m^2");
-    model.armature = armature;
-  }
-  return RobotModel(std::move(model), std::move(geometry));
+  RobotModel parsed(std::move(model), std::move(geometry));
+  return armature.size() != 0 ? parsed.withArmature(armature) : parsed;
+}
+
+RobotModel RobotModel::withArmature(const Eigen::VectorXd& armature) const {
+  if (armature.size() != model_.nv)
+    throw std::invalid_argument("robot.armature: must have " + std::to_string(model_.nv) + " entries (got " +
+                                std::to_string(armature.size()) + ")");
+  for (Eigen::Index i = 0; i < armature.size(); ++i)
+    if (!(armature[i] >= 0.0) || !std::isfinite(armature[i]))
+      throw std::invalid_argument("robot.armature[" + std::to_string(i) + "]: must be finite and >= 0 kg m^2");
+  pinocchio::Model model = model_;
+  model.armature = armature;
+  return RobotModel(std::move(model), geometry_);
 }
 
 RobotModel::RobotModel(pinocchio::Model model, std::vector<std::vector<LinkCylinder>> geometry)

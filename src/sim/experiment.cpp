@@ -277,109 +277,172 @@ std::uint64_t logRows(const Scenario& s) {
   return static_cast<std::uint64_t>(steps / s.log_decimation + 1);
 }
 
-RunResult runExperiment(const Scenario& s, const RunOptions& options) {
-  const auto wall0 = std::chrono::steady_clock::now();
-  const RobotModel model = RobotModel::fromUrdf(s.urdf, s.armature);
-  const int n = model.n();
-  MujocoPlant plant(s.urdf, model, s.plant, s.dt);
-  HumanPartner human(s.human);
-  DepthCamera camera(s.camera);
-  ContactLocalizer localizer(model, s.localization, s.dt);
-  Pipeline pipe(model, s.controller, s.dt);
-  plant.setContact(s.touch, [&human](double t, const Eigen::Vector3d& x, const Eigen::Vector3d& xd) {
-    return human.force(t, x, xd);
-  });
-  plant.reset(s.q0);
-  human.reset(plant.truth().contact_point);
+namespace {
 
-  RunResult res;
-  res.scenario_name = s.name;
-  const std::vector<Column> cols = columns(n);
-  std::vector<std::string> names;
-  for (const auto& c : cols) names.push_back(c.name);
-  std::vector<LogSink*> sinks = options.sinks;
-  if (options.keep_log) {
-    sinks.push_back(&res.log);
-    res.log.begin(names);
-    for (auto& c : res.log.columns) c.reserve(logRows(s) + 1);
+// ---------------------------------------------------------------- the robot the pipeline talks to
+/// The plant with the human on it, and the depth camera with its localizer. measure() reports
+/// what a real robot and camera would: readings and a located contact, never the truth.
+class SimulatedRobot {
+ public:
+  SimulatedRobot(const Scenario& s, const RobotModel& model)
+      : s_(s), plant_(s.urdf, model, s.plant, s.dt), human_(s.human), camera_(s.camera), localizer_(model, s.localization, s.dt) {
+    plant_.setContact(s.touch, [this](double t, const Eigen::Vector3d& x, const Eigen::Vector3d& xd) {
+      return human_.force(t, x, xd);
+    });
+    plant_.reset(s.q0);
+    human_.reset(plant_.truth().contact_point);
   }
-  for (LogSink* k : options.sinks) k->begin(names);
-  std::vector<double> row(cols.size());
-  MetricsAccumulator metrics(s);
 
-  Measurements meas;
-  meas.resize(n);
-  ControlReference ref;
-  ref.F_d = s.reference.F_d;
-  const double dt = s.dt;
-  const long steps = std::lround(s.duration / dt);
-  double t_engage = kNaN, t_located = kNaN, t_touch = kNaN, t_stop = kNaN, t_hold = kNaN, t_fix = kNaN;
-
-  // fault injection (docs/safety.md): period jitter, skipped controller cycles, a NaN in dq
-  std::mt19937 fault_rng(s.faults.seed);
-  std::uniform_real_distribution<double> jitter(-s.faults.period_jitter, s.faults.period_jitter);
-  const long k_nan = s.faults.nan_dq_at >= 0.0 ? std::lround(s.faults.nan_dq_at / dt) : -1;
-
-  for (long k = 0; k <= steps; ++k) {
-    // with jitter the clock is the plant's; otherwise k dt exactly
-    const double t = s.faults.period_jitter > 0.0 ? plant.truth().t : k * dt;
-    const RobotReadings& rd = plant.readings();
-    const PlantTruth& tr = plant.truth();
+  /// The readings of this cycle, and the camera's latest fix with its age (a fix, once made,
+  /// stays reported with a growing age until the next one).
+  void measure(double t, Measurements& meas) {
+    const RobotReadings& rd = plant_.readings();
+    const PlantTruth& tr = plant_.truth();
     meas.q = rd.q;
     meas.dq = rd.dq;
     meas.tau_msr = rd.tau_msr;
     meas.g_robot = rd.g_robot;
-    localizer.recordState(t, rd.q);
-
+    localizer_.recordState(t, rd.q);
     // the camera sees the hand touching the robot
-    const Eigen::Vector3d d = human.direction(t);
-    const bool touching = (human.hand() - tr.contact_point).dot(d) > -s.camera.detect_distance &&
-                          t >= s.human.t_approach && t < s.human.t_release;
+    const Eigen::Vector3d d = human_.direction(t);
+    const bool touching = (human_.hand() - tr.contact_point).dot(d) > -s_.camera.detect_distance &&
+                          t >= s_.human.t_approach && t < s_.human.t_release;
     CameraFrame frame;
-    if (camera.update(t, touching, tr.contact_point, frame)) {
-      const LocalizationResult loc = localizer.locate(frame.t_capture, frame.point);
+    if (camera_.update(t, touching, tr.contact_point, frame)) {
+      const LocalizationResult loc = localizer_.locate(frame.t_capture, frame.point);
       if (loc.valid) {
         meas.contact = loc.contact;
         meas.contact_valid = true;
-        t_fix = t;
+        t_fix_ = t;
         if (std::isnan(t_located)) t_located = t;
       }
     }
-    if (std::isnan(t_touch) && tr.contact_force.norm() > 0) t_touch = t;
+    meas.contact_age = std::isnan(t_fix_) ? 0.0 : t - t_fix_;
+  }
 
-    setReference(s.reference, t, t_engage, ref);
-    meas.contact_age = std::isnan(t_fix) ? 0.0 : t - t_fix;
-    if (k == k_nan) meas.dq[0] = kNaN;
-    const bool missed = s.faults.miss_every > 0 && (k + 1) % s.faults.miss_every == 0 && k > 0;
-    const PipelineOutput& out = missed ? pipe.output() : pipe.update(meas, ref);
+  void apply(const Eigen::VectorXd& tau) { plant_.step(tau); }
+  void apply(const Eigen::VectorXd& tau, double period) { plant_.step(tau, period); }
+  const RobotReadings& readings() const { return plant_.readings(); }
+  const PlantTruth& truth() const { return plant_.truth(); }
+
+  double t_located = kNaN;  ///< [s] the first camera fix
+
+ private:
+  const Scenario& s_;
+  MujocoPlant plant_;
+  HumanPartner human_;
+  DepthCamera camera_;
+  ContactLocalizer localizer_;
+  double t_fix_ = kNaN;
+};
+
+// ---------------------------------------------------------------- faults
+/// The injected faults (docs/safety.md): period jitter, skipped controller cycles, a NaN in dq.
+class FaultInjector {
+ public:
+  FaultInjector(const FaultParams& f, double dt)
+      : f_(f), dt_(dt), rng_(f.seed), jitter_(-f.period_jitter, f.period_jitter),
+        k_nan_(f.nan_dq_at >= 0.0 ? std::lround(f.nan_dq_at / dt) : -1) {}
+  bool jitters() const { return f_.period_jitter > 0.0; }
+  double period() { return dt_ * (1.0 + jitter_(rng_)); }  ///< the actual period of this step
+  bool missed(long k) const { return f_.miss_every > 0 && (k + 1) % f_.miss_every == 0 && k > 0; }
+  void corrupt(long k, Measurements& meas) const {
+    if (k == k_nan_) meas.dq[0] = kNaN;
+  }
+
+ private:
+  const FaultParams& f_;
+  double dt_;
+  std::mt19937 rng_;
+  std::uniform_real_distribution<double> jitter_;
+  long k_nan_;
+};
+
+// ---------------------------------------------------------------- events
+struct Events {
+  double t_touch = kNaN, t_engage = kNaN, t_stop = kNaN, t_hold = kNaN;
+  void observe(double t, const PipelineOutput& out, const PlantTruth& tr) {
+    if (std::isnan(t_touch) && tr.contact_force.norm() > 0) t_touch = t;
     if (out.mode == Mode::kEngaged && std::isnan(t_engage)) t_engage = t;
     if (out.mode == Mode::kStopping && std::isnan(t_stop)) t_stop = t;
     if (out.mode == Mode::kHold && std::isnan(t_hold) && !std::isnan(t_stop)) t_hold = t;
+  }
+};
+
+// ---------------------------------------------------------------- log
+/// The columns (declared once, in columns(n)) streamed to the sinks, and to memory if kept.
+class Recorder {
+ public:
+  Recorder(int n, const Scenario& s, const RunOptions& options, Log& memory) : cols_(columns(n)), sinks_(options.sinks) {
+    std::vector<std::string> names;
+    for (const auto& c : cols_) names.push_back(c.name);
+    if (options.keep_log) {
+      sinks_.push_back(&memory);
+      memory.begin(names);
+      for (auto& c : memory.columns) c.reserve(logRows(s) + 1);
+    }
+    for (LogSink* k : options.sinks) k->begin(names);
+    row_.resize(cols_.size());
+  }
+  void record(const Sample& x) {
+    for (std::size_t i = 0; i < cols_.size(); ++i) row_[i] = cols_[i].value(x);
+    for (LogSink* k : sinks_) k->row(row_);
+  }
+  void end() {
+    for (LogSink* k : sinks_) k->end();
+  }
+
+ private:
+  std::vector<Column> cols_;
+  std::vector<LogSink*> sinks_;
+  std::vector<double> row_;
+};
+
+}  // namespace
+
+// ---------------------------------------------------------------- run
+RunResult runExperiment(const Scenario& s, const RunOptions& options) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  if (!s.model) throw ConfigError("scenario: has no robot model (load it with loadScenario)");
+  const RobotModel& model = *s.model;  // parsed once, at load
+  SimulatedRobot robot(s, model);
+  Pipeline pipe(model, s.controller, s.dt);
+  FaultInjector faults(s.faults, s.dt);
+  RunResult res;
+  res.scenario_name = s.name;
+  Recorder log(model.n(), s, options, res.log);
+  MetricsAccumulator metrics(s);
+  Measurements meas;
+  meas.resize(model.n());
+  ControlReference ref;
+  ref.F_d = s.reference.F_d;
+  Events ev;
+  const long steps = std::lround(s.duration / s.dt);
+  for (long k = 0; k <= steps; ++k) {
+    // with jitter the clock is the plant's; otherwise k dt exactly
+    const double t = faults.jitters() ? robot.truth().t : k * s.dt;
+    robot.measure(t, meas);
+    setReference(s.reference, t, ev.t_engage, ref);
+    faults.corrupt(k, meas);
+    const PipelineOutput& out = faults.missed(k) ? pipe.output() : pipe.update(meas, ref);
+    ev.observe(t, out, robot.truth());
     if (out.mode != Mode::kEngaged) {  // the reference is only meaningful while engaged
       ref.nu_d.setZero();
       ref.dnu_d.setZero();
     }
-
     if (k % s.log_decimation == 0) {
-      const Sample x{t, out, rd, tr, pipe.observerState(), ref, model};
-      for (std::size_t i = 0; i < cols.size(); ++i) row[i] = cols[i].value(x);
-      for (LogSink* k2 : sinks) k2->row(row);
-      metrics.add(x, t_engage);
+      const Sample x{t, out, robot.readings(), robot.truth(), pipe.observerState(), ref, model};
+      log.record(x);
+      metrics.add(x, ev.t_engage);
     }
-    if (k < steps) {
-      if (s.faults.period_jitter > 0.0)
-        plant.step(out.tau, dt * (1.0 + jitter(fault_rng)));
-      else
-        plant.step(out.tau);
-    }
+    if (k < steps) faults.jitters() ? robot.apply(out.tau, faults.period()) : robot.apply(out.tau);
   }
-  for (LogSink* k : sinks) k->end();
+  log.end();
   res.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-
-  res.events = {{"t_touch", t_touch},     {"t_located", t_located}, {"t_engage", t_engage},
+  res.events = {{"t_touch", ev.t_touch},   {"t_located", robot.t_located},         {"t_engage", ev.t_engage},
                 {"t_extra_push", s.human.t_extra_push}, {"t_release", s.human.t_release},
-                {"t_stop", t_stop},       {"t_hold", t_hold}};
-  metrics.finish(t_engage, t_stop, res.metrics);
+                {"t_stop", ev.t_stop},     {"t_hold", ev.t_hold}};
+  metrics.finish(ev.t_engage, ev.t_stop, res.metrics);
   return res;
 }
 

@@ -218,11 +218,12 @@ void choice(Schema& S, const std::string& key, const char* doc, std::vector<Choi
 
 #define HFVC_REF(T, expr) std::function<T&(Scenario&)>([](Scenario& s) -> T& { return expr; })
 
-Schema buildSchema() {
-  Schema S;
-  const double inf = 1e12;
-  using V3 = Eigen::Vector3d;
-  using VX = Eigen::VectorXd;
+using V3 = Eigen::Vector3d;
+using VX = Eigen::VectorXd;
+constexpr double inf = 1e12;  // no upper bound
+
+// name, duration, dt and the robot
+void scenarioKeys(Schema& S) {
   // ---- the scenario
   S.add({"name", "string", "", "", "any", "name printed in tables and figures"},
         [](const YAML::Node& v, Scenario& s, int, const std::string&) {
@@ -248,6 +249,10 @@ Schema buildSchema() {
         HFVC_REF(VX, s.armature));
   field(S, "robot.q0", {"", "rad", within(-M_PI, M_PI), "initial joint positions (checked against the joint limits; required unless the robot has 7 joints)"},
         HFVC_REF(VX, s.q0));
+}
+
+// the library's parameters, generated from their descriptions (common/params.hpp)
+void libraryKeys(Schema& S) {
   // ---- the library's parameters: generated from their descriptions (common/params.hpp)
   {
     SchemaBuilder<PipelineParams> controller(S, "controller.", [](Scenario& s) -> PipelineParams& { return s.controller; });
@@ -255,6 +260,10 @@ Schema buildSchema() {
     SchemaBuilder<LocalizerParams> localization(S, "localization.", [](Scenario& s) -> LocalizerParams& { return s.localization; });
     LocalizerParams::describe(localization);
   }
+}
+
+// the desired force and velocity
+void referenceKeys(Schema& S) {
   // ---- reference
   field(S, "reference.F_d", {"", "N", above(0, 140), "desired contact force"}, HFVC_REF(double, s.reference.F_d));
   choice<ReferenceType>(S, "reference.type", "nu_d: constant, or the circle of eq. (24)",
@@ -262,6 +271,10 @@ Schema buildSchema() {
   field(S, "reference.nu_d", {"", "m/s", within(-0.25, 0.25), "constant velocity in the (u, v) plane"}, HFVC_REF(Eigen::Vector2d, s.reference.nu_d));
   field(S, "reference.radius", {"", "m", above(0, 1), "circle radius rho, eq. (24)"}, HFVC_REF(double, s.reference.radius));
   field(S, "reference.period", {"", "s", above(0, 1e3), "circle period T, eq. (24)"}, HFVC_REF(double, s.reference.period));
+}
+
+// the simulated robot's imperfections
+void plantKeys(Schema& S) {
   // ---- plant
   field(S, "plant.substeps", {"", "", within(1, 100), "physics steps per control period"}, HFVC_REF(int, s.plant.substeps));
   choice<Integrator>(S, "plant.integrator", "RK4 (reference), or MuJoCo's semi-implicit Euler with implicit damping (one model evaluation per step)",
@@ -293,6 +306,10 @@ Schema buildSchema() {
   field(S, "plant.payload_mass", {"", "kg", within(0, 100), "unknown payload on the last link"}, HFVC_REF(double, s.plant.payload_mass));
   field(S, "plant.payload_com", {"", "m", within(-1, 1), "payload position in the last link's frame"}, HFVC_REF(V3, s.plant.payload_com));
   field(S, "plant.seed", {"", "", within(0, 4294967295.0), "sensor noise seed"}, HFVC_REF(unsigned, s.plant.seed));
+}
+
+// the human partner
+void humanKeys(Schema& S) {
   // ---- human
   field(S, "human.link", {"", "", within(1, 1000), "link the hand touches"}, HFVC_REF(int, s.touch.link));
   field(S, "human.point", {"", "m", within(-2, 2), "touch point in the link's frame (on its surface)"}, HFVC_REF(V3, s.touch.p_link));
@@ -320,6 +337,10 @@ Schema buildSchema() {
   field(S, "human.tremor_amplitude", {"", "m", within(0, 0.01), "physiological tremor along the push"}, HFVC_REF(double, s.human.tremor_amplitude));
   field(S, "human.tremor_frequency", {"", "Hz", within(0, 100), "tremor frequency"}, HFVC_REF(double, s.human.tremor_frequency));
   field(S, "human.seed", {"", "", within(0, 4294967295.0), "seed of the wander phase"}, HFVC_REF(unsigned, s.human.seed));
+}
+
+// the depth camera
+void cameraKeys(Schema& S) {
   // ---- camera
   field(S, "camera.rate", {"", "Hz", above(0, 1000), "frame rate"}, HFVC_REF(double, s.camera.rate));
   field(S, "camera.latency", {"", "s", within(0, 1), "capture-to-delivery delay"}, HFVC_REF(double, s.camera.latency));
@@ -330,12 +351,21 @@ Schema buildSchema() {
   field(S, "camera.seed", {"", "", within(0, 4294967295.0), "camera noise seed"}, HFVC_REF(unsigned, s.camera.seed));
   field(S, "camera.dropout_start", {"", "s", within(0, 1e6), "start of a localization dropout (fault injection)"}, HFVC_REF(double, s.camera.dropout_start));
   field(S, "camera.dropout_duration", {"", "s", within(0, 1e6), "no camera frames for this long (0: none)"}, HFVC_REF(double, s.camera.dropout_duration));
+}
+
+// injected faults and the log
+void faultKeys(Schema& S) {
   // ---- faults (injected by the runner; docs/safety.md)
   field(S, "faults.period_jitter", {"", "", from_below(0, 0.5), "actual period = dt (1 + U(-j, j))"}, HFVC_REF(double, s.faults.period_jitter));
   field(S, "faults.miss_every", {"", "", within(0, 1e6), "every k-th cycle the controller is skipped (0: never)"}, HFVC_REF(int, s.faults.miss_every));
   field(S, "faults.nan_dq_at", {"", "s", within(-1, 1e6), "dq_1 is NaN for one cycle at this time (< 0: never)"}, HFVC_REF(double, s.faults.nan_dq_at));
   field(S, "faults.seed", {"", "", within(0, 4294967295.0), "jitter seed"}, HFVC_REF(unsigned, s.faults.seed));
   field(S, "log.decimation", {"", "", within(1, 1000), "log every k-th control cycle"}, HFVC_REF(int, s.log_decimation));
+}
+
+Schema buildSchema() {
+  Schema S;
+  for (auto keys : {scenarioKeys, libraryKeys, referenceKeys, plantKeys, humanKeys, cameraKeys, faultKeys}) keys(S);
   return S;
 }
 #undef HFVC_REF
@@ -431,13 +461,15 @@ const std::vector<ParamSpec>& scenarioSchema() {
   return specs;
 }
 
-Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<std::string, std::string>>& overrides,
-                      const std::string& repo_root) {
+namespace {
+
+// The file as one YAML mapping: not empty, one document (LoadFile would ignore a second one:
+// a '---' or '...' line after content; yaml-cpp's LoadAll is not used, it can exhaust memory
+// on broken input).
+YAML::Node readDocument(const std::string& yaml_path) {
   YAML::Node root;
   try {
     root = YAML::LoadFile(yaml_path);
-    // a second document would be ignored by LoadFile: refuse it (a '---' or '...' line after
-    // content; yaml-cpp's LoadAll is not used, it can exhaust memory on broken input)
     std::ifstream in(yaml_path);
     std::string line;
     bool content = false, ended = false;
@@ -464,6 +496,12 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
     throw ConfigError("scenario: '" + yaml_path + "' is empty; a scenario names at least its robot and its task "
                       "(start from one in experiments/)");
   if (!root.IsMap()) throw ConfigError("scenario: '" + yaml_path + "' must be a mapping of keys");
+  return root;
+}
+
+// Dotted key -> value: the file's keys, then the --set overrides on top.
+std::map<std::string, YAML::Node> collectValues(const YAML::Node& root,
+                                                const std::vector<std::pair<std::string, std::string>>& overrides) {
   std::map<std::string, Found> found;
   flatten(root, "", found);
   std::map<std::string, YAML::Node> values;
@@ -475,6 +513,11 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
       throw ConfigError(key + ": --set value is not valid YAML ('" + text + "')");
     }
   }
+  return values;
+}
+
+// Every key is known: a removed one names its replacement, an unknown one the keys beside it.
+void checkKnown(const std::map<std::string, YAML::Node>& values) {
   std::set<std::string> known;
   for (const auto& e : schema().entries) known.insert(e.spec.key);
   for (const auto& [key, node] : values) {
@@ -489,27 +532,11 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
     }
   }
 
-  // the robot first: the defaults of per-joint vectors depend on its n
-  Scenario s;
-  s.urdf = (std::filesystem::path(repo_root) / "models/lwr4.urdf").string();
-  for (const auto& e : schema().entries)
-    if (e.spec.key == "robot.urdf" && values.count(e.spec.key)) e.apply(values[e.spec.key], s, 7, repo_root);
-  const RobotModel model = [&] {
-    try {
-      return RobotModel::fromUrdf(s.urdf);
-    } catch (const std::invalid_argument& e) {
-      throw ConfigError(std::string("robot.urdf: ") + e.what());
-    }
-  }();
-  const int n = model.n();
-  s = defaultScenario(n, s.urdf);
-  for (const auto& e : schema().entries)
-    if (values.count(e.spec.key)) e.apply(values[e.spec.key], s, n, repo_root);
-  if (s.q0.size() != n)
-    throw ConfigError("robot.q0: must be given, " + std::to_string(n) + " joint positions for this robot (" +
-                      std::to_string(n) + " joints; the default posture is the 7-joint LWR4's)");
+}
 
-  // cross-checks that need the robot or several keys
+// Checks that need the robot or several keys (the library's own rules: validateParams).
+void crossChecks(const Scenario& s, const RobotModel& model) {
+  const int n = model.n();
   for (int i = 0; i < n; ++i)
     if (s.q0[i] < model.positionLower()[i] || s.q0[i] > model.positionUpper()[i])
       throw ConfigError("robot.q0[" + std::to_string(i) + "]: must be within the joint limits [" +
@@ -539,6 +566,38 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   if (s.duration <= h.t_release)
     throw ConfigError("duration: must be longer than human.t_release = " + std::to_string(h.t_release) + " s (got " +
                       std::to_string(s.duration) + ")");
+}
+
+RobotModel parseRobot(const std::string& urdf) {
+  try {
+    return RobotModel::fromUrdf(urdf);
+  } catch (const std::invalid_argument& e) {
+    throw ConfigError(std::string("robot.urdf: ") + e.what());
+  }
+}
+
+}  // namespace
+
+Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<std::string, std::string>>& overrides,
+                      const std::string& repo_root) {
+  std::map<std::string, YAML::Node> values = collectValues(readDocument(yaml_path), overrides);
+  checkKnown(values);
+  // the robot first: the defaults of per-joint vectors depend on its n
+  Scenario s;
+  s.urdf = (std::filesystem::path(repo_root) / "models/lwr4.urdf").string();
+  for (const auto& e : schema().entries)
+    if (e.spec.key == "robot.urdf" && values.count(e.spec.key)) e.apply(values[e.spec.key], s, 7, repo_root);
+  const RobotModel model = parseRobot(s.urdf);  // the one parse of the file
+  const int n = model.n();
+  s = defaultScenario(n, s.urdf);
+  for (const auto& e : schema().entries)
+    if (values.count(e.spec.key)) e.apply(values[e.spec.key], s, n, repo_root);
+  if (s.q0.size() != n)
+    throw ConfigError("robot.q0: must be given, " + std::to_string(n) + " joint positions for this robot (" +
+                      std::to_string(n) + " joints; the default posture is the 7-joint LWR4's)");
+
+  crossChecks(s, model);
+  s.model = std::make_shared<const RobotModel>(model.withArmature(s.armature));
   // the library's cross-field rules, under the YAML keys
   validateParams(s.controller, "controller.", n);
   // the stages' own checks (same ranges; names are the stage keys)

@@ -142,6 +142,16 @@ class HybridController {
   const HybridControllerParams& params() const { return params_; }
 
  private:
+  bool inputsUsable(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+                    const Eigen::Ref<const Eigen::VectorXd>& dq, const Eigen::Matrix3d& R, const Eigen::Vector3d& F_hat,
+                    const ControlReference& ref, const HybridControllerState& s,
+                    const Eigen::Ref<Eigen::VectorXd>& tau) const;
+  bool contactPseudoInverse(const RobotData& data, HybridControllerDiagnostics& diag);  ///< J^#, M_d
+  Eigen::Vector2d velocityLoop(const ControlReference& ref, bool hold_integral, HybridControllerState& s,
+                               HybridControllerDiagnostics& diag) const;  ///< (20): nu'
+  double forceLoop(double f, bool hold_integral, HybridControllerState& s,
+                   HybridControllerDiagnostics& diag) const;  ///< (19): y_f''
+
   int n_;
   double dt_;
   bool include_gravity_;

@@ -45,6 +45,9 @@ class RobotModel {
   /// `armature` (size n, or empty for none) is each joint's reflected rotor inertia
   /// [kg m^2], added to the diagonal of M (URDF has no field for it).
   static RobotModel fromUrdf(const std::string& urdf_path, const Eigen::VectorXd& armature = Eigen::VectorXd());
+  /// The same robot with the joints' reflected rotor inertia set to `armature` (size n) [kg m^2];
+  /// no file is read again.
+  RobotModel withArmature(const Eigen::VectorXd& armature) const;
 
   /// Wraps an existing Pinocchio model (must be a serial chain of n 1-DoF joints, joint k's
   /// parent is joint k-1). `geometry[k-1]` are link k's cylinders; may be empty.

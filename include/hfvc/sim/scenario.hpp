@@ -13,6 +13,7 @@
 #include "hfvc/sim/depth_camera.hpp"
 #include "hfvc/sim/human_partner.hpp"
 
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
@@ -41,6 +42,8 @@ struct FaultParams {
 struct Scenario {
   std::string name = "scenario";
   std::string urdf;           ///< absolute path, resolved at load
+  /// The robot's model, parsed once at load from `urdf`, with `armature` (shared by copies).
+  std::shared_ptr<const RobotModel> model;
   Eigen::VectorXd armature;   ///< [kg m^2] reflected rotor inertia per joint
   double duration = 12.0;     ///< [s]
   double dt = 1e-3;           ///< [s] control period (Pipeline, plant, localizer)
