@@ -251,6 +251,7 @@ Mode Pipeline::supervise(const Measurements& meas, const ControlReference& ref) 
     if (mode == Mode::kEngaged) {
       latched_ = out_.contact;
       controller_.reset(ctrl_state_, q);  // posture reference: q at engagement
+      saturated_prev_ = false;  // the hold torque's clipping is not the law's: its integrals start now
     }
     if (mode == Mode::kIdle || mode == Mode::kHold) has_hold_ = false;
     if (mode == Mode::kHold || mode == Mode::kFault) clearContactMean();  // the touch is over

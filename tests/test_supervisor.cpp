@@ -21,7 +21,7 @@ SupervisorInput input(double force, bool can_engage = true) {
 }
 
 struct SupervisorTest : ::testing::Test {
-  Supervisor sup;  // defaults: 5 N, 3 ms, 0.5 * F_d, 1 kHz
+  Supervisor sup{SupervisorParams{}, 1e-3};  // defaults: 5 N, 3 ms, 0.5 * F_d; 1 kHz
   SupervisorState s;
   int run(const SupervisorInput& in, int cycles) {
     for (int k = 0; k < cycles; ++k) sup.step(s, in);
@@ -236,13 +236,13 @@ TEST_F(SupervisorTest, NoisyForceHoveringAtEachThresholdGivesOneTransition) {
 TEST(SupervisorParams, RejectsBadThresholds) {
   SupervisorParams p;
   p.engage_force = -1;
-  EXPECT_THROW(Supervisor{p}, std::invalid_argument);
+  EXPECT_THROW(Supervisor(p, 1e-3), std::invalid_argument);
   p = {};
   p.release_ratio = 1.0;
-  EXPECT_THROW(Supervisor{p}, std::invalid_argument);
+  EXPECT_THROW(Supervisor(p, 1e-3), std::invalid_argument);
   p = {};
   p.max_force = 4.0;  // not above engage_force
-  EXPECT_THROW(Supervisor{p}, std::invalid_argument);
+  EXPECT_THROW(Supervisor(p, 1e-3), std::invalid_argument);
   EXPECT_THROW(Supervisor({}, 0.0), std::invalid_argument);  // the period
   EXPECT_THROW(Supervisor({}, 0.5), std::invalid_argument);
 }

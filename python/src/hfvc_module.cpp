@@ -104,6 +104,17 @@ void requireJoints(const char* what, int expected, Eigen::Index got) {
     argError(std::string(what) + ": made for " + std::to_string(expected) + " joints, given data for " + std::to_string(got));
 }
 
+/// The period: given explicitly (no stage silently runs at another rate than the caller's loop).
+double periodArg(const std::optional<double>& dt) {
+  if (!dt) argError("dt: the control period [s] must be given (e.g. dt=1e-3), or a scenario");
+  return *dt;
+}
+
+/// With a scenario, the arguments it fixes must not be given too (they would be ignored).
+void scenarioExcludes(const char* what, bool given) {
+  if (given) argError(std::string(what) + ": given together with scenario=, which fixes it; give one or the other");
+}
+
 int checkedN(int n, int lo) {
   if (n < lo || n > 1000) argError("n: must be in [" + std::to_string(lo) + ", 1000] joints (got " + std::to_string(n) + ")");
   return n;
@@ -126,6 +137,34 @@ Vec anyVecArg(const std::string& name, nb::handle arg) {
   const auto shape = nb::cast<std::vector<Eigen::Index>>(a.attr("shape"));
   if (shape.size() != 1) argError(name + ": expected a 1-D float array (got shape " + shapeText(shape) + ")");
   return vecArg(name.c_str(), arg, shape[0], false);
+}
+
+/// A parameter's value from Python, checked before any conversion: a ValueError naming the
+/// path for a wrong type (a bool is not a number, a number is not a bool).
+double numberArg(const std::string& key, nb::handle x) {
+  const nb::module_ np = nb::module_::import_("numpy");
+  const bool is_bool = nb::isinstance<nb::bool_>(x) || nb::isinstance(x, np.attr("bool_"));
+  const bool is_number = nb::isinstance<nb::int_>(x) || nb::isinstance<nb::float_>(x) ||
+                         nb::isinstance(x, np.attr("integer")) || nb::isinstance(x, np.attr("floating"));
+  if (is_bool || !is_number)
+    argError(key + ": must be a number (got " + nb::cast<std::string>(nb::repr(x)) + " of type " +
+             nb::cast<std::string>(nb::handle(reinterpret_cast<PyObject*>(Py_TYPE(x.ptr()))).attr("__name__")) + ")");
+  return nb::cast<double>(nb::float_(x));
+}
+
+bool boolArg(const std::string& key, nb::handle x) {
+  const nb::module_ np = nb::module_::import_("numpy");
+  if (!nb::isinstance<nb::bool_>(x) && !nb::isinstance(x, np.attr("bool_")))
+    argError(key + ": must be True or False (got " + nb::cast<std::string>(nb::repr(x)) + ")");
+  return PyObject_IsTrue(x.ptr()) == 1;
+}
+
+/// A copy of a vector as a read-only NumPy array: an in-place edit (p.control.K_nu[0] = 1)
+/// would change only the copy, so it raises instead; assign the whole attribute.
+nb::object readOnly(const Eigen::Ref<const Vec>& v) {
+  nb::object a = nb::cast(Vec(v));
+  a.attr("setflags")("write"_a = false);
+  return a;
 }
 
 /// Docstrings outlive the module's definition: nanobind keeps the pointers.
@@ -154,36 +193,39 @@ class BindVisitor {
   void operator()(F T::*m, const FieldSpec& spec) const {
     const std::string key = path_ + spec.name;
     if constexpr (std::is_same_v<F, bool>) {
-      cls_.def_rw(spec.name, m, keep(fieldDoc(spec, "bool", false)));
+      cls_.def_prop_rw(
+          spec.name, [m](const T& o) { return o.*m; }, [m, key](T& o, nb::handle x) { o.*m = boolArg(key, x); },
+          nb::for_setter(nb::arg("value").none()), keep(fieldDoc(spec, "bool", false)));
     } else if constexpr (std::is_arithmetic_v<F>) {
       const bool integral = std::is_integral_v<F>;
       cls_.def_prop_rw(
           spec.name, [m](const T& o) { return o.*m; },
-          [m, key, spec](T& o, double x) {
+          [m, key, spec](T& o, nb::handle h) {
+            const double x = numberArg(key, h);
             if constexpr (std::is_integral_v<F>) checkInteger(key, x, spec);
             else checkNumber(key, x, spec);
             o.*m = static_cast<F>(x);
           },
-          keep(fieldDoc(spec, integral ? "int" : "float", true)));
+          nb::for_setter(nb::arg("value").none()), keep(fieldDoc(spec, integral ? "int" : "float", true)));
     } else if constexpr (F::SizeAtCompileTime == Eigen::Dynamic) {
       cls_.def_prop_rw(
-          spec.name, [m](const T& o) { return Vec(o.*m); },
+          spec.name, [m](const T& o) { return readOnly(o.*m); },
           [m, key, spec](T& o, nb::handle h) {
             const Vec x = anyVecArg(key, h);
             checkVector(key, x, spec, -1);
             o.*m = x;
           },
-          keep(fieldDoc(spec, "float array (n,)", true)));
+          keep(fieldDoc(spec, "float array (n,), read-only: assign the whole array", true)));
     } else {
       constexpr int N = F::SizeAtCompileTime;
       cls_.def_prop_rw(
-          spec.name, [m](const T& o) { return F(o.*m); },
+          spec.name, [m](const T& o) { return readOnly(o.*m); },
           [m, key, spec](T& o, nb::handle h) {
             const Vec x = vecArg(key.c_str(), h, N, false);
             checkVector(key, x, spec, N);
             o.*m = x;
           },
-          keep(fieldDoc(spec, "float array (" + std::to_string(N) + ",)", true)));
+          keep(fieldDoc(spec, "float array (" + std::to_string(N) + ",), read-only: assign the whole array", true)));
     }
   }
   template <class E>
@@ -259,7 +301,11 @@ nb::class_<T> bindParams(nb::module_& m, const char* name, const char* path, con
   }, "{field path: value}, every field of the description");
   cls.def("__copy__", [](const T& o) { return T(o); });
   cls.def("__deepcopy__", [](const T& o, nb::handle) { return T(o); }, "memo"_a);
-  cls.def("__eq__", [](const T& a, const T& b) { return firstDifference(a, b).empty(); });
+  cls.def("__eq__", [](const T& a, nb::handle b) -> nb::object {
+    if (!nb::isinstance<T>(b)) return nb::borrow(Py_NotImplemented);
+    return nb::bool_(firstDifference(a, nb::cast<const T&>(b)).empty());
+  }, nb::arg("other").none());
+  cls.attr("__hash__") = nb::none();  // mutable, compared by value: not hashable
   cls.def("__repr__", [name](const T& o) {
     nb::dict d;
     DictVisitor<T> dv(o, "", d);
@@ -278,10 +324,13 @@ const char* frameStatusName(FrameStatus s) {
   return "unknown";
 }
 
+/// The reasons for which an engaged supervisor may be stopped (not none, not the faults').
 StopReason stopReasonFrom(const std::string& name) {
-  for (int i = 0; i <= static_cast<int>(StopReason::kInvalidReference); ++i)
-    if (name == toString(static_cast<StopReason>(i))) return static_cast<StopReason>(i);
-  argError("reason: not a stop reason (got '" + name + "')");
+  for (StopReason r : {StopReason::kReleased, StopReason::kLawUnusable, StopReason::kOverSpeed, StopReason::kOverForce,
+                       StopReason::kJointLimit, StopReason::kCameraTimeout})
+    if (name == toString(r)) return r;
+  argError("reason: must be one of released | law_unusable | over_speed | over_force | joint_limit | camera_timeout "
+           "(got '" + name + "'; faults go through the pipeline)");
 }
 
 /// One cycle's PipelineOutput, with the residual it used (a copy: Python keeps it).
@@ -412,14 +461,15 @@ void bindObserver(nb::module_& m) {
   nb::class_<PyObserver>(m, "ResidualObserver", "The momentum residual r, eq. (7); keeps its state.")
       .def(
           "__init__",
-          [](PyObserver* o, int n, nb::handle gain, double dt, const std::optional<ResidualObserverParams>& params) {
+          [](PyObserver* o, int n, nb::handle gain, const std::optional<double>& dt,
+             const std::optional<ResidualObserverParams>& params) {
             checkedN(n, 1);  // before the gain's shape, which depends on it
             if (params && !gain.is_none()) argError("gain: give the gain or params, not both");
             ResidualObserverParams p = params ? *params : ResidualObserverParams{};
             if (!params) p.gain = vecArg("gain", gain, n);
-            new (o) PyObserver(n, p, dt);
+            new (o) PyObserver(n, p, periodArg(dt));
           },
-          "n"_a, "gain"_a = nb::none(), "dt"_a = 1e-3, "params"_a = nb::none(),
+          "n"_a, "gain"_a = nb::none(), "dt"_a = nb::none(), "params"_a = nb::none(),
           "gain: K_I [1/s] per joint (the other parameters their defaults, tare_time 0.2 s included), or params: "
           "a ResidualObserverParams; dt [s].")
       .def(
@@ -495,20 +545,25 @@ void bindController(nb::module_& m) {
   nb::class_<PyController>(m, "HybridController", "The hybrid force/velocity law, eqs. (16)-(23) corrected.")
       .def(
           "__init__",
-          [](PyController* c, int n, const std::optional<HybridControllerParams>& params, double dt,
-             double observer_rate, bool include_gravity, const std::optional<sim::Scenario>& s) {
+          [](PyController* c, int n, const std::optional<HybridControllerParams>& params, const std::optional<double>& dt,
+             const std::optional<double>& observer_rate, const std::optional<bool>& include_gravity,
+             const std::optional<sim::Scenario>& s) {
             checkedN(n, 1);  // before the defaults, which are sized by it
-            if (s && params) argError("params: give params or a scenario, not both");
             if (s) {
+              scenarioExcludes("params", params.has_value());
+              scenarioExcludes("dt", dt.has_value());
+              scenarioExcludes("observer_rate", observer_rate.has_value());
+              scenarioExcludes("include_gravity", include_gravity.has_value());
               new (c) PyController(n, s->controller.control, s->dt, s->controller.observer.gain.minCoeff(),
                                    !s->controller.robot_compensates_gravity);
               return;
             }
-            new (c) PyController(n, params ? *params : defaultsFor<HybridControllerParams>(n), dt, observer_rate,
-                                 include_gravity);
+            if (!observer_rate) argError("observer_rate: the residual's gain K_I [1/s] must be given (the lag of F_hat), or a scenario");
+            new (c) PyController(n, params ? *params : defaultsFor<HybridControllerParams>(n), periodArg(dt), *observer_rate,
+                                 include_gravity.value_or(false));
           },
-          "n"_a, "params"_a = nb::none(), "dt"_a = 1e-3, "observer_rate"_a = 50.0, "include_gravity"_a = false,
-          "scenario"_a = nb::none(),
+          "n"_a, "params"_a = nb::none(), "dt"_a = nb::none(), "observer_rate"_a = nb::none(),
+          "include_gravity"_a = nb::none(), "scenario"_a = nb::none(),
           "params: HybridControllerParams (else the defaults); dt [s]; observer_rate [1/s]: the residual's gain K_I, "
           "the lag of F_hat; include_gravity: add g(q) (false: the robot compensates it). A scenario gives all four "
           "as the pipeline would.")
@@ -546,10 +601,10 @@ void bindSupervisor(nb::module_& m) {
   nb::class_<PySupervisor>(m, "Supervisor", "Engage / stop / hold logic, with the safety limits.")
       .def(
           "__init__",
-          [](PySupervisor* s, const std::optional<SupervisorParams>& params, double dt) {
-            new (s) PySupervisor{Supervisor(params ? *params : SupervisorParams{}, dt), {}};
+          [](PySupervisor* s, const std::optional<SupervisorParams>& params, const std::optional<double>& dt) {
+            new (s) PySupervisor{Supervisor(params ? *params : SupervisorParams{}, periodArg(dt)), {}};
           },
-          "params"_a = nb::none(), "dt"_a = 1e-3, "params: SupervisorParams (else the defaults); dt [s].")
+          "params"_a = nb::none(), "dt"_a = nb::none(), "params: SupervisorParams (else the defaults); dt [s], required.")
       .def(
           "step",
           [](PySupervisor& s, double force, double F_d, bool observer_ready, bool contact_available, int rank,
@@ -595,7 +650,11 @@ void bindScenario(nb::module_& m) {
       .def_ro("urdf", &sim::Scenario::urdf)
       .def_ro("duration", &sim::Scenario::duration)
       .def_ro("dt", &sim::Scenario::dt, "control period [s]")
-      .def_prop_ro("controller", [](const sim::Scenario& s) { return s.controller; }, "its PipelineParams (a copy)")
+      .def_prop_rw(
+          "controller", [](sim::Scenario& s) -> PipelineParams& { return s.controller; },
+          [](sim::Scenario& s, const PipelineParams& p) { s.controller = p; }, nb::rv_policy::reference_internal,
+          "its PipelineParams, in place: s.controller.supervisor.rest_time = 0.08 changes what run_scenario(s) "
+          "runs (checked again when the pipeline is built)")
       .def_prop_ro("model", [](const sim::Scenario& s) { return std::const_pointer_cast<RobotModel>(s.model); },
                    "its RobotModel (parsed once at load, with the armature)")
       .def_prop_ro("armature", [](const sim::Scenario& s) { return Vec(s.armature); });
@@ -637,15 +696,15 @@ void bindPipelineClass(nb::module_& m) {
       .def_prop_ro("contact_point", [](const PyOutput& o) { return Eigen::Vector3d(o.out.contact.p_link); }, "[m, link frame]")
       .def_prop_ro("x_c", [](const PyOutput& o) { return Eigen::Vector3d(o.out.x_c); }, "[m, world]")
       .def_prop_ro("xdot_c", [](const PyOutput& o) { return Eigen::Vector3d(o.out.xdot_c); }, "[m/s, world]")
-      .def_prop_ro("a_c", [](const PyOutput& o) { return Eigen::Vector3d(o.out.control.a_c); }, "task-frame acceleration command [m/s^2]")
-      .def_prop_ro("tx_dot", [](const PyOutput& o) { return Eigen::Vector3d(o.out.control.tx_dot); }, "contact velocity, task frame [m/s]")
-      .def_prop_ro("nu", [](const PyOutput& o) { return Eigen::Vector2d(o.out.control.nu); }, "(u, v) velocity [m/s]")
-      .def_prop_ro("e_f", [](const PyOutput& o) { return o.out.control.e_f; }, "F_d - |F_hat| [N]")
-      .def_prop_ro("lambda_min", [](const PyOutput& o) { return o.out.control.lambda_min; }, "[1/kg]")
+      .def_prop_ro("a_c", [](const PyOutput& o) { return Eigen::Vector3d(o.out.control.a_c); }, "task-frame acceleration command [m/s^2] (the law's: valid while engaged, else its last value)")
+      .def_prop_ro("tx_dot", [](const PyOutput& o) { return Eigen::Vector3d(o.out.control.tx_dot); }, "contact velocity, task frame [m/s] (valid while engaged)")
+      .def_prop_ro("nu", [](const PyOutput& o) { return Eigen::Vector2d(o.out.control.nu); }, "(u, v) velocity [m/s] (valid while engaged)")
+      .def_prop_ro("e_f", [](const PyOutput& o) { return o.out.control.e_f; }, "F_d - |F_hat| [N] (valid while engaged)")
+      .def_prop_ro("lambda_min", [](const PyOutput& o) { return o.out.control.lambda_min; }, "[1/kg] (valid while engaged)")
       .def_prop_ro("windup", [](const PyOutput& o) { return o.out.control.windup; })
       .def_prop_ro("force_speed_limited", [](const PyOutput& o) { return o.out.control.force_speed_limited; })
       .def_prop_ro("K_hat", [](const PyOutput& o) { return o.out.control.K_hat; }, "estimated contact stiffness [N/m] (engaged)")
-      .def_prop_ro("k_f_scale", [](const PyOutput& o) { return o.out.control.k_f_scale; }, "force-gain scale in (0, 1]")
+      .def_prop_ro("k_f_scale", [](const PyOutput& o) { return o.out.control.k_f_scale; }, "force-gain scale in (0, 1] (valid while engaged)")
       .def_prop_ro("torque_saturated", [](const PyOutput& o) { return o.out.torque_saturated; })
       .def_prop_ro("F_d", [](const PyOutput& o) { return o.out.F_d; }, "desired force used, after the cap [N]")
       .def_prop_ro("F_d_capped", [](const PyOutput& o) { return o.out.F_d_capped; })
@@ -656,19 +715,28 @@ void bindPipelineClass(nb::module_& m) {
       .def(
           "__init__",
           [](PyPipeline* p, const std::shared_ptr<RobotModel>& model, const std::optional<PipelineParams>& params,
-             double dt, const std::optional<sim::Scenario>& s) {
-            if (s && params) argError("params: give params or a scenario, not both");
-            if (s) new (p) PyPipeline(model, s->controller, s->dt);
-            else new (p) PyPipeline(model, params ? *params : PipelineParams::defaults(model->n()), dt);
+             const std::optional<double>& dt, const std::optional<sim::Scenario>& s) {
+            if (s) {
+              scenarioExcludes("params", params.has_value());
+              scenarioExcludes("dt", dt.has_value());
+              if (model && model.get() != s->model.get())
+                argError("model: not the scenario's robot model; omit it or give scenario.model (the scenario's URDF "
+                         "with its armature)");
+              new (p) PyPipeline(std::const_pointer_cast<RobotModel>(s->model), s->controller, s->dt);
+              return;
+            }
+            if (!model) argError("model: a RobotModel must be given, or a scenario");
+            new (p) PyPipeline(model, params ? *params : PipelineParams::defaults(model->n()), periodArg(dt));
           },
-          "model"_a, "params"_a = nb::none(), "dt"_a = 1e-3, "scenario"_a = nb::none(),
-          "params: PipelineParams (else PipelineParams.defaults(model.n)); dt: the control period [s]. A scenario "
-          "gives both.")
+          "model"_a.none() = nb::none(), "params"_a = nb::none(), "dt"_a = nb::none(), "scenario"_a = nb::none(),
+          "model: a RobotModel; params: PipelineParams (else PipelineParams.defaults(model.n)); dt: the control "
+          "period [s], required. Or scenario=: its model, parameters and period.")
       .def("update", &PyPipeline::update, "q"_a, "dq"_a, "tau_msr"_a, "g_robot"_a, "contact_link"_a = 0,
            "contact_point"_a = nb::none(), "contact_age"_a = 0.0, "F_d"_a = 15.0,
            "nu_d"_a = Eigen::Vector2d::Zero(), "dnu_d"_a = Eigen::Vector2d::Zero(),
            "One cycle; returns a PipelineOutput (tau, mode, stop_reason, engage_blocker, F_hat, ...).")
-      .def_prop_ro("params", [](const PyPipeline& p) { return p.pipe->params(); }, "its PipelineParams (a copy)")
+      .def("copy_params", [](const PyPipeline& p) { return p.pipe->params(); },
+           "a copy of its PipelineParams (the pipeline's own are fixed at construction)")
       .def_prop_ro("dt", [](const PyPipeline& p) { return p.pipe->dt(); })
       .def("reset", [](PyPipeline& p) { p.pipe->reset(); });
 

@@ -9,17 +9,10 @@ bool Range::contains(double x) const {
   return std::isfinite(x) && (lo_open ? x > lo : x >= lo) && (hi_open ? x < hi : x <= hi);
 }
 
-std::string Range::text() const {
-  std::ostringstream os;
-  os.precision(12);
-  os << (lo_open ? "(" : "[") << lo << ", " << hi << (hi_open ? ")" : "]");
-  return os.str();
-}
+std::string Range::text() const { return rangeText(lo, hi, lo_open, hi_open); }
 
 void checkNumber(const std::string& key, double x, const FieldSpec& spec) {
-  if (spec.range.contains(x)) return;
-  const std::string unit = spec.unit[0] ? std::string(" ") + spec.unit : std::string();
-  throw ConfigError(key + ": must be a finite number in " + spec.range.text() + unit + " (got " + detail::str(x) + ")");
+  if (!spec.range.contains(x)) throwRange(key, x, spec.range.text(), spec.unit);
 }
 
 void checkInteger(const std::string& key, double x, const FieldSpec& spec) {

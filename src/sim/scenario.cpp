@@ -4,6 +4,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -507,10 +508,18 @@ std::map<std::string, YAML::Node> collectValues(const YAML::Node& root,
   std::map<std::string, YAML::Node> values;
   for (const auto& [key, f] : found) values[key] = f.node;
   for (const auto& [key, text] : overrides) {
+    YAML::Node node;
     try {
-      values[key] = YAML::Load(text);
+      node = YAML::Load(text);
     } catch (const YAML::Exception& e) {
       throw ConfigError(key + ": --set value is not valid YAML ('" + text + "')");
+    }
+    if (node.IsMap()) {  // a section: --set controller.observer={gain: 40} sets controller.observer.gain
+      std::map<std::string, Found> nested;
+      flatten(node, key, nested);
+      for (const auto& [k, f] : nested) values[k] = f.node;
+    } else {
+      values[key] = node;
     }
   }
   return values;
@@ -524,6 +533,9 @@ void checkKnown(const std::map<std::string, YAML::Node>& values) {
     (void)node;
     if (const auto r = removedKeys().find(key); r != removedKeys().end()) throw ConfigError(key + ": " + r->second);
     if (!known.count(key)) {
+      const auto inside = std::find_if(known.begin(), known.end(), [&](const std::string& k) { return k.rfind(key + ".", 0) == 0; });
+      if (inside != known.end())
+        throw ConfigError(key + ": is a section, not a value: give its keys (e.g. " + *inside + "; docs/parameters.md)");
       std::string hint;
       const std::string section = key.substr(0, key.rfind('.') == std::string::npos ? 0 : key.rfind('.'));
       for (const auto& k : known)

@@ -36,7 +36,7 @@ def test_python_run_of_experiment_1_matches_the_cli(tmp_path):
 
 def test_estimator_and_frame_from_python_equal_the_pipelines():
     model = hfvc.RobotModel.from_urdf(str(ROOT / "models" / "lwr4.urdf"))
-    pipe = hfvc.Pipeline(model)
+    pipe = hfvc.Pipeline(model, dt=1e-3)
     data = hfvc.RobotData(model)
     est = hfvc.ForceEstimator(model.n)
     frame = hfvc.TaskFrame()
@@ -72,7 +72,7 @@ def test_bad_input_raises_value_error_naming_it():
     with pytest.raises(ValueError, match=r"^controller\.control\.k_ff: unknown key"):
         hfvc.load(EXP1, {"controller.control.k_ff": "1"})
     model = hfvc.RobotModel.from_urdf(str(ROOT / "models" / "lwr4.urdf"))
-    pipe = hfvc.Pipeline(model)
+    pipe = hfvc.Pipeline(model, dt=1e-3)
     with pytest.raises(ValueError, match=r"^q: expected shape \(7,\) \(got \(6,\)\)"):
         pipe.update(np.zeros(6), np.zeros(7), np.zeros(7), np.zeros(7))
     with pytest.raises(ValueError, match=r"^link: must be in \[1, 7\]"):
@@ -94,7 +94,7 @@ def test_the_stages_compose_into_the_pipelines_chain():
     push = np.array([0.0, 12.0, 0.0])
     op = hfvc.ResidualObserverParams()
     op.gain, op.tare_time = np.full(7, 50.0), 0.0  # pushed from the start: no start-up tare
-    obs = hfvc.ResidualObserver(7, params=op)
+    obs = hfvc.ResidualObserver(7, params=op, dt=1e-3)
     for _ in range(600):  # 0.6 s at 50/s: e^-30
         r = obs.update(data.p, data.g - data.J_c.T @ push, data.CTdq - data.g)
     np.testing.assert_allclose(r, data.J_c.T @ push, atol=1e-9)  # the external torque J_c^T F
@@ -106,7 +106,7 @@ def test_the_stages_compose_into_the_pipelines_chain():
     ctrl.reset(Q0)
     tau = ctrl.compute(data, Q0, zero, R, F, 15.0, np.zeros(2), np.zeros(2))
     assert tau is not None and np.all(np.isfinite(tau))
-    sup = hfvc.Supervisor()
+    sup = hfvc.Supervisor(dt=1e-3)
     modes = [sup.step(force=12.0)[0] for _ in range(5)]
     assert modes[-1] == "engaged"
 
@@ -168,10 +168,10 @@ def test_a_pipeline_is_built_and_tuned_from_python_without_a_scenario():
         p.observer.gain = [50, 50, -1, 50, 50, 50, 50]
     p.max_desired_force = 90.0             # within its own range, but above supervisor.max_force
     with pytest.raises(ValueError, match=r"^max_desired_force: must be below supervisor\.max_force \(got 90 >= 80\)"):
-        hfvc.Pipeline(model, p)
+        hfvc.Pipeline(model, p, dt=1e-3)
     p.max_desired_force = 50.0
     pipe = hfvc.Pipeline(model, p, dt=2e-3)
-    assert pipe.dt == 2e-3 and pipe.params == p and pipe.params.supervisor.rest_time == 0.08
+    assert pipe.dt == 2e-3 and pipe.copy_params() == p and pipe.copy_params().supervisor.rest_time == 0.08
     with pytest.raises(ValueError, match=r"^dt: must be a finite number in \[1e-05, 0.1\] s \(got 0\)"):
         hfvc.Pipeline(model, p, dt=0.0)
     out = pipe.update(Q0, np.zeros(7), np.zeros(7), np.zeros(7))
@@ -183,4 +183,60 @@ def test_a_pipeline_is_built_and_tuned_from_python_without_a_scenario():
     # a scenario's parameters are a PipelineParams too
     s = hfvc.load(EXP1)
     assert s.controller.observer.velocity == "central_difference" and s.dt == 1e-3
-    assert hfvc.Pipeline(model, scenario=s).params == s.controller
+    assert hfvc.Pipeline(scenario=s).copy_params() == s.controller
+    assert hfvc.Pipeline(s.model, scenario=s).dt == s.dt
+
+
+def test_python_parameter_mistakes_are_errors_not_silent():
+    """What a careful user tries (issue 13's review): each is refused with the path, or works."""
+    p = hfvc.PipelineParams.defaults(7)
+    with pytest.raises(ValueError, match="read-only"):
+        p.control.K_nu[0] = 99.0          # an in-place edit of a copy: refused, not lost
+    with pytest.raises(ValueError, match="read-only"):
+        p.observer.gain[:] = 10.0
+    p.control.K_nu = [99.0, 60.0]         # the whole attribute: written
+    assert list(p.control.K_nu) == [99.0, 60.0]
+    for value in ("3", None, True, np.array([0.1])):
+        with pytest.raises(ValueError, match=r"^supervisor\.rest_time: must be a number"):
+            p.supervisor.rest_time = value
+    with pytest.raises(ValueError, match=r"^robot_compensates_gravity: must be True or False"):
+        p.robot_compensates_gravity = 1
+    p.robot_compensates_gravity = np.bool_(False)
+    assert p.robot_compensates_gravity is False
+    with pytest.raises(ValueError, match=r"^contact_fixes: must be a number"):
+        p.contact_fixes = True
+    with pytest.raises(ValueError, match=r"^contact_fixes: must be an integer in \[0, 1000000\] \(got 1.5\)"):
+        p.contact_fixes = 1.5
+    p.contact_fixes = np.int64(10)
+    assert p.contact_fixes == 10
+    assert (p == None) is False and p != 3  # noqa: E711
+    with pytest.raises(TypeError):
+        hash(p)                            # mutable, compared by value
+    # a scenario's parameters are changed in place, and the run uses them
+    s = hfvc.load(EXP1)
+    s.controller.supervisor.rest_time = 0.07
+    assert s.controller.supervisor.rest_time == 0.07
+    model = s.model
+    # scenario= fixes the model, the parameters and the period: giving them too is an error
+    with pytest.raises(ValueError, match=r"^dt: given together with scenario="):
+        hfvc.Pipeline(scenario=s, dt=0.01)
+    with pytest.raises(ValueError, match=r"^model: not the scenario's robot model"):
+        hfvc.Pipeline(hfvc.RobotModel.from_urdf(str(ROOT / "models" / "lwr4.urdf")), scenario=s)
+    for kw in ({"dt": 0.01}, {"observer_rate": 3.0}, {"include_gravity": True}):
+        with pytest.raises(ValueError, match=rf"^{list(kw)[0]}: given together with scenario="):
+            hfvc.HybridController(7, scenario=s, **kw)
+    # the period is never a silent default
+    for make in (lambda: hfvc.Pipeline(model), lambda: hfvc.Supervisor(),
+                 lambda: hfvc.ResidualObserver(7, np.full(7, 50.0)),
+                 lambda: hfvc.HybridController(7, observer_rate=50.0)):
+        with pytest.raises(ValueError, match=r"^dt: the control period \[s\] must be given"):
+            make()
+    with pytest.raises(ValueError, match=r"^reason: must be one of released"):
+        hfvc.Supervisor(dt=1e-3).stop("none")
+
+
+def test_set_takes_a_section_and_names_a_section_given_as_a_value(tmp_path):
+    s = hfvc.load(EXP1, {"controller.observer": "{gain: 40, tare_time: 0.3}"})
+    assert np.all(s.controller.observer.gain == 40.0) and s.controller.observer.tare_time == 0.3
+    with pytest.raises(ValueError, match=r"^controller\.supervisor: is a section, not a value: give its keys \(e\.g\. controller\.supervisor\."):
+        hfvc.load(EXP1, {"controller.supervisor": "~"})

@@ -36,7 +36,7 @@ def frame_R():
 
 
 def controller_compute(**a):
-    c = hfvc.HybridController(7)
+    c = hfvc.HybridController(7, dt=1e-3, observer_rate=50.0)
     c.reset(Q0)
     return c.compute(ready_data(), a["q"], a["dq"], a["R"], a["F_hat"], 15.0, a["nu_d"], a["dnu_d"])
 
@@ -49,9 +49,9 @@ CALLABLES = {
     "compute_contact_kinematics": (
         lambda **a: (lambda d: (hfvc.compute_contact_kinematics(MODEL, d, 6, a["p_link"]), d.J_c)[1])(ready_data()),
         {"p_link": POINT}),
-    "ResidualObserver": (lambda **a: hfvc.ResidualObserver(7, a["gain"]).update(np.ones(7), np.ones(7), np.ones(7)),
+    "ResidualObserver": (lambda **a: hfvc.ResidualObserver(7, a["gain"], dt=1e-3).update(np.ones(7), np.ones(7), np.ones(7)),
                          {"gain": np.full(7, 50.0)}),
-    "ResidualObserver.update": (lambda **a: hfvc.ResidualObserver(7, np.full(7, 50.0)).update(a["p"], a["tau"], a["beta"]),
+    "ResidualObserver.update": (lambda **a: hfvc.ResidualObserver(7, np.full(7, 50.0), dt=1e-3).update(a["p"], a["tau"], a["beta"]),
                                 {"p": np.full(7, 0.1), "tau": np.full(7, 2.0), "beta": np.full(7, -1.0)}),
     "ForceEstimator.estimate": (lambda **a: hfvc.ForceEstimator(7).estimate(a["J_c"], a["r"])["F"],
                                 {"J_c": ready_data().J_c, "r": np.linspace(-1, 1, 7)}),
@@ -59,7 +59,7 @@ CALLABLES = {
     "HybridController.reset": (lambda **a: (lambda c: (c.reset(a["q"]), c.compute(ready_data(), Q0, DQ, frame_R(),
                                                                                    np.array([3.0, 12.0, -2.0]), 15.0,
                                                                                    np.zeros(2), np.zeros(2)))[1])(
-                                   hfvc.HybridController(7)), {"q": Q0}),
+                                   hfvc.HybridController(7, dt=1e-3, observer_rate=50.0)), {"q": Q0}),
     "HybridController.compute": (controller_compute, {"q": Q0, "dq": DQ, "R": frame_R(), "F_hat": np.array([3.0, 12.0, -2.0]),
                                                       "nu_d": np.array([0.015, 0.03]), "dnu_d": np.zeros(2)}),
 }
@@ -74,7 +74,7 @@ def fields(out):
 
 
 def pipeline_update(**a):
-    return fields(hfvc.Pipeline(MODEL).update(a["q"], a["dq"], a["tau_msr"], a["g_robot"], contact_link=6,
+    return fields(hfvc.Pipeline(MODEL, dt=1e-3).update(a["q"], a["dq"], a["tau_msr"], a["g_robot"], contact_link=6,
                                               contact_point=a["contact_point"], nu_d=a["nu_d"], dnu_d=a["dnu_d"]))
 
 
@@ -160,7 +160,7 @@ def test_size_mismatch_between_objects_is_an_error():
     with pytest.raises(ValueError, match="^data: was made for another RobotModel"):
         hfvc.compute_dynamics(panda, hfvc.RobotData(MODEL), Q0, DQ)  # same n, another model
     with pytest.raises(ValueError, match="^HybridController: made for 6 joints, given data for 7"):
-        hfvc.HybridController(6).compute(ready_data(), np.zeros(6), np.zeros(6), frame_R(), np.ones(3), 15.0,
+        hfvc.HybridController(6, dt=1e-3, observer_rate=50.0).compute(ready_data(), np.zeros(6), np.zeros(6), frame_R(), np.ones(3), 15.0,
                                          np.zeros(2), np.zeros(2))
     with pytest.raises(ValueError, match=r"^n: must be in \[3, 1000\]"):
         hfvc.ForceEstimator(2)
@@ -174,9 +174,9 @@ def test_size_mismatch_between_objects_is_an_error():
 
 
 def test_pipeline_reports_an_out_of_range_link_with_its_own_reason():
-    out = hfvc.Pipeline(MODEL).update(Q0, np.zeros(7), np.zeros(7), np.zeros(7), contact_link=9, contact_point=POINT)
+    out = hfvc.Pipeline(MODEL, dt=1e-3).update(Q0, np.zeros(7), np.zeros(7), np.zeros(7), contact_link=9, contact_point=POINT)
     assert (out.mode, out.stop_reason) == ("fault", "invalid_contact")
-    out = hfvc.Pipeline(MODEL).update(Q0, np.full(7, 1e155), np.zeros(7), np.zeros(7))  # the reviewer's case
+    out = hfvc.Pipeline(MODEL, dt=1e-3).update(Q0, np.full(7, 1e155), np.zeros(7), np.zeros(7))  # the reviewer's case
     assert (out.mode, out.stop_reason) == ("fault", "implausible_input")
     assert np.all(np.isfinite(out.tau)) and not np.any(out.tau)
 
@@ -188,12 +188,12 @@ def test_finite_but_huge_jacobian_gives_a_clean_refusal():
 
 
 def test_pipeline_reports_a_non_positive_desired_force_as_an_invalid_reference():
-    out = hfvc.Pipeline(MODEL).update(Q0, np.zeros(7), np.zeros(7), np.zeros(7), F_d=0.0)
+    out = hfvc.Pipeline(MODEL, dt=1e-3).update(Q0, np.zeros(7), np.zeros(7), np.zeros(7), F_d=0.0)
     assert (out.mode, out.stop_reason) == ("fault", "invalid_reference")
 
 
 def test_supervisor_returns_the_stop_reason_of_the_same_step():
-    sup = hfvc.Supervisor()
+    sup = hfvc.Supervisor(dt=1e-3)
     for _ in range(5):
         sup.step(force=12.0)
     assert sup.step(force=80.01) == ("stopping", "over_force")

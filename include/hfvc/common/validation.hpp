@@ -27,15 +27,23 @@ std::string str(const T& v) {
 }
 }  // namespace detail
 
+/// "(lo, hi]": an interval as every range error prints it (also Range::text()).
+inline std::string rangeText(double lo, double hi, bool lo_open, bool hi_open) {
+  return std::string(lo_open ? "(" : "[") + detail::str(lo) + ", " + detail::str(hi) + (hi_open ? ")" : "]");
+}
+
+/// The one range message: "<key>: must be a finite number in <range>[ <unit>] (got <value>)".
+[[noreturn]] inline void throwRange(const std::string& key, double v, const std::string& range, const std::string& unit) {
+  throw ConfigError(key + ": must be a finite number in " + range + (unit.empty() ? "" : " " + unit) + " (got " +
+                    detail::str(v) + ")");
+}
+
 /// Requires lo < v (lo_open) or lo <= v, and v <= hi (finite); throws ConfigError otherwise.
+/// For structs without a describe() (the simulation's); described ones use checkNumber().
 inline void requireRange(const std::string& key, double v, double lo, double hi, bool lo_open = true,
                          const std::string& unit = "") {
   const bool ok = std::isfinite(v) && (lo_open ? v > lo : v >= lo) && v <= hi;
-  if (!ok) {
-    std::string range = std::string(lo_open ? "(" : "[") + detail::str(lo) + ", " + detail::str(hi) + "]";
-    throw ConfigError(key + ": must be a finite number in " + range + (unit.empty() ? "" : " " + unit) +
-                      " (got " + detail::str(v) + ")");
-  }
+  if (!ok) throwRange(key, v, rangeText(lo, hi, lo_open, false), unit);
 }
 
 inline void requirePositive(const std::string& key, double v, const std::string& unit = "",

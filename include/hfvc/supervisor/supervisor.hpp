@@ -138,7 +138,7 @@ struct SupervisorState {
 class Supervisor {
  public:
   /// Validates; throws ConfigError. dt: the period of step() [s], [1e-5, 0.1].
-  explicit Supervisor(SupervisorParams params = {}, double dt = 1e-3);
+  Supervisor(SupervisorParams params, double dt);
   /// Advances one period: writes s.engage_blocker, and returns the new mode; sets s.entered
   /// when it changed. Called once per cycle. No allocation.
   Mode step(SupervisorState& s, const SupervisorInput& in) const;
