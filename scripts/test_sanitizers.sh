@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The sanitizer job: builds the library and the boundary tests with AddressSanitizer and
 # UndefinedBehaviorSanitizer (HFVC_SANITIZE=ON) in build-sanitize/, then runs the fuzzers
-# (10^6 update() cycles, mutated scenario files) and the pipeline, supervisor and real-time
+# (10^6 update() cycles, mutated scenario files) and the pipeline, supervisor, real-time and parameter
 # tests under them. Any sanitizer report fails the run. Called by .ci/run after the test command.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -15,7 +15,7 @@ MUJOCO_DIR="$("$PY" -c 'import mujoco, os; print(os.path.dirname(mujoco.__file__
 cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="-O1 -g1" \
   -DHFVC_SANITIZE=ON -DHFVC_BUILD_BENCH=OFF -DHFVC_BUILD_PYTHON=ON -DPython_EXECUTABLE="$PY" \
   -DCMAKE_PREFIX_PATH="$CMEEL_PREFIX" -DHFVC_MUJOCO_DIR="$MUJOCO_DIR" -DHFVC_PYTHON="$PY" > /dev/null
-targets=(test_fuzz test_pipeline test_supervisor test_realtime)
+targets=(test_fuzz test_scenario_fuzz test_pipeline test_supervisor test_realtime test_params)
 cmake --build "$BUILD" --target "${targets[@]}" _hfvc
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
