@@ -365,3 +365,49 @@ TEST(Pipeline, ForceIntegralRemovesTheSteadyErrorAgainstAMovingStiffHand) {
   RecordProperty("mean_force_error_with_integral", std::to_string(mean_error[1]));
   RecordProperty("mean_force_error_without", std::to_string(mean_error[0]));
 }
+
+// Anti-windup is the law's input "the last torque was clipped", and the law's own: a hold
+// torque clipped in idle must not freeze the integrals of the first engaged cycle. Joint 7's
+// torque limit is lowered to 0.01 N m and it turns at 1 rad/s throughout, so the idle hold's
+// damping (0.03 N m) is clipped on every cycle before engagement.
+TEST(Pipeline, TheLawsIntegralsStartAtEngagementWhateverTheHoldDidBefore) {
+  const RobotModel lwr4 = RobotModel::fromUrdf(test::lwr4Urdf());
+  pinocchio::Model pm = lwr4.pinocchio();
+  pm.effortLimit[6] = 0.01;  // [N m]
+  std::vector<std::vector<LinkCylinder>> geometry;
+  for (int k = 1; k <= 7; ++k) geometry.push_back(lwr4.linkGeometry(k));
+  const RobotModel model(pm, geometry);
+  Pipeline pipe(model, PipelineParams::defaults(7), 1e-3);
+  RobotData data(model);
+  const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
+  const ContactPoint c{6, Eigen::Vector3d(0.0, -0.065, 0.04)};
+  computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
+  computeContactKinematics(model, data, c);
+  ASSERT_LT(std::abs(data.g[6]), 0.005);  // joint 7 can hold the posture
+  Measurements m;
+  m.resize(7);
+  m.q = q;
+  m.dq.setZero();
+  m.dq[6] = 1.0;  // joint 7 does not move the link-6 contact
+  m.g_robot = data.g;
+  m.contact_valid = true;
+  m.contact = c;
+  ControlReference ref;
+  ref.nu_d << 0.015, 0.03;
+  const Eigen::Vector3d push(0.0, 12.0, 0.0);
+  bool clipped_before = false;
+  for (int k = 0; k < 1000; ++k) {
+    m.tau_msr = k < 300 ? data.g : Eigen::VectorXd(data.g - data.J_c.transpose() * push);
+    const PipelineOutput& out = pipe.update(m, ref);
+    if (out.mode == Mode::kEngaged) {
+      ASSERT_TRUE(out.mode_changed) << "engaged at cycle " << k;
+      EXPECT_TRUE(clipped_before);  // the hold torque was clipped on the cycle before
+      // the first engaged cycle integrated nu_d - nu (nu = 0: the contact point is at rest)
+      const Eigen::Vector2d e = pipe.controllerState().e_nu;
+      EXPECT_NEAR(e.norm(), 1e-3 * ref.nu_d.norm(), 1e-9) << e.transpose();
+      return;
+    }
+    clipped_before = out.torque_saturated;
+  }
+  FAIL() << "never engaged";
+}

@@ -171,6 +171,8 @@ class Pipeline {
   const RobotData& data() const { return data_; }
   const ResidualObserverState& observerState() const { return obs_state_; }
   const HybridController& controller() const { return controller_; }
+  const HybridControllerState& controllerState() const { return ctrl_state_; }
+  const SupervisorState& supervisorState() const { return sup_state_; }
   const PipelineOutput& output() const { return out_; }
 
  private:
