@@ -5,7 +5,9 @@
 //   template <class V> static void describe(V& v) {
 //     v(&SupervisorParams::engage_force, {"engage_force", "N", above(0, 1e3), "engage above this |F_hat|"});
 //     v.group(&PipelineParams::supervisor, "supervisor");       // a nested struct
-//     v.rule("max_force", [](const SupervisorParams& p) { ... });  // a check across fields
+//     v.rule("max_force", [](const SupervisorParams& p, const std::string& at) {  // across fields:
+//       return p.max_force > p.engage_force ? "" : "must exceed " + at + "engage_force ...";  // "" = ok
+//     });
 //   }
 //
 // and everything else is derived from that list by a visitor: validate() and its messages
