@@ -1,7 +1,6 @@
 #include "hfvc/common/params.hpp"
 
 #include <cmath>
-#include <sstream>
 
 namespace hfvc {
 
@@ -22,8 +21,7 @@ void checkInteger(const std::string& key, double x, const FieldSpec& spec) {
 
 void checkVector(const std::string& key, const Eigen::Ref<const Eigen::VectorXd>& x, const FieldSpec& spec,
                  Eigen::Index n) {
-  if (n >= 0 && x.size() != n)
-    throw ConfigError(key + ": must have " + std::to_string(n) + " entries (got " + std::to_string(x.size()) + ")");
+  if (n >= 0) requireSize(key, x.size(), n);
   for (Eigen::Index i = 0; i < x.size(); ++i) checkNumber(key + "[" + std::to_string(i) + "]", x[i], spec);
 }
 

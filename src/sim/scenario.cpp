@@ -100,78 +100,8 @@ struct Schema {
   }
 };
 
-/// Adds one entry per field of a described struct T (common/params.hpp), reached from the
-/// Scenario by `get`; keys are prefix + the field's path.
-template <class T>
-class SchemaBuilder {
- public:
-  using Get = std::function<T&(Scenario&)>;
-  SchemaBuilder(Schema& schema, std::string prefix, Get get) : S_(schema), prefix_(std::move(prefix)), get_(std::move(get)) {}
-
-  template <class F>
-  void operator()(F T::*m, const FieldSpec& spec) const {
-    const std::string key = prefix_ + spec.name;
-    const Get get = get_;
-    S_.add({key, typeName<F>(), spec.unit, "", rangeOf<F>(spec), spec.doc},
-           [=](const YAML::Node& v, Scenario& s, int n, const std::string&) {
-             F& x = get(s).*m;
-             if constexpr (std::is_same_v<F, bool>) {
-               x = toBool(key, v);
-             } else if constexpr (std::is_integral_v<F>) {
-               const double d = toNumber(key, v);
-               checkInteger(key, d, spec);
-               x = static_cast<F>(d);
-             } else if constexpr (std::is_floating_point_v<F>) {
-               const double d = toNumber(key, v);
-               checkNumber(key, d, spec);
-               x = d;
-             } else {
-               constexpr bool per_joint = F::SizeAtCompileTime == Eigen::Dynamic;
-               x = toVector(key, v, per_joint ? n : static_cast<int>(F::SizeAtCompileTime), per_joint, spec);
-             }
-           },
-           [=](const Scenario& s) {
-             const F& x = get(const_cast<Scenario&>(s)).*m;
-             if constexpr (std::is_same_v<F, bool>) return std::string(x ? "true" : "false");
-             else if constexpr (std::is_arithmetic_v<F>) return numberText(static_cast<double>(x));
-             else return vectorText(x, F::SizeAtCompileTime == Eigen::Dynamic);
-           });
-  }
-  template <class E>
-  void operator()(E T::*m, const FieldSpec& spec, std::span<const Choice<E>> options) const {
-    const std::string key = prefix_ + spec.name;
-    const Get get = get_;
-    const std::vector<Choice<E>> opts(options.begin(), options.end());
-    S_.add({key, "string", "", "", choiceList(options), spec.doc},
-           [=](const YAML::Node& v, Scenario& s, int, const std::string&) {
-             const std::string x = v.IsScalar() ? v.Scalar() : yamlText(v);
-             for (const auto& o : opts)
-               if (x == o.name) {
-                 get(s).*m = o.value;
-                 return;
-               }
-             throw ConfigError(key + ": must be one of " + choiceList(std::span<const Choice<E>>(opts)) + " (got '" + x + "')");
-           },
-           [=](const Scenario& s) {
-             return std::string(choiceName(std::span<const Choice<E>>(opts), get(const_cast<Scenario&>(s)).*m));
-           });
-  }
-  template <class Sub>
-  void group(Sub T::*m, const char* name) const {
-    const Get get = get_;
-    SchemaBuilder<Sub> sub(S_, prefix_ + name + ".", [get, m](Scenario& s) -> Sub& { return get(s).*m; });
-    Sub::describe(sub);
-  }
-  template <class Check>
-  void rule(const char*, Check) const {}  // checked after loading, by validateParams
-
- private:
-  Schema& S_;
-  std::string prefix_;
-  Get get_;
-};
-
-// The scenario's own keys (not library parameters): a FieldSpec and an accessor each.
+// One key: its FieldSpec and an accessor. The scenario's own keys call it directly, the
+// library's through SchemaBuilder.
 template <class F>
 void field(Schema& S, const std::string& key, const FieldSpec& spec, std::function<F&(Scenario&)> ref) {
   const std::string k = key;
@@ -216,6 +146,41 @@ void choice(Schema& S, const std::string& key, const char* doc, std::vector<Choi
         },
         [=](const Scenario& s) { return std::string(choiceName(std::span<const Choice<E>>(opts), ref(const_cast<Scenario&>(s)))); });
 }
+
+/// Adds one entry per field of a described struct T (common/params.hpp), reached from the
+/// Scenario by `get`; keys are prefix + the field's path. Each entry is field() or choice()
+/// above, with the accessor composed of `get` and the member.
+template <class T>
+class SchemaBuilder {
+ public:
+  using Get = std::function<T&(Scenario&)>;
+  SchemaBuilder(Schema& schema, std::string prefix, Get get) : S_(schema), prefix_(std::move(prefix)), get_(std::move(get)) {}
+
+  template <class F>
+  void operator()(F T::*m, const FieldSpec& spec) const {
+    const Get get = get_;
+    field<F>(S_, prefix_ + spec.name, spec, [get, m](Scenario& s) -> F& { return get(s).*m; });
+  }
+  template <class E>
+  void operator()(E T::*m, const FieldSpec& spec, std::span<const Choice<E>> options) const {
+    const Get get = get_;
+    choice<E>(S_, prefix_ + spec.name, spec.doc, {options.begin(), options.end()},
+              [get, m](Scenario& s) -> E& { return get(s).*m; });
+  }
+  template <class Sub>
+  void group(Sub T::*m, const char* name) const {
+    const Get get = get_;
+    SchemaBuilder<Sub> sub(S_, prefix_ + name + ".", [get, m](Scenario& s) -> Sub& { return get(s).*m; });
+    Sub::describe(sub);
+  }
+  template <class Check>
+  void rule(const char*, Check) const {}  // checked after loading, by validateParams
+
+ private:
+  Schema& S_;
+  std::string prefix_;
+  Get get_;
+};
 
 #define HFVC_REF(T, expr) std::function<T&(Scenario&)>([](Scenario& s) -> T& { return expr; })
 

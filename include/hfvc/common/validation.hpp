@@ -46,28 +46,9 @@ inline void requireRange(const std::string& key, double v, double lo, double hi,
   if (!ok) throwRange(key, v, rangeText(lo, hi, lo_open, false), unit);
 }
 
-inline void requirePositive(const std::string& key, double v, const std::string& unit = "",
-                            double hi = 1e12) {
-  requireRange(key, v, 0.0, hi, true, unit);
-}
-
 inline void requireSize(const std::string& key, Eigen::Index got, Eigen::Index expected) {
   if (got != expected)
     throw ConfigError(key + ": must have " + std::to_string(expected) + " entries (got " + std::to_string(got) + ")");
-}
-
-/// Every entry positive and finite, vector of the given size.
-inline void requirePositiveVector(const std::string& key, const Eigen::VectorXd& v, Eigen::Index expected,
-                                  const std::string& unit = "", double hi = 1e12) {
-  requireSize(key, v.size(), expected);
-  for (Eigen::Index i = 0; i < v.size(); ++i) requireRange(key + "[" + std::to_string(i) + "]", v[i], 0.0, hi, true, unit);
-}
-
-/// Every entry in [0, hi] and finite, vector of the given size.
-inline void requireNonNegativeVector(const std::string& key, const Eigen::VectorXd& v, Eigen::Index expected,
-                                     const std::string& unit = "", double hi = 1e12) {
-  requireSize(key, v.size(), expected);
-  for (Eigen::Index i = 0; i < v.size(); ++i) requireRange(key + "[" + std::to_string(i) + "]", v[i], 0.0, hi, false, unit);
 }
 
 }  // namespace hfvc
