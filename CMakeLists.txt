@@ -48,6 +48,7 @@ add_library(hfvc
   src/controller/hybrid_controller.cpp
   src/supervisor/supervisor.cpp
   src/localization/contact_localizer.cpp
+  src/localization/proprioceptive_localizer.cpp
   src/common/params.cpp
   src/pipeline.cpp
 )
@@ -92,6 +93,7 @@ add_library(hfvc_sim
   src/sim/log.cpp
   src/sim/experiment.cpp
   src/sim/result_dir.cpp
+  src/sim/contact_sampler.cpp
 )
 target_include_directories(hfvc_sim PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(hfvc_sim PUBLIC hfvc mujoco::mujoco yaml-cpp::yaml-cpp PRIVATE nlohmann_json::nlohmann_json)

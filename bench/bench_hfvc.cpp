@@ -8,13 +8,17 @@
 //                           calls: median, p99, p99.9 of update, and the median-to-median ratio
 //   BM_UpdateChain/<n>      update() on a generated serial chain of n joints, contact on link n
 //   BM_FloorChain/<n>       the floor on the same chain
+//   BM_ProprioceptiveLocalize/<k>  one camera-free localization update, a push on link k (LWR4);
+//                           k = 0: nobody touches (r = 0: the grid is scored, nothing refined)
 //   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included (npy, csv)
 //
 // The engaged state is static and self-consistent: the arm is at rest at q, a force F acts at
 // the contact, and the measured joint torques hold it there (tau_msr = g - J^T F). The
 // residual converges to J^T F, the estimate to F, and every timed call runs the whole chain
 // (model, observer, estimator, frame, hybrid law, supervisor) in Mode::kEngaged.
+#include "hfvc/localization/proprioceptive_localizer.hpp"
 #include "hfvc/pipeline.hpp"
+#include "hfvc/sim/contact_sampler.hpp"
 #include "hfvc/sim/experiment.hpp"
 
 #include <benchmark/benchmark.h>
@@ -24,6 +28,7 @@
 #include <pinocchio/algorithm/rnea.hpp>
 
 #include <algorithm>
+#include <random>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -248,6 +253,48 @@ BENCHMARK(BM_SimulateExperiment2)
     ->ReportAggregatesOnly(true)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
+
+// One ProprioceptiveLocalizer::update() (the default parameters: links 5-7 of the LWR4) with
+// the exact residual of a push on link <k>, over 64 random poses and contacts (cycled); the
+// kinematics are computed outside the timed call, as the Pipeline has them already.
+void BM_ProprioceptiveLocalize(benchmark::State& state) {
+  static const RobotModel model = RobotModel::fromUrdf(kRoot + "/models/lwr4.urdf");
+  const int k = static_cast<int>(state.range(0));
+  ProprioceptiveLocalizer loc(model, {});
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-0.85, 0.85);
+  std::vector<std::unique_ptr<RobotData>> datas;
+  std::vector<Eigen::VectorXd> rs;
+  while (datas.size() < 64) {
+    auto d = std::make_unique<RobotData>(model);
+    Eigen::VectorXd q(7);
+    for (int i = 0; i < 7; ++i) q[i] = u(rng) * model.positionUpper()[i];
+    computeDynamics(model, *d, q, Eigen::VectorXd::Zero(7));
+    sim::ContactSample c;
+    if (k == 0) {  // nobody touches: r = 0, the grid alone
+      rs.push_back(Eigen::VectorXd::Zero(7));
+      datas.push_back(std::move(d));
+      continue;
+    }
+    if (!sim::sampleContact(model, *d, k, {}, rng, c)) continue;
+    computeContactKinematics(model, *d, c.contact);
+    rs.push_back(d->J_c.transpose() * c.force);
+    datas.push_back(std::move(d));
+  }
+  ProprioceptiveLocalizerState st;
+  size_t i = 0, valid = 0, total = 0;
+  for (auto _ : state) {
+    const ProprioceptiveFix& f = loc.update(*datas[i], rs[i], st);
+    benchmark::DoNotOptimize(f.point.data());
+    valid += f.status != LocalizationStatus::kNoForce;
+    ++total;
+    i = (i + 1) % datas.size();
+  }
+  state.counters["candidates"] = loc.candidates();
+  state.counters["evaluations"] = loc.fix().evaluated;
+  state.counters["with_fit"] = static_cast<double>(valid) / std::max<size_t>(total, 1);
+}
+BENCHMARK(BM_ProprioceptiveLocalize)->Arg(0)->Arg(5)->Arg(6)->Arg(7)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

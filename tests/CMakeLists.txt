@@ -26,6 +26,7 @@ set(HFVC_SIM_TESTS
   test_experiments
   test_scenario_fuzz
   test_result_dir
+  test_proprioceptive
 )
 foreach(t IN LISTS HFVC_CORE_TESTS HFVC_SIM_TESTS)
   add_executable(${t} ${t}.cpp)

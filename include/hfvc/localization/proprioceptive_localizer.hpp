@@ -1,0 +1,170 @@
+// hfvc — localization stage without a camera: the touched link k, the contact point p_c on its
+// surface and the force F, from the residual r alone (docs/method.md#proprioceptive).
+//
+// A single point force F at p on link k gives r = J_k^T [F; p x F] (J_k: link k's 6 x n world
+// Jacobian, columns k+1..n zero). For each candidate point p on the links' collision surfaces,
+// F(p) is the least-squares force and fit(p) = |r - J_p^T F(p)| [N m] what it leaves unexplained:
+//   1. every candidate of a precomputed surface grid is scored (F must point into the surface,
+//      within cone_angle of the inward normal);
+//   2. the best one is refined on its cylinder's surface (pattern search, to refine_tolerance);
+//   3. the best refined point is checked: not inside another link, and its approach (the hand
+//      lies along -F) not blocked by the robot; otherwise the next candidate is taken;
+//   4. the best distinct alternative (farther than ambiguity_distance) is refined too.
+// The fix is valid when |F| >= min_force, the fit explains r (fit <= fit_tolerance +
+// fit_ratio |r|), the alternative is clearly worse (by ambiguity_gap), and the same answer held
+// for confirm_updates updates. Identifiability: k equations for 5 unknowns (F and 2 surface
+// coordinates), so a link needs k >= 5 joints before it (min_link); on k = 5 nothing is left to
+// check the fit with, and on k >= 6 the spare equations detect a second contact.
+//
+// Model/data: the parameters and the grid are constant after construction; update() writes only
+// the preallocated workspace and the caller's state. No allocation, no exception, bounded time
+// (the grid size is fixed at construction).
+#pragma once
+
+#include "hfvc/common/params.hpp"
+#include "hfvc/model/robot_model.hpp"
+
+#include <Eigen/Core>
+
+#include <array>
+#include <vector>
+
+namespace hfvc {
+
+struct ProprioceptiveLocalizerParams {
+  int min_link = 5;                 ///< candidates: links min_link..n
+  double spacing = 0.025;           ///< [m] surface grid spacing
+  double refine_tolerance = 5e-4;   ///< [m]
+  double cone_angle = 1.0;          ///< [rad] F within this of the inward normal
+  double min_force = 3.0;           ///< [N]
+  double fit_tolerance = 0.3;       ///< [N m]
+  double fit_ratio = 0.1;
+  double ambiguity_distance = 0.04; ///< [m]
+  double ambiguity_gap = 0.15;      ///< [N m]
+  double clearance = 0.005;         ///< [m]
+  double approach_length = 0.08;    ///< [m]
+  int confirm_updates = 5;
+  double confirm_distance = 0.01;   ///< [m]
+
+  template <class V>
+  static void describe(V& v) {
+    using P = ProprioceptiveLocalizerParams;
+    v(&P::min_link, {"min_link", "", within(1, 1000), "candidate links min_link..n (at most n); a link with fewer than 5 joints before it cannot fix a point (docs/method.md#proprioceptive)"});
+    v(&P::spacing, {"spacing", "m", within(0.002, 0.2), "spacing of the candidate grid on the collision surfaces (finer: more candidates, slower)"});
+    v(&P::refine_tolerance, {"refine_tolerance", "m", within(1e-5, 0.05), "the refinement on the surface stops at this step"});
+    v(&P::cone_angle, {"cone_angle", "rad", above(0, 1.5707963267948966), "a candidate's force must lie within this angle of its inward surface normal (a push)"});
+    v(&P::min_force, {"min_force", "N", above(0, 1e4), "no fix below this |F|"});
+    v(&P::fit_tolerance, {"fit_tolerance", "N m", within(0, 1e4), "a fix must leave |r - J_c^T F| <= fit_tolerance + fit_ratio |r| (else: no single contact explains r)"});
+    v(&P::fit_ratio, {"fit_ratio", "", within(0, 1), "the share of |r| a fix may leave unexplained, on top of fit_tolerance"});
+    v(&P::ambiguity_distance, {"ambiguity_distance", "m", above(0, 10), "alternatives farther than this from the fix are distinct contacts"});
+    v(&P::ambiguity_gap, {"ambiguity_gap", "N m", within(0, 1e4), "the best distinct alternative must leave at least this much more unexplained (else: ambiguous, no fix)"});
+    v(&P::clearance, {"clearance", "m", within(0, 0.1), "a point inside or within this of another link's (or cylinder's) surface is not touchable"});
+    v(&P::approach_length, {"approach_length", "m", within(0, 1), "the hand's approach, along -F from the point, must be free of the robot for this long"});
+    v(&P::confirm_updates, {"confirm_updates", "", within(1, 100000), "a fix is valid after this many consecutive updates agree (same link, within confirm_distance)"});
+    v(&P::confirm_distance, {"confirm_distance", "m", above(0, 1), "consecutive fixes closer than this agree"});
+  }
+  void validate(int n) const;  ///< throws ConfigError; min_link must be at most n
+};
+
+/// Why the last update gave no fix (kValid: it did).
+enum class LocalizationStatus {
+  kValid = 0,
+  kNoForce = 1,      ///< |F| < min_force at the best candidate, or no candidate pushes
+  kUnexplained = 2,  ///< no single push explains r (two contacts, a contact on an excluded link, ...)
+  kAmbiguous = 3,    ///< a distinct alternative explains r about as well
+  kConfirming = 4,   ///< a good fix, not yet confirmed by confirm_updates updates
+  kInvalidInput = 5, ///< r or the state not finite, or a wrong size
+};
+const char* localizationStatusName(LocalizationStatus s);
+
+/// One update's result.
+struct ProprioceptiveFix {
+  LocalizationStatus status = LocalizationStatus::kNoForce;
+  bool valid() const { return status == LocalizationStatus::kValid; }
+  ContactPoint contact;                                 ///< link k and p_c, link frame [m]
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();      ///< p_c, world [m]
+  Eigen::Vector3d normal = Eigen::Vector3d::Zero();     ///< outward surface normal there, world
+  Eigen::Vector3d F = Eigen::Vector3d::Zero();          ///< least-squares force there, world [N]
+  double fit = 0.0;             ///< |r - J_c^T F| [N m]
+  double residual_norm = 0.0;   ///< |r| [N m]
+  double alternative_fit = 0.0; ///< fit of the best distinct alternative [N m] (inf: none)
+  int evaluated = 0;            ///< candidate evaluations this update
+};
+
+/// The localizer's history (explicit state): the previous answer and how long it has held.
+struct ProprioceptiveLocalizerState {
+  ContactPoint last;
+  Eigen::Vector3d last_point = Eigen::Vector3d::Zero();
+  int agreeing = 0;
+};
+
+class ProprioceptiveLocalizer {
+ public:
+  /// Validates and builds the candidate grid (allocates). Throws ConfigError if the parameters
+  /// are out of range or no candidate link has collision geometry. `model` must outlive this.
+  ProprioceptiveLocalizer(const RobotModel& model, ProprioceptiveLocalizerParams params);
+
+  /// One update. `data`: after computeDynamics at the current q (its placements and world
+  /// joint Jacobians are read). r: the residual (size n) [N m]. No allocation, never throws.
+  const ProprioceptiveFix& update(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r,
+                                  ProprioceptiveLocalizerState& state) noexcept;
+
+  const ProprioceptiveFix& fix() const { return fix_; }
+  const ProprioceptiveLocalizerParams& params() const { return params_; }
+  int candidates() const { return static_cast<int>(grid_.size()); }
+
+  /// A point on a link's collision surface: cylinder c of link k, on its side (u = angle,
+  /// v = height) or a cap (u, v = x, y on the cap).
+  struct SurfacePoint {
+    int link = 0, cylinder = 0, patch = 0;  ///< patch 0: side, +1: top cap, -1: bottom cap
+    double u = 0.0, v = 0.0;
+  };
+  /// Position and outward normal (link frame) of a surface point (clamped onto its patch).
+  void surface(const SurfacePoint& s, Eigen::Vector3d& p_link, Eigen::Vector3d& n_link) const;
+  /// The touchable grid (for tests and the accuracy study).
+  const std::vector<SurfacePoint>& grid() const { return grid_; }
+  /// Signed distance [m] from a world point to link k's surface at the posture in `data`.
+  double distanceToLink(const RobotData& data, int k, const Eigen::Vector3d& x) const;
+  /// True if x (world) is inside or within `margin` of any link other than `except_link`'s
+  /// cylinder `except_cylinder` (-1: every cylinder of except_link is excluded as well).
+  bool insideRobot(const RobotData& data, const Eigen::Vector3d& x, int except_link, int except_cylinder,
+                   double margin) const;
+
+ private:
+  struct Candidate {  ///< one scored surface point
+    SurfacePoint s;
+    Eigen::Vector3d x = Eigen::Vector3d::Zero(), n = Eigen::Vector3d::Zero(), F = Eigen::Vector3d::Zero();
+    double fit2 = 0.0;  ///< squared fit; infinity: not a push
+  };
+  void prepareLinks(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r) noexcept;
+  void score(const RobotData& data, Candidate& c) noexcept;
+  void score(const RobotData& data, Candidate& c, const Eigen::Vector3d& p_link, const Eigen::Vector3d& n_link) noexcept;
+  void refine(const RobotData& data, Candidate& c) noexcept;
+  void wrap(SurfacePoint& s) const noexcept;
+  bool touchable(const RobotData& data, const Candidate& c) const noexcept;
+  int bestGrid(const Eigen::Vector3d* away_from) const noexcept;
+
+  const RobotModel& model_;
+  ProprioceptiveLocalizerParams params_;
+  std::vector<SurfacePoint> grid_;
+  std::vector<Eigen::Vector3d> grid_p_, grid_n_;  ///< the grid's points and outward normals (link frame)
+  std::vector<std::vector<Eigen::Isometry3d>> inv_pose_;  ///< per link (index k): cylinder <- link
+  std::vector<Eigen::Vector3d> bound_c_;                  ///< per link: bounding sphere centre (link frame)
+  std::vector<double> bound_r_;                           ///< and radius [m] (< 0: no geometry)
+  std::vector<Candidate> scored_;
+  std::vector<char> rejected_;
+  std::vector<Candidate> seeds_;            ///< the refined starting points
+  std::vector<Eigen::Vector3d> seed_grid_;  ///< their grid positions (world)
+  // per link k (index k-1): H = B^T B, h = B^T r with B = J_k^T (rows 1..k), rr = |r_1..k|^2,
+  // and rest = |r_{k+1..n}|^2 (what link k's contact cannot produce)
+  std::vector<Eigen::Matrix<double, 6, 6>> H_;
+  std::vector<Eigen::Matrix<double, 6, 1>> h_;
+  std::vector<double> rr_, rest_;
+  double r_norm_ = 0.0, cos_cone_ = 0.0;
+  Eigen::VectorXd r_, e0_, e1_;  ///< the residual; the refinement's fit residuals
+  Eigen::MatrixXd Je_;           ///< n x 2 their derivatives
+  ProprioceptiveFix fix_;
+  int evaluated_ = 0;
+};
+
+}  // namespace hfvc

@@ -1,0 +1,443 @@
+#include "hfvc/localization/proprioceptive_localizer.hpp"
+
+#include "hfvc/common/validation.hpp"
+
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace hfvc {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr int kMaxTries = 6;      ///< candidates tried (refined and checked) for the fix and for the alternative
+constexpr int kMaxRefineIterations = 12;
+constexpr int kMaxSeeds = 3;  ///< grid candidates refined as starting points
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& p) {
+  Eigen::Matrix3d S;
+  S << 0, -p.z(), p.y(), p.z(), 0, -p.x(), -p.y(), p.x(), 0;
+  return S;
+}
+
+/// Signed distance [m] from p (the cylinder's frame) to a capped cylinder (negative inside).
+double cylinderDistance(const LinkCylinder& c, const Eigen::Vector3d& p_link) {
+  const Eigen::Vector3d p = c.pose_in_link.inverse() * p_link;
+  const double dr = std::hypot(p.x(), p.y()) - c.radius, dz = std::abs(p.z()) - 0.5 * c.length;
+  if (dr > 0.0 || dz > 0.0) return std::hypot(std::max(dr, 0.0), std::max(dz, 0.0));
+  return std::max(dr, dz);
+}
+
+}  // namespace
+
+const char* localizationStatusName(LocalizationStatus s) {
+  switch (s) {
+    case LocalizationStatus::kValid: return "valid";
+    case LocalizationStatus::kNoForce: return "no_force";
+    case LocalizationStatus::kUnexplained: return "unexplained";
+    case LocalizationStatus::kAmbiguous: return "ambiguous";
+    case LocalizationStatus::kConfirming: return "confirming";
+    case LocalizationStatus::kInvalidInput: return "invalid_input";
+  }
+  return "?";
+}
+
+void ProprioceptiveLocalizerParams::validate(int n) const {
+  validateParams(*this, "proprioceptive.", n);
+  if (min_link > n)
+    throw ConfigError("proprioceptive.min_link: must be in [1, " + std::to_string(n) + "] (got " + std::to_string(min_link) + ")");
+}
+
+ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, ProprioceptiveLocalizerParams params)
+    : model_(model), params_(params) {
+  params_.validate(model.n());
+  cos_cone_ = std::cos(params_.cone_angle);
+  const double h = params_.spacing;
+  for (int k = params_.min_link; k <= model.n(); ++k) {
+    const auto& cyls = model.linkGeometry(k);
+    for (int ci = 0; ci < static_cast<int>(cyls.size()); ++ci) {
+      const LinkCylinder& c = cyls[static_cast<size_t>(ci)];
+      const double R = c.radius, L = c.length;
+      auto add = [&](const SurfacePoint& s) {
+        Eigen::Vector3d p, nrm;
+        surface(s, p, nrm);
+        // not inside (or in a crevice with) another cylinder of the same link
+        for (int cj = 0; cj < static_cast<int>(cyls.size()); ++cj)
+          if (cj != ci && cylinderDistance(cyls[static_cast<size_t>(cj)], p) < params_.clearance) return;
+        grid_.push_back(s);
+        grid_p_.push_back(p);
+        grid_n_.push_back(nrm);
+      };
+      const int n_theta = std::max(8, static_cast<int>(std::ceil(2.0 * M_PI * R / h)));
+      const int n_z = std::max(1, static_cast<int>(std::ceil(L / h)));
+      for (int j = 0; j < n_z; ++j)
+        for (int i = 0; i < n_theta; ++i)
+          add({k, ci, 0, 2.0 * M_PI * (i + 0.5) / n_theta, -0.5 * L + L * (j + 0.5) / n_z});
+      const int n_cap = static_cast<int>(std::floor(R / h));
+      for (int patch : {1, -1})
+        for (int a = -n_cap; a <= n_cap; ++a)
+          for (int b = -n_cap; b <= n_cap; ++b)
+            if (std::hypot(a * h, b * h) <= R - 0.25 * h) add({k, ci, patch, a * h, b * h});
+    }
+  }
+  if (grid_.empty())
+    throw ConfigError("proprioceptive.min_link: links " + std::to_string(params_.min_link) + ".." +
+                      std::to_string(model.n()) + " have no collision geometry to locate a contact on");
+  // per link: the cylinders' inverse poses and a bounding sphere (link frame), for the
+  // inside-the-robot tests
+  inv_pose_.resize(static_cast<size_t>(model.n()) + 1);
+  bound_c_.assign(static_cast<size_t>(model.n()) + 1, Eigen::Vector3d::Zero());
+  bound_r_.assign(static_cast<size_t>(model.n()) + 1, -1.0);
+  for (int k = 1; k <= model.n(); ++k) {
+    const auto& cyls = model.linkGeometry(k);
+    if (cyls.empty()) continue;
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (const LinkCylinder& cy : cyls) {
+      inv_pose_[static_cast<size_t>(k)].push_back(cy.pose_in_link.inverse());
+      c += cy.pose_in_link.translation();
+    }
+    c /= static_cast<double>(cyls.size());
+    double rad = 0.0;
+    for (const LinkCylinder& cy : cyls)
+      rad = std::max(rad, (cy.pose_in_link.translation() - c).norm() + std::hypot(cy.radius, 0.5 * cy.length));
+    bound_c_[static_cast<size_t>(k)] = c;
+    bound_r_[static_cast<size_t>(k)] = rad;
+  }
+  scored_.resize(grid_.size());
+  rejected_.assign(grid_.size(), 0);
+  H_.assign(static_cast<size_t>(model.n()), Eigen::Matrix<double, 6, 6>::Zero());
+  h_.assign(static_cast<size_t>(model.n()), Eigen::Matrix<double, 6, 1>::Zero());
+  rr_.assign(static_cast<size_t>(model.n()), 0.0);
+  rest_.assign(static_cast<size_t>(model.n()), 0.0);
+  r_ = e0_ = e1_ = Eigen::VectorXd::Zero(model.n());
+  Je_ = Eigen::MatrixXd::Zero(model.n(), 2);
+  seeds_.resize(kMaxSeeds);
+  seed_grid_.resize(kMaxSeeds);
+}
+
+void ProprioceptiveLocalizer::surface(const SurfacePoint& s, Eigen::Vector3d& p_link, Eigen::Vector3d& n_link) const {
+  const LinkCylinder& c = model_.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)];
+  const double R = c.radius, half = 0.5 * c.length;
+  Eigen::Vector3d p, nrm;
+  if (s.patch == 0) {
+    p << R * std::cos(s.u), R * std::sin(s.u), std::clamp(s.v, -half, half);
+    nrm << std::cos(s.u), std::sin(s.u), 0.0;
+  } else {
+    double x = s.u, y = s.v;
+    const double rho = std::hypot(x, y);
+    if (rho > R) x *= R / rho, y *= R / rho;
+    p << x, y, s.patch * half;
+    nrm << 0.0, 0.0, static_cast<double>(s.patch);
+  }
+  p_link = c.pose_in_link * p;
+  n_link = c.pose_in_link.linear() * nrm;
+}
+
+double ProprioceptiveLocalizer::distanceToLink(const RobotData& data, int k, const Eigen::Vector3d& x) const {
+  const Eigen::Vector3d p = data.pin.oMi[static_cast<size_t>(k)].actInv(x);
+  double d = kInf;
+  for (const LinkCylinder& c : model_.linkGeometry(k)) d = std::min(d, cylinderDistance(c, p));
+  return d;
+}
+
+bool ProprioceptiveLocalizer::insideRobot(const RobotData& data, const Eigen::Vector3d& x, int except_link,
+                                          int except_cylinder, double margin) const {
+  for (int k = 1; k <= model_.n(); ++k) {
+    const size_t K = static_cast<size_t>(k);
+    if (bound_r_[K] < 0.0) continue;
+    const Eigen::Vector3d p = data.pin.oMi[K].actInv(x);
+    if ((p - bound_c_[K]).norm() > bound_r_[K] + margin) continue;
+    const auto& cyls = model_.linkGeometry(k);
+    for (int ci = 0; ci < static_cast<int>(cyls.size()); ++ci) {
+      if (k == except_link && (except_cylinder < 0 || ci == except_cylinder)) continue;
+      const LinkCylinder& c = cyls[static_cast<size_t>(ci)];
+      const Eigen::Vector3d pc = inv_pose_[K][static_cast<size_t>(ci)] * p;
+      const double dr = std::hypot(pc.x(), pc.y()) - c.radius, dz = std::abs(pc.z()) - 0.5 * c.length;
+      const double d = dr > 0.0 || dz > 0.0 ? std::hypot(std::max(dr, 0.0), std::max(dz, 0.0)) : std::max(dr, dz);
+      if (d < margin) return true;
+    }
+  }
+  return false;
+}
+
+void ProprioceptiveLocalizer::prepareLinks(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r) noexcept {
+  const int n = model_.n();
+  Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> h = Eigen::Matrix<double, 6, 1>::Zero();
+  double rr = 0.0;
+  const double total = r.squaredNorm();
+  for (int k = 1; k <= n; ++k) {
+    // world joint Jacobian column of joint k (crba WORLD): [v at the world origin; omega]
+    const Eigen::Matrix<double, 6, 1> S = data.pin.J.col(k - 1);
+    H.noalias() += S * S.transpose();
+    h += S * r[k - 1];
+    rr += r[k - 1] * r[k - 1];
+    H_[static_cast<size_t>(k - 1)] = H;
+    h_[static_cast<size_t>(k - 1)] = h;
+    rr_[static_cast<size_t>(k - 1)] = rr;
+    rest_[static_cast<size_t>(k - 1)] = std::max(total - rr, 0.0);
+  }
+  r_norm_ = std::sqrt(total);
+  r_ = r;
+}
+
+// F(p) = argmin |r - J_p^T F|^2 with J_p^T F = B [F; p x F] = B G F, G = [I; [p]x]:
+//   (G^T H G) F = G^T h,  fit^2 = |r_1..k|^2 - 2 F.(G^T h) + F.(G^T H G) F + |r_k+1..n|^2.
+void ProprioceptiveLocalizer::score(const RobotData& data, Candidate& c) noexcept {
+  Eigen::Vector3d p_link, n_link;
+  surface(c.s, p_link, n_link);
+  score(data, c, p_link, n_link);
+}
+
+void ProprioceptiveLocalizer::score(const RobotData& data, Candidate& c, const Eigen::Vector3d& p_link,
+                                    const Eigen::Vector3d& n_link) noexcept {
+  ++evaluated_;
+  const pinocchio::SE3& T = data.pin.oMi[static_cast<size_t>(c.s.link)];
+  c.x = T.act(p_link);
+  c.n = T.rotation() * n_link;
+  const size_t k = static_cast<size_t>(c.s.link - 1);
+  const Eigen::Matrix<double, 6, 6>& H = H_[k];
+  // Q = A + Bm P - P Bm^T - P C P with P = [x]x (P^T = -P), by cross products; b = h1 - P h2
+  const Eigen::Vector3d& x = c.x;
+  Eigen::Matrix3d BP, PC;
+  for (int i = 0; i < 3; ++i) {
+    BP.row(i) = -x.cross(Eigen::Vector3d(H.block<1, 3>(i, 3).transpose())).transpose();  // Bm.row(i) P
+    PC.col(i) = x.cross(Eigen::Vector3d(H.block<3, 1>(3, 3 + i)));                       // P C.col(i)
+  }
+  Eigen::Matrix3d Q = H.topLeftCorner<3, 3>() + BP + BP.transpose();
+  for (int i = 0; i < 3; ++i) Q.row(i) += x.cross(Eigen::Vector3d(PC.row(i).transpose())).transpose();  // - (P C) P
+  const Eigen::Vector3d b = h_[k].head<3>() - x.cross(Eigen::Vector3d(h_[k].tail<3>()));
+  // F = Q^-1 b by the adjugate (Q symmetric positive semi-definite); a rank-deficient Q (a link
+  // with fewer than 3 joints before it) is regularized towards the minimum-norm force
+  const double eps = 1e-12 * (Q.trace() + 1.0);
+  const double q00 = Q(0, 0) + eps, q11 = Q(1, 1) + eps, q22 = Q(2, 2) + eps, q01 = Q(0, 1), q02 = Q(0, 2), q12 = Q(1, 2);
+  const double a00 = q11 * q22 - q12 * q12, a01 = q02 * q12 - q01 * q22, a02 = q01 * q12 - q02 * q11;
+  const double a11 = q00 * q22 - q02 * q02, a12 = q01 * q02 - q00 * q12, a22 = q00 * q11 - q01 * q01;
+  const double det = q00 * a00 + q01 * a01 + q02 * a02;
+  if (!(det > 0.0)) {
+    c.F.setZero();
+    c.fit2 = kInf;
+    return;
+  }
+  c.F << a00 * b[0] + a01 * b[1] + a02 * b[2], a01 * b[0] + a11 * b[1] + a12 * b[2], a02 * b[0] + a12 * b[1] + a22 * b[2];
+  c.F /= det;
+  // fit^2 = |r|^2 - 2 F.b + F.Q F = |r|^2 - F.b at the minimum
+  c.fit2 = std::max(rr_[k] - c.F.dot(b) + rest_[k], 0.0);
+  const double f = c.F.norm();
+  if (!(f > 0.0) || -c.F.dot(c.n) < f * cos_cone_ || !std::isfinite(c.fit2)) c.fit2 = kInf;
+}
+
+// Moves a surface point that left its patch onto the neighbouring one (side <-> cap), so that the
+// refinement can cross the cylinder's rim.
+void ProprioceptiveLocalizer::wrap(SurfacePoint& s) const noexcept {
+  const LinkCylinder& c = model_.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)];
+  const double R = c.radius, half = 0.5 * c.length;
+  if (s.patch == 0) {
+    if (std::abs(s.v) > half) {
+      const double over = std::min(std::abs(s.v) - half, R), rho = R - over;
+      s.patch = s.v > 0 ? 1 : -1;
+      const double a = s.u;
+      s.u = rho * std::cos(a);
+      s.v = rho * std::sin(a);
+    }
+  } else {
+    const double rho = std::hypot(s.u, s.v);
+    if (rho > R) {
+      const double over = std::min(rho - R, half);
+      const double a = std::atan2(s.v, s.u);
+      s.v = s.patch * (half - over);
+      s.u = a;
+      s.patch = 0;
+    }
+  }
+}
+
+// Gauss-Newton / Levenberg-Marquardt on the fit's residual vector e(s) = r - J_p^T F(p) over the
+// two surface coordinates (in metres: R angle and height on the side, x and y on a cap), with
+// forward-difference derivatives; F(p) is re-solved at each point (variable projection).
+void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c) noexcept {
+  constexpr double kH = 1e-5;  // [m] finite-difference step
+  const int n = model_.n();
+  auto residual = [&](Candidate& x, Eigen::Ref<Eigen::VectorXd> e) {
+    score(data, x);
+    const Eigen::Vector3d m = x.x.cross(x.F);
+    for (int j = 0; j < n; ++j) {
+      const auto S = data.pin.J.col(j);
+      e[j] = r_[j] - (j < x.s.link ? S.head<3>().dot(x.F) + S.tail<3>().dot(m) : 0.0);
+    }
+  };
+  auto scale = [&](const SurfacePoint& s) {
+    return s.patch == 0 ? model_.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)].radius : 1.0;
+  };
+  residual(c, e0_);
+  double lambda = 1e-3;
+  Candidate trial;
+  for (int it = 0; it < kMaxRefineIterations; ++it) {
+    if (!std::isfinite(c.fit2)) return;
+    const double sc = scale(c.s);
+    for (int d = 0; d < 2; ++d) {
+      trial = c;
+      (d == 0 ? trial.s.u : trial.s.v) += (d == 0 ? kH / sc : kH);
+      residual(trial, e1_);
+      Je_.col(d) = (e1_ - e0_) / kH;
+    }
+    const Eigen::Matrix2d A = Je_.transpose() * Je_;
+    const Eigen::Vector2d g = Je_.transpose() * e0_;
+    bool improved = false;
+    for (int tries = 0; tries < 6 && !improved; ++tries) {
+      Eigen::Matrix2d Al = A;
+      Al.diagonal() *= 1.0 + lambda;
+      Al.diagonal().array() += 1e-12;
+      Eigen::Vector2d step = -Al.ldlt().solve(g);
+      const double len = step.norm(), max_len = params_.spacing;
+      if (len > max_len) step *= max_len / len;
+      trial = c;
+      trial.s.u += step[0] / sc;
+      trial.s.v += step[1];
+      wrap(trial.s);
+      residual(trial, e1_);
+      if (trial.fit2 < c.fit2) {
+        improved = true;
+        const bool done = step.norm() < params_.refine_tolerance;
+        c = trial;
+        e0_ = e1_;
+        lambda = std::max(lambda * 0.3, 1e-7);
+        if (done) return;
+      } else {
+        lambda *= 10.0;
+      }
+    }
+    if (!improved) return;
+  }
+}
+
+bool ProprioceptiveLocalizer::touchable(const RobotData& data, const Candidate& c) const noexcept {
+  if (insideRobot(data, c.x, c.s.link, c.s.cylinder, params_.clearance)) return false;
+  if (params_.approach_length <= 0.0) return true;
+  const Eigen::Vector3d back = -c.F.normalized();
+  const int steps = std::max(1, static_cast<int>(std::ceil(params_.approach_length / 0.01)));
+  for (int j = 1; j <= steps; ++j) {
+    const Eigen::Vector3d y = c.x + back * (params_.clearance + params_.approach_length * j / steps);
+    if (insideRobot(data, y, -1, -1, 0.0)) return false;
+  }
+  return true;
+}
+
+int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from) const noexcept {
+  int best = -1;
+  double best_fit = kInf;
+  for (size_t i = 0; i < scored_.size(); ++i) {
+    if (rejected_[i] || !(scored_[i].fit2 < best_fit)) continue;
+    if (away_from && (scored_[i].x - *away_from).norm() <= params_.ambiguity_distance) continue;
+    best = static_cast<int>(i);
+    best_fit = scored_[i].fit2;
+  }
+  return best;
+}
+
+const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r,
+                                                         ProprioceptiveLocalizerState& state) noexcept {
+  fix_ = ProprioceptiveFix{};
+  evaluated_ = 0;
+  if (data.model != &model_ || r.size() != model_.n() || !r.allFinite() || !data.pin.J.allFinite()) {
+    fix_.status = LocalizationStatus::kInvalidInput;
+    state.agreeing = 0;
+    return fix_;
+  }
+  prepareLinks(data, r);
+  fix_.residual_norm = r_norm_;
+  for (size_t i = 0; i < grid_.size(); ++i) {
+    scored_[i].s = grid_[i];
+    score(data, scored_[i], grid_p_[i], grid_n_[i]);
+    rejected_[i] = 0;
+  }
+  // multi-start: the best grid candidates at least 1.5 spacings apart, each refined; the best
+  // touchable one is the fix, the best touchable one farther than ambiguity_distance from it the
+  // alternative (the next grid candidates are tried if none of the seeds qualifies)
+  int n_seeds = 0;
+  for (int tries = 0; tries < 4 * kMaxSeeds && n_seeds < kMaxSeeds; ++tries) {
+    const int i = bestGrid(nullptr);
+    if (i < 0) break;
+    rejected_[static_cast<size_t>(i)] = 1;
+    bool near_seed = false;
+    for (int j = 0; j < n_seeds && !near_seed; ++j)
+      near_seed = (seed_grid_[static_cast<size_t>(j)] - scored_[static_cast<size_t>(i)].x).norm() < 1.5 * params_.spacing;
+    if (near_seed) continue;
+    seed_grid_[static_cast<size_t>(n_seeds)] = scored_[static_cast<size_t>(i)].x;
+    Candidate& c = seeds_[static_cast<size_t>(n_seeds++)];
+    c = scored_[static_cast<size_t>(i)];
+    refine(data, c);
+    if (!(std::isfinite(c.fit2) && touchable(data, c))) c.fit2 = kInf;
+  }
+  int b = -1;
+  for (int j = 0; j < n_seeds; ++j)
+    if (std::isfinite(seeds_[static_cast<size_t>(j)].fit2) && (b < 0 || seeds_[static_cast<size_t>(j)].fit2 < seeds_[static_cast<size_t>(b)].fit2)) b = j;
+  Candidate best;
+  bool found = b >= 0;
+  if (found) best = seeds_[static_cast<size_t>(b)];
+  for (int tries = 0; tries < kMaxTries && !found; ++tries) {
+    const int i = bestGrid(nullptr);
+    if (i < 0) break;
+    rejected_[static_cast<size_t>(i)] = 1;
+    best = scored_[static_cast<size_t>(i)];
+    refine(data, best);
+    found = std::isfinite(best.fit2) && touchable(data, best);
+  }
+  if (!found) {
+    fix_.status = LocalizationStatus::kNoForce;
+    fix_.evaluated = evaluated_;
+    state.agreeing = 0;
+    return fix_;
+  }
+  double alt = kInf;
+  for (int j = 0; j < n_seeds; ++j) {
+    const Candidate& c = seeds_[static_cast<size_t>(j)];
+    if (std::isfinite(c.fit2) && (c.x - best.x).norm() > params_.ambiguity_distance) alt = std::min(alt, std::sqrt(c.fit2));
+  }
+  // and the best grid candidate not yet refined that lies away from the fix
+  for (int tries = 0; tries < kMaxTries; ++tries) {
+    const int i = bestGrid(&best.x);
+    if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt)) break;
+    rejected_[static_cast<size_t>(i)] = 1;
+    Candidate c = scored_[static_cast<size_t>(i)];
+    refine(data, c);
+    if ((c.x - best.x).norm() <= params_.ambiguity_distance || !std::isfinite(c.fit2) || !touchable(data, c)) continue;
+    if (c.fit2 < best.fit2) {  // better than the seeds' best: it is the fix, and that the alternative
+      alt = std::sqrt(best.fit2);
+      best = c;
+    } else {
+      alt = std::min(alt, std::sqrt(c.fit2));
+    }
+    break;
+  }
+  fix_.contact = {best.s.link, data.pin.oMi[static_cast<size_t>(best.s.link)].actInv(best.x)};
+  fix_.point = best.x;
+  fix_.normal = best.n;
+  fix_.F = best.F;
+  fix_.fit = std::sqrt(best.fit2);
+  fix_.alternative_fit = alt;
+  fix_.evaluated = evaluated_;
+  if (best.F.norm() < params_.min_force)
+    fix_.status = LocalizationStatus::kNoForce;
+  else if (fix_.fit > params_.fit_tolerance + params_.fit_ratio * r_norm_)
+    fix_.status = LocalizationStatus::kUnexplained;
+  else if (alt - fix_.fit < params_.ambiguity_gap)
+    fix_.status = LocalizationStatus::kAmbiguous;
+  else
+    fix_.status = LocalizationStatus::kConfirming;
+  if (fix_.status != LocalizationStatus::kConfirming) {
+    state.agreeing = 0;
+    return fix_;
+  }
+  const bool agrees = state.agreeing > 0 && state.last.link == fix_.contact.link &&
+                      (state.last.p_link - fix_.contact.p_link).norm() <= params_.confirm_distance;
+  state.agreeing = agrees ? state.agreeing + 1 : 1;
+  state.last = fix_.contact;
+  state.last_point = fix_.point;
+  if (state.agreeing >= params_.confirm_updates) fix_.status = LocalizationStatus::kValid;
+  return fix_;
+}
+
+}  // namespace hfvc
