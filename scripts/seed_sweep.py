@@ -24,12 +24,15 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 from summarize import load_bounds  # noqa: E402
 
-# (case name, scenario, extra --set) — the shipped realistic experiments and the stiff-hand row
+# (case name, scenario, extra --set) — the shipped realistic experiments (camera and camera-free)
+# and the stiff-hand row
 CASES = [
     ("exp1_link6_line", "exp1_link6_line", {}),
     ("exp2_link7_circle", "exp2_link7_circle", {}),
     ("panda_link6_line", "panda_link6_line", {}),
     ("exp1 stiff hand 5000 N/m", "exp1_link6_line", {"human.stiffness": 5000}),
+    ("exp1_link6_line_proprio", "exp1_link6_line_proprio", {}),
+    ("exp2_link7_circle_proprio", "exp2_link7_circle_proprio", {}),
 ]
 
 

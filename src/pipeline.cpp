@@ -37,6 +37,8 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params, double dt)
       controller_(model.n(), params_.control, dt, params_.observer.gain.minCoeff(), !params_.robot_compensates_gravity),
       supervisor_(params_.supervisor, dt),
       obs_state_(observer_.makeState()) {
+  if (params_.localization.source != ContactSource::kCamera)
+    localizer_.emplace(model, params_.localization.proprioceptive);
   const int n = model.n();
   out_.tau = Eigen::VectorXd::Zero(n);
   tau_in_ = beta_ = g_used_ = q_hold_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
@@ -57,6 +59,8 @@ void Pipeline::reset() noexcept {
   g_used_.setZero();
   clearContactMean();
   last_fix_age_ = std::numeric_limits<double>::infinity();
+  localizer_state_ = ProprioceptiveLocalizerState{};
+  has_camera_fix_ = false;
   Eigen::VectorXd tau = std::move(out_.tau);
   out_ = PipelineOutput{};
   out_.tau = std::move(tau);
@@ -178,30 +182,55 @@ void Pipeline::addContactFix(const ContactPoint& c) noexcept {
   if (mean_link_ == 0 || fix_count_[k] > fix_count_[mean_link_ - 1]) mean_link_ = c.link;
 }
 
-// The mean of the touch's camera fixes (link frame), kept while engaged or stopping; with
-// contact_fixes = 0 the paper's: latched while engaged, else the latest fix.
+// The proprioceptive fix of this cycle, if it is to be used: valid, after the start-up tare,
+// and (fused) within fused_gate of the latest camera fix at the current posture.
+bool Pipeline::locateProprioceptive(const Measurements& meas) noexcept {
+  out_.localization = observer_.ready(obs_state_) ? localizer_->update(data_, obs_state_.r, localizer_state_) : ProprioceptiveFix{};
+  if (params_.localization.source == ContactSource::kFused && meas.contact_valid) {
+    camera_fix_ = meas.contact;
+    has_camera_fix_ = true;
+  }
+  bool use = out_.localization.valid();
+  if (use && params_.localization.source == ContactSource::kFused) {
+    const Eigen::Vector3d cam = data_.pin.oMi[static_cast<size_t>(camera_fix_.link)].act(camera_fix_.p_link);
+    use = has_camera_fix_ && (cam - out_.localization.point).norm() <= params_.localization.fused_gate;
+  }
+  if (use) proprio_fix_ = out_.localization.contact;
+  return use;
+}
+
+// The mean of the touch's fixes (link frame), kept while engaged or stopping; with
+// contact_fixes = 0 the paper's: latched while engaged, else the latest fix. The fixes are the
+// camera's (Measurements::contact), or the proprioceptive localizer's (one per cycle it is valid).
 void Pipeline::updateContact(const Measurements& meas) noexcept {
   const bool latched = sup_state_.mode == Mode::kEngaged || sup_state_.mode == Mode::kStopping;
-  if (params_.contact_fixes > 0 && meas.contact_valid) {
-    // a new fix: its age restarted (a caller that always reports 0 adds every cycle, which
-    // weights each fix by how long it was held)
-    const bool new_fix = !(meas.contact_age > last_fix_age_);
-    if (new_fix) {
-      // the time since the previous fix, as counted last cycle: a long gap while not engaged
-      // means the hand left, and this fix starts a new touch
-      if (!latched && contact_age_ + dt_ > params_.contact_gap) clearContactMean();
-      addContactFix(meas.contact);
-    }
+  const bool camera = params_.localization.source == ContactSource::kCamera;
+  // a fix this cycle, and whether it is new (the camera's: its age restarted; a caller that
+  // always reports 0 adds every cycle, which weights each fix by how long it was held)
+  const bool proprio = !camera && locateProprioceptive(meas);
+  out_.localization_used = proprio;
+  const bool new_fix = camera ? meas.contact_valid && !(meas.contact_age > last_fix_age_) : proprio;
+  const ContactPoint& fix = camera ? meas.contact : proprio_fix_;
+  if (params_.contact_fixes > 0 && new_fix) {
+    // the time since the previous fix, as counted last cycle: a long gap while not engaged
+    // means the hand left, and this fix starts a new touch
+    if (!latched && contact_age_ + dt_ > params_.contact_gap) clearContactMean();
+    addContactFix(fix);
   }
   last_fix_age_ = meas.contact_valid ? meas.contact_age : std::numeric_limits<double>::infinity();
-  // camera fix age: the caller's, or counted on here while it reports no fix
-  contact_age_ = meas.contact_valid ? meas.contact_age : contact_age_ + dt_;
-  out_.contact_available = latched || meas.contact_valid;
+  // fix age: the caller's, or counted on here while there is no fix
+  if (camera)
+    contact_age_ = meas.contact_valid ? meas.contact_age : contact_age_ + dt_;
+  else
+    contact_age_ = proprio ? 0.0 : contact_age_ + dt_;
+  // proprioceptive: the touch's mean stays available between fixes (its age says how old it is)
+  const bool available = camera ? meas.contact_valid : (params_.contact_fixes > 0 ? mean_link_ > 0 : proprio);
+  out_.contact_available = latched || available;
   if (out_.contact_available) {
     if (params_.contact_fixes > 0 && mean_link_ > 0)
       out_.contact = ContactPoint{mean_link_, fix_mean_.col(mean_link_ - 1)};
     else
-      out_.contact = latched ? latched_ : meas.contact;
+      out_.contact = latched ? latched_ : fix;
   }
 }
 

@@ -19,11 +19,13 @@
 #include "hfvc/controller/hybrid_controller.hpp"
 #include "hfvc/estimator/force_estimator.hpp"
 #include "hfvc/frame/task_frame.hpp"
+#include "hfvc/localization/proprioceptive_localizer.hpp"
 #include "hfvc/model/robot_model.hpp"
 #include "hfvc/observer/residual_observer.hpp"
 #include "hfvc/supervisor/supervisor.hpp"
 
 #include <limits>
+#include <optional>
 
 namespace hfvc {
 
@@ -63,6 +65,30 @@ struct InputBounds {
   void validate() const { validateParams(*this, "input_bounds.", -1); }
 };
 
+/// Where the contact point comes from (docs/method.md#proprioceptive).
+enum class ContactSource {
+  kCamera,          ///< Measurements::contact: a camera, or any localizer of the caller's
+  kProprioceptive,  ///< the residual alone (ProprioceptiveLocalizer); Measurements::contact unused
+  kFused,           ///< proprioceptive, used only near the latest Measurements::contact (gate)
+};
+inline constexpr std::array<Choice<ContactSource>, 3> kContactSourceChoices{
+    {{"camera", ContactSource::kCamera}, {"proprioceptive", ContactSource::kProprioceptive}, {"fused", ContactSource::kFused}}};
+
+struct ContactLocalizationParams {
+  ContactSource source = ContactSource::kCamera;
+  double fused_gate = 0.05;  ///< [m]
+  ProprioceptiveLocalizerParams proprioceptive;
+
+  template <class V>
+  static void describe(V& v) {
+    using P = ContactLocalizationParams;
+    v(&P::source, {"source", "", {}, "the contact point: camera (Measurements.contact: a camera, or any localizer of yours), proprioceptive (from the residual alone: no camera), fused (proprioceptive, used only within fused_gate of the latest camera fix)"},
+      std::span<const Choice<ContactSource>>(kContactSourceChoices));
+    v(&P::fused_gate, {"fused_gate", "m", above(0, 1), "fused: a proprioceptive fix farther than this from the latest camera fix (at the current posture) is not used"});
+    v.group(&P::proprioceptive, "proprioceptive");
+  }
+};
+
 /// Every parameter of the chain. Start from PipelineParams::defaults(n): the per-joint gains
 /// need the robot's n. The control period is not a parameter: it is Pipeline's constructor
 /// argument, handed to every stage.
@@ -74,6 +100,7 @@ struct PipelineParams {
   SupervisorParams supervisor;
   HoldParams hold;
   InputBounds input_bounds;
+  ContactLocalizationParams localization;
   bool robot_compensates_gravity = true;
   bool compensate_friction = false;
   double contact_max_distance = 0.05;  ///< [m]
@@ -91,6 +118,7 @@ struct PipelineParams {
     v.group(&P::supervisor, "supervisor");
     v.group(&P::hold, "hold");
     v.group(&P::input_bounds, "input_bounds");
+    v.group(&P::localization, "localization");
     v(&P::robot_compensates_gravity, {"robot_compensates_gravity", "", {}, "the robot adds g(q) to the command (LWR4 FRI, Franka): tau excludes g"});
     v(&P::compensate_friction, {"compensate_friction", "", {}, "while engaged, add the residual's friction model (observer.friction) to the command: for joints that lose friction after the command (franky-sim; a real FR3's torque control compensates its own)"});
     v(&P::contact_max_distance, {"contact_max_distance", "m", above(0, 1), "a located contact farther than this from its link's collision surface is invalid input (fault: invalid_contact)"});
@@ -107,7 +135,11 @@ struct PipelineParams {
 
   /// The defaults (the paper's experiment 1) with every per-joint vector sized for n joints.
   static PipelineParams defaults(int n) { return defaultsFor<PipelineParams>(n); }
-  void validate(int n) const { validateParams(*this, "", n); }  ///< throws ConfigError naming the key and its range
+  /// Throws ConfigError naming the key and its range.
+  void validate(int n) const {
+    validateParams(*this, "", n);
+    if (localization.source != ContactSource::kCamera) localization.proprioceptive.validate(n, "localization.proprioceptive.");
+  }
 };
 
 /// One cycle's measurements. Vectors have size n.
@@ -116,7 +148,7 @@ struct Measurements {
   Eigen::VectorXd dq;       ///< joint velocities [rad/s]
   Eigen::VectorXd tau_msr;  ///< link-side joint torques over the last period [N m] (kMeasured)
   Eigen::VectorXd g_robot;  ///< gravity torques reported by the robot [N m] (use_robot_gravity)
-  bool contact_valid = false;  ///< a located contact point is available (camera, 30 Hz)
+  bool contact_valid = false;  ///< a located contact point is available (camera, 30 Hz; unused if localization.source is proprioceptive)
   ContactPoint contact;        ///< latest located contact (link k, p_c in link frame)
   /// [s] since the camera located `contact` (0 when it is this cycle's fix), >= 0. While
   /// engaged the latched point is kept; supervisor.camera_timeout bounds how old it may get.
@@ -145,6 +177,10 @@ struct PipelineOutput {
   double F_d = 0.0;               ///< [N] the desired force used (after the cap)
   bool F_d_capped = false;        ///< ControlReference::F_d exceeded max_desired_force
   double joint_margin = 0.0;      ///< [rad] min_i distance of q_i to its nearer limit
+  /// The proprioceptive localizer's answer this cycle (localization.source proprioceptive or
+  /// fused; status kNoForce otherwise), and whether it was used (fused: inside the gate).
+  ProprioceptiveFix localization;
+  bool localization_used = false;
 };
 
 class Pipeline {
@@ -191,6 +227,7 @@ class Pipeline {
   void holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq);
   void brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& dq);
   void addContactFix(const ContactPoint& c) noexcept;
+  bool locateProprioceptive(const Measurements& meas) noexcept;  ///< true: a fix to use this cycle
   void clearContactMean() noexcept;
 
   const RobotModel& model_;
@@ -203,6 +240,8 @@ class Pipeline {
   TaskFrame frame_;
   HybridController controller_;
   Supervisor supervisor_;
+  std::optional<ProprioceptiveLocalizer> localizer_;  ///< localization.source proprioceptive or fused
+  ProprioceptiveLocalizerState localizer_state_;
 
   ResidualObserverState obs_state_;
   TaskFrameState frame_state_;
@@ -221,6 +260,9 @@ class Pipeline {
   int mean_link_ = 0;  ///< the link with the most fixes (0: none yet)
   double last_fix_age_ = std::numeric_limits<double>::infinity();  ///< previous cycle's contact_age
   bool has_hold_ = false;
+  ContactPoint camera_fix_;       ///< fused: the latest camera fix (the gate)
+  bool has_camera_fix_ = false;
+  ContactPoint proprio_fix_;      ///< the latest proprioceptive fix used (contact_fixes = 0)
 };
 
 }  // namespace hfvc

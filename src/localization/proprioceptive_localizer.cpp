@@ -44,10 +44,10 @@ const char* localizationStatusName(LocalizationStatus s) {
   return "?";
 }
 
-void ProprioceptiveLocalizerParams::validate(int n) const {
-  validateParams(*this, "proprioceptive.", n);
+void ProprioceptiveLocalizerParams::validate(int n, const std::string& at) const {
+  validateParams(*this, at, n);
   if (min_link > n)
-    throw ConfigError("proprioceptive.min_link: must be in [1, " + std::to_string(n) + "] (got " + std::to_string(min_link) + ")");
+    throw ConfigError(at + "min_link: must be in [1, " + std::to_string(n) + "] (got " + std::to_string(min_link) + ")");
 }
 
 ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, ProprioceptiveLocalizerParams params)

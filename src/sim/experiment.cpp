@@ -114,6 +114,19 @@ std::vector<Column> columns(int n) {
   add("stop_reason", [code](const Sample& s) { return code(s.out.stop_reason); });
   add("engage_blocker", [code](const Sample& s) { return code(s.out.engage_blocker); });
   add("F_d_capped", [](const Sample& s) { return s.out.F_d_capped ? 1.0 : 0.0; });
+  // the contact point the controller uses (world), and the proprioceptive localizer's answer
+  xyz("xc_hat", [](const Sample& s) {
+    return s.out.contact_available ? s.out.x_c : Eigen::Vector3d::Constant(kNaN);
+  });
+  add("loc_status", [code](const Sample& s) { return code(s.out.localization.status); });
+  add("loc_link", [](const Sample& s) { return s.out.localization.status == LocalizationStatus::kNoForce ? 0 : s.out.localization.contact.link; });
+  xyz("loc", [](const Sample& s) {
+    return s.out.localization.status == LocalizationStatus::kNoForce || s.out.localization.status == LocalizationStatus::kInvalidInput
+               ? Eigen::Vector3d::Constant(kNaN)
+               : s.out.localization.point;
+  });
+  add("loc_fit", [](const Sample& s) { return s.out.localization.fit; });
+  add("loc_used", [](const Sample& s) { return s.out.localization_used ? 1.0 : 0.0; });
   add("K_hat", [](const Sample& s) { return s.engaged() ? s.out.control.K_hat : kNaN; });
   add("k_f_scale", [](const Sample& s) { return s.engaged() ? s.out.control.k_f_scale : kNaN; });
   joints("q_true", [](const Sample& s, int i) { return s.tr.q[i]; });
@@ -152,6 +165,12 @@ class MetricsAccumulator {
       ef2_ += ef * ef;
       ee2_ += ee * ee;
       ev2_ += ev * ev;
+      if (x.out.contact_available) {
+        const double ec = (x.out.x_c - x.tr.contact_point).norm();
+        ec2_ += ec * ec;
+        ec_max_ = std::max(ec_max_, ec);
+        wrong_link_ += x.out.contact.link != s_.touch.link;
+      }
       u_sum_ += Eigen::Vector3d(x.out.R.col(0));
       v_sum_ += Eigen::Vector3d(x.out.R.col(1));
       if (window_index_++ % stride_ == 0) {
@@ -173,6 +192,10 @@ class MetricsAccumulator {
     m["rms_force_error"] = {rmsOf(ef2_, in_window_), "N", "RMS(|F| - F_d), true force"};
     m["rms_estimate_error"] = {rmsOf(ee2_, in_window_), "N", "RMS(|F_hat| - |F|)"};
     m["rms_velocity_error"] = {rmsOf(ev2_, in_window_), "m/s", "RMS |nu_true - nu_d| in the estimated (u, v) plane"};
+    m["rms_contact_point_error"] = {rmsOf(ec2_, in_window_), "m", "RMS |x_c used - x_c true| (the localization's error, world)"};
+    m["max_contact_point_error"] = {in_window_ ? ec_max_ : kNaN, "m", "max |x_c used - x_c true|"};
+    m["wrong_link_share"] = {in_window_ ? static_cast<double>(wrong_link_) / static_cast<double>(in_window_) : kNaN, "",
+                             "share of the window's samples with the contact on another link than the touched one"};
     if (in_window_ > 10) pathMetrics(m);
     m["rest_time_after_release"] = {last_fast_ - s_.human.t_release, "s",
                                     "time from the release until the contact speed stays below 5 mm/s"};
@@ -242,7 +265,8 @@ class MetricsAccumulator {
   double t_cross_ = kNaN;
   std::size_t in_window_ = 0, window_index_ = 0, stride_ = 1;
   bool disengaged_ = false, first_ = true;
-  double ef2_ = 0, ee2_ = 0, ev2_ = 0;
+  double ef2_ = 0, ee2_ = 0, ev2_ = 0, ec2_ = 0, ec_max_ = 0;
+  std::size_t wrong_link_ = 0;
   Eigen::Vector3d u_sum_ = Eigen::Vector3d::Zero(), v_sum_ = Eigen::Vector3d::Zero();
   std::vector<Eigen::Vector3d> points_;
   double last_fast_, max_ratio_ = 0, min_margin_ = 0;
@@ -308,7 +332,7 @@ class SimulatedRobot {
     const bool touching = (human_.hand() - tr.contact_point).dot(d) > -s_.camera.detect_distance &&
                           t >= s_.human.t_approach && t < s_.human.t_release;
     CameraFrame frame;
-    if (camera_.update(t, touching, tr.contact_point, frame)) {
+    if (s_.controller.localization.source != ContactSource::kProprioceptive && camera_.update(t, touching, tr.contact_point, frame)) {
       const LocalizationResult loc = localizer_.locate(frame.t_capture, frame.point);
       if (loc.valid) {
         meas.contact = loc.contact;
@@ -426,6 +450,7 @@ RunResult runExperiment(const Scenario& s, const RunOptions& options) {
     faults.corrupt(k, meas);
     const PipelineOutput& out = faults.missed(k) ? pipe.output() : pipe.update(meas, ref);
     ev.observe(t, out, robot.truth());
+    if (out.localization_used && std::isnan(robot.t_located)) robot.t_located = t;
     if (out.mode != Mode::kEngaged) {  // the reference is only meaningful while engaged
       ref.nu_d.setZero();
       ref.dnu_d.setZero();

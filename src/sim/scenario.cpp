@@ -170,7 +170,10 @@ class SchemaBuilder {
   template <class Sub>
   void group(Sub T::*m, const char* name) const {
     const Get get = get_;
-    SchemaBuilder<Sub> sub(S_, prefix_ + name + ".", [get, m](Scenario& s) -> Sub& { return get(s).*m; });
+    // the Pipeline's localization settings sit beside the camera localizer's, under localization.
+    std::string at = prefix_ + name + ".";
+    if (at == "controller.localization.") at = "localization.";
+    SchemaBuilder<Sub> sub(S_, at, [get, m](Scenario& s) -> Sub& { return get(s).*m; });
     Sub::describe(sub);
   }
   template <class Check>
@@ -604,6 +607,8 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   s.human.validate();
   s.camera.validate();
   s.localization.validate(n);
+  if (s.controller.localization.source != ContactSource::kCamera)
+    s.controller.localization.proprioceptive.validate(n, "localization.proprioceptive.");
   return s;
 }
 

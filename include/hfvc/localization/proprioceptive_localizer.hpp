@@ -27,6 +27,7 @@
 #include <Eigen/Core>
 
 #include <array>
+#include <string>
 #include <vector>
 
 namespace hfvc {
@@ -63,7 +64,8 @@ struct ProprioceptiveLocalizerParams {
     v(&P::confirm_updates, {"confirm_updates", "", within(1, 100000), "a fix is valid after this many consecutive updates agree (same link, within confirm_distance)"});
     v(&P::confirm_distance, {"confirm_distance", "m", above(0, 1), "consecutive fixes closer than this agree"});
   }
-  void validate(int n) const;  ///< throws ConfigError; min_link must be at most n
+  /// Throws ConfigError naming `at` + the key; min_link must be at most n.
+  void validate(int n, const std::string& at = "proprioceptive.") const;
 };
 
 /// Why the last update gave no fix (kValid: it did).
