@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <atomic>
 #include <new>
+#include <iostream>
 #include <random>
 
 using namespace hfvc;
@@ -99,3 +100,29 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
 }
 
 }  // namespace
+
+TEST_F(Localize, DebugReplay) {
+  const char* f = getenv("HFVC_REPLAY");
+  if (!f) GTEST_SKIP();
+  FILE* fp = fopen(f, "r");
+  Eigen::VectorXd q(7), r(7);
+  for (int i = 0; i < 7; ++i) fscanf(fp, "%lf", &q[i]);
+  for (int i = 0; i < 7; ++i) fscanf(fp, "%lf", &r[i]);
+  fclose(fp);
+  computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
+  ProprioceptiveLocalizerParams p;
+  if (getenv("NOAPPROACH")) p.approach_length = 0;
+  if (getenv("NOCLEAR")) p.clearance = 0;
+  ProprioceptiveLocalizer loc(model, p);
+  const ProprioceptiveFix fix = locate(loc, r);
+  std::printf("status %s link %d p %.4f %.4f %.4f x %.4f %.4f %.4f F %.2f %.2f %.2f fit %.3f alt %.3f\n", localizationStatusName(fix.status),
+              fix.contact.link, fix.contact.p_link.x(), fix.contact.p_link.y(), fix.contact.p_link.z(), fix.point.x(), fix.point.y(),
+              fix.point.z(), fix.F.x(), fix.F.y(), fix.F.z(), fix.fit, fix.alternative_fit);
+  const ContactPoint c{7, Eigen::Vector3d(-0.045, 0.0, 0.025)};
+  computeContactKinematics(model, data, c);
+  const Eigen::Vector3d F(-14.4247, 0.8857, 0.9305);
+  std::cout << "J^T F_true " << (data.J_c.transpose() * F).transpose() << "\nr          " << r.transpose() << "\n";
+  Eigen::Vector3d Fls = data.J_c.transpose().colPivHouseholderQr().solve(r);
+  std::cout << "F_ls at true " << Fls.transpose() << " resid " << (r - data.J_c.transpose() * Fls).norm() << "\n";
+  std::cout << "n world " << (data.pin.oMi[7].rotation() * Eigen::Vector3d(-1, 0, 0)).transpose() << "\n";
+}

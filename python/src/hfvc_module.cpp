@@ -445,6 +445,10 @@ void bindParameters(nb::module_& m) {
   bindParams<SupervisorParams>(m, "SupervisorParams", "supervisor.", "Engage, stop and hold thresholds, and the safety limits.");
   bindParams<HoldParams>(m, "HoldParams", "hold.", "Joint-space hold and brake outside engagement.");
   bindParams<InputBounds>(m, "InputBounds", "input_bounds.", "Plausibility bounds on the measurements.");
+  bindParams<ProprioceptiveLocalizerParams>(m, "ProprioceptiveLocalizerParams", "localization.proprioceptive.",
+                                            "Camera-free contact localization from the residual (docs/method.md#proprioceptive).");
+  bindParams<ContactLocalizationParams>(m, "ContactLocalizationParams", "localization.",
+                                        "Where the contact point comes from: camera, proprioceptive or fused.");
   bindParams<PipelineParams>(m, "PipelineParams", "",
                              "Every parameter of the chain (docs/parameters.md): attributes are the struct paths, e.g. "
                              "p.supervisor.rest_time; assigning checks the field's range.")

@@ -36,7 +36,7 @@ struct ProprioceptiveLocalizerParams {
   int min_link = 5;                 ///< candidates: links min_link..n
   double spacing = 0.025;           ///< [m] surface grid spacing
   double refine_tolerance = 5e-4;   ///< [m]
-  double cone_angle = 1.0;          ///< [rad] F within this of the inward normal
+  double cone_angle = 1.4;          ///< [rad] F within this of the inward normal
   double min_force = 3.0;           ///< [N]
   double fit_tolerance = 0.3;       ///< [N m]
   double fit_ratio = 0.1;
