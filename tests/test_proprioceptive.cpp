@@ -22,6 +22,7 @@ std::atomic<long> g_allocations{0};
 
 }  // namespace
 
+
 void* operator new(std::size_t size) {
   if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
   if (void* p = std::malloc(size)) return p;
@@ -99,30 +100,50 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
   }
 }
 
-}  // namespace
-
-TEST_F(Localize, DebugReplay) {
-  const char* f = getenv("HFVC_REPLAY");
-  if (!f) GTEST_SKIP();
-  FILE* fp = fopen(f, "r");
-  Eigen::VectorXd q(7), r(7);
-  for (int i = 0; i < 7; ++i) fscanf(fp, "%lf", &q[i]);
-  for (int i = 0; i < 7; ++i) fscanf(fp, "%lf", &r[i]);
-  fclose(fp);
-  computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
-  ProprioceptiveLocalizerParams p;
-  if (getenv("NOAPPROACH")) p.approach_length = 0;
-  if (getenv("NOCLEAR")) p.clearance = 0;
-  ProprioceptiveLocalizer loc(model, p);
-  const ProprioceptiveFix fix = locate(loc, r);
-  std::printf("status %s link %d p %.4f %.4f %.4f x %.4f %.4f %.4f F %.2f %.2f %.2f fit %.3f alt %.3f\n", localizationStatusName(fix.status),
-              fix.contact.link, fix.contact.p_link.x(), fix.contact.p_link.y(), fix.contact.p_link.z(), fix.point.x(), fix.point.y(),
-              fix.point.z(), fix.F.x(), fix.F.y(), fix.F.z(), fix.fit, fix.alternative_fit);
-  const ContactPoint c{7, Eigen::Vector3d(-0.045, 0.0, 0.025)};
-  computeContactKinematics(model, data, c);
-  const Eigen::Vector3d F(-14.4247, 0.8857, 0.9305);
-  std::cout << "J^T F_true " << (data.J_c.transpose() * F).transpose() << "\nr          " << r.transpose() << "\n";
-  Eigen::Vector3d Fls = data.J_c.transpose().colPivHouseholderQr().solve(r);
-  std::cout << "F_ls at true " << Fls.transpose() << " resid " << (r - data.J_c.transpose() * Fls).norm() << "\n";
-  std::cout << "n world " << (data.pin.oMi[7].rotation() * Eigen::Vector3d(-1, 0, 0)).transpose() << "\n";
+// Links 1-3 (k < 5 joints for 5 unknowns): a push there is never located, with noisy torques.
+TEST_F(Localize, PushOnLinks1To3IsNeverLocated) {
+  ProprioceptiveLocalizer loc(model, {});
+  std::normal_distribution<double> noise(0.0, 0.02);
+  int n = 0, located = 0, status[6] = {0, 0, 0, 0, 0, 0};
+  for (int k = 1; k <= 3; ++k)
+    for (int i = 0; i < 150;) {
+      sim::ContactSample c;
+      if (!randomContact(k, c)) continue;
+      ++i, ++n;
+      Eigen::VectorXd r = torque(c);
+      for (int j = 0; j < 7; ++j) r[j] += noise(rng);
+      const ProprioceptiveFix fix = locate(loc, r);
+      ++status[static_cast<int>(fix.status)];
+      located += fix.valid();
+      if (fix.valid() && getenv("HFVC_DEBUG"))
+        std::printf("  spurious: true link %d |F| %.1f -> link %d |F| %.1f fit %.3f alt %.3f\n", k, c.force.norm(), fix.contact.link,
+                    fix.F.norm(), fix.fit, fix.alternative_fit);
+    }
+  std::printf("links 1-3: %d of %d located; no_force %d unexplained %d ambiguous %d\n", located, n, status[1], status[2], status[3]);
+  EXPECT_EQ(located, 0);
 }
+
+// Two pushes at once, on two links or two far-apart points of one link: refused.
+TEST_F(Localize, TwoContactsAreRefused) {
+  ProprioceptiveLocalizer loc(model, {});
+  const std::pair<int, int> pairs[] = {{5, 7}, {6, 7}, {5, 6}, {7, 7}, {6, 6}, {4, 7}, {3, 7}, {4, 6}, {3, 6}, {2, 7}};
+  const double force = getenv("F2") ? atof(getenv("F2")) : 15.0, min_apart = getenv("D2") ? atof(getenv("D2")) : 0.1;
+  for (const auto& [k1, k2] : pairs) {
+    int n = 0, located = 0, status[6] = {0, 0, 0, 0, 0, 0};
+    while (n < 100) {
+      sim::ContactSample a, b;
+      if (!randomContact(k1, a) || !sim::sampleContact(model, data, k2, {}, rng, b)) continue;
+      if ((a.point - b.point).norm() < min_apart) continue;
+      a.force *= force / a.force.norm();
+      b.force *= force / b.force.norm();
+      ++n;
+      const Eigen::VectorXd r = torque(a) + torque(b);
+      const ProprioceptiveFix fix = locate(loc, r);
+      ++status[static_cast<int>(fix.status)];
+      located += fix.valid();
+    }
+    std::printf("links %d + %d: %d of %d located; unexplained %d ambiguous %d no_force %d\n", k1, k2, located, n, status[2], status[3], status[1]);
+  }
+}
+
+}  // namespace

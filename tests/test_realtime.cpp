@@ -51,11 +51,11 @@ TEST(RealTimeInstrument, CountingAllocatorSeesAllocations) {  // the instrument 
 
 class RealTime : public ::testing::TestWithParam<std::tuple<ObserverVelocity, ObserverTorque>> {};
 
-TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
+namespace {
+// The closed loop of the allocation tests: idle, a push on link 6 (engaged), the release
+// (stopping, hold), and a NaN at the very end (fault). Counts update()'s heap allocations.
+void runCountedLoop(const PipelineParams& p, long& allocations_in_update, int (&cycles)[5]) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
-  PipelineParams p = PipelineParams::defaults(7);
-  p.observer.velocity = std::get<0>(GetParam());
-  p.observer.torque = std::get<1>(GetParam());
   // Exercise every branch of the law. (With the central-difference residual AND the Rdot term
   // this rig went unstable after ~0.4 s engaged: an open finding, see the notes.)
   // joint 6 at -0.4: the law turns it by ~1.5 rad in 2.5 s engaged (see test_pipeline.cpp, kQ0Loop)
@@ -69,8 +69,8 @@ TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
   ControlReference ref;
   ref.nu_d << 0.015, 0.03;
 
-  long allocations_in_update = 0;
-  int cycles[5] = {0, 0, 0, 0, 0};
+  allocations_in_update = 0;
+  for (int& k : cycles) k = 0;
   for (int k = 0; k < 10000; ++k) {
     if (k == 300) {
       rig.plant.force_law = test::CompliantWall{Eigen::Vector3d::UnitY(), x0 + 0.02 * Eigen::Vector3d::UnitY(), 500, 10};
@@ -92,12 +92,36 @@ TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
     rig.tau_applied = out.tau + rig.meas.g_robot;
     rig.plant.step(rig.tau_applied, rig.pipe.dt(), 1);
   }
+}
+
+void expectEveryMode(long allocations_in_update, const int (&cycles)[5]) {
   EXPECT_EQ(allocations_in_update, 0);
   EXPECT_GT(cycles[static_cast<int>(Mode::kIdle)], 100);
   EXPECT_GT(cycles[static_cast<int>(Mode::kEngaged)], 2000);
   EXPECT_GT(cycles[static_cast<int>(Mode::kStopping)], 10);
   EXPECT_GT(cycles[static_cast<int>(Mode::kHold)], 400);  // then back to idle after rearm_time
   EXPECT_GT(cycles[static_cast<int>(Mode::kFault)], 0);
+}
+}  // namespace
+
+TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
+  PipelineParams p = PipelineParams::defaults(7);
+  p.observer.velocity = std::get<0>(GetParam());
+  p.observer.torque = std::get<1>(GetParam());
+  long allocations = 0;
+  int cycles[5];
+  runCountedLoop(p, allocations, cycles);
+  expectEveryMode(allocations, cycles);
+}
+
+// The camera-free chain: the proprioceptive localizer runs in every cycle, and finds the push.
+TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationInAnyMode) {
+  PipelineParams p = PipelineParams::defaults(7);
+  p.localization.source = ContactSource::kProprioceptive;
+  long allocations = 0;
+  int cycles[5];
+  runCountedLoop(p, allocations, cycles);
+  expectEveryMode(allocations, cycles);
 }
 
 INSTANTIATE_TEST_SUITE_P(EveryResidualInput, RealTime,

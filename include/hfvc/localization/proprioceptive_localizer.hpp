@@ -38,8 +38,8 @@ struct ProprioceptiveLocalizerParams {
   double refine_tolerance = 5e-4;   ///< [m]
   double cone_angle = 1.4;          ///< [rad] F within this of the inward normal
   double min_force = 3.0;           ///< [N]
-  double fit_tolerance = 0.3;       ///< [N m]
-  double fit_ratio = 0.1;
+  double fit_tolerance = 0.1;       ///< [N m]
+  double fit_ratio = 0.01;
   double ambiguity_distance = 0.04; ///< [m]
   double ambiguity_gap = 0.15;      ///< [N m]
   double clearance = 0.005;         ///< [m]
