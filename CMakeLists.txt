@@ -104,6 +104,10 @@ add_executable(hfvc_cli apps/hfvc_cli.cpp)
 set_target_properties(hfvc_cli PROPERTIES OUTPUT_NAME hfvc)
 target_link_libraries(hfvc_cli PRIVATE hfvc_sim)
 target_compile_definitions(hfvc_cli PRIVATE HFVC_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}" HFVC_PYTHON="${HFVC_PYTHON}")
+# The camera-free localizer's accuracy study (scripts/localization_study.py).
+add_executable(hfvc_localization_study apps/hfvc_localization_study.cpp)
+target_link_libraries(hfvc_localization_study PRIVATE hfvc_sim)
+target_compile_definitions(hfvc_localization_study PRIVATE HFVC_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 
 if(HFVC_BUILD_TESTS)
   enable_testing()

@@ -1,0 +1,142 @@
+// hfvc_localization_study — the camera-free localizer's accuracy in the MuJoCo plant
+// (docs/method.md#proprioceptive-accuracy; driven by scripts/localization_study.py).
+//
+//   hfvc_localization_study SCENARIO.yaml OUT.csv --link K --contacts N [--seed S]
+//                           [--torque link_side|motor_side|motor_side_model] [--min-link M]
+//
+// Per contact: a random posture (each joint at least 0.3 rad from its limits), a random
+// touchable point of link K's collision surface and a random push (5-30 N, within 30 deg of
+// the inward normal; sim::sampleContact); the plant of SCENARIO (its noise, friction and mass
+// error), the arm held by the Pipeline (never engaged) with localization.source proprioceptive.
+// The push ramps from 0 at t = 0.3 s to full at 0.4 s and holds until 0.7 s. One CSV row per
+// contact: the fix at the end, the time from |F| >= 5 N to the first fix on the right link within
+// 2 cm, and the Pipeline's update time. Torque cases: link_side (the scenario's, the LWR4's
+// link-side sensors); motor_side (the commanded torque: joint friction is in the residual);
+// motor_side_model (the same, with the plant's friction as the residual's friction model).
+#include "hfvc/plant/mujoco_plant.hpp"
+#include "hfvc/sim/contact_sampler.hpp"
+#include "hfvc/sim/scenario.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <iostream>
+#include <random>
+#include <string>
+
+using namespace hfvc;
+
+namespace {
+
+int usage() {
+  std::cerr << "usage: hfvc_localization_study SCENARIO.yaml OUT.csv --link K --contacts N [--seed S]\n"
+               "       [--torque link_side|motor_side|motor_side_model] [--min-link M]\n";
+  return 2;
+}
+
+constexpr double kRampStart = 0.3, kRampTime = 0.1, kEnd = 0.7, kConvergedWithin = 0.02;
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 3) return usage();
+  const std::string scenario = argv[1], out_csv = argv[2];
+  int link = 7, contacts = 100, min_link = 0;
+  unsigned seed = 1;
+  std::string torque = "link_side";
+  for (int i = 3; i + 1 < argc; i += 2) {
+    const std::string k = argv[i], v = argv[i + 1];
+    if (k == "--link") link = std::stoi(v);
+    else if (k == "--contacts") contacts = std::stoi(v);
+    else if (k == "--seed") seed = static_cast<unsigned>(std::stoul(v));
+    else if (k == "--torque") torque = v;
+    else if (k == "--min-link") min_link = std::stoi(v);
+    else return usage();
+  }
+  if (torque != "link_side" && torque != "motor_side" && torque != "motor_side_model") return usage();
+  try {
+    std::vector<std::pair<std::string, std::string>> sets = {{"localization.source", "proprioceptive"},
+                                                             {"controller.supervisor.engage_force", "500"},
+                                                             {"controller.supervisor.max_force", "1000"}};
+    if (min_link > 0) sets.push_back({"localization.proprioceptive.min_link", std::to_string(min_link)});
+    if (torque != "link_side") sets.push_back({"controller.observer.torque", "commanded"});
+    sim::Scenario s = sim::loadScenario(scenario, sets, HFVC_SOURCE_DIR);
+    const RobotModel& model = *s.model;
+    if (link < 1 || link > model.n()) throw std::invalid_argument("--link: must be in [1, " + std::to_string(model.n()) + "]");
+    if (torque == "motor_side_model") {
+      s.controller.observer.friction.coulomb = s.plant.coulomb;
+      s.controller.observer.friction.viscous = s.plant.viscous;
+    }
+    sim::MujocoPlant plant(s.urdf, model, s.plant, s.dt);
+    Pipeline pipe(model, s.controller, s.dt);
+    RobotData data(model);
+    Measurements meas;
+    meas.resize(model.n());
+    ControlReference ref;
+    ref.F_d = s.reference.F_d;
+    FILE* f = std::fopen(out_csv.c_str(), "w");
+    if (!f) throw std::runtime_error("cannot write '" + out_csv + "'");
+    std::fprintf(f, "link,index,force,angle,status,est_link,error,converge_time,valid_share,update_us_mean,update_us_max\n");
+    const int steps = static_cast<int>(std::lround(kEnd / s.dt));
+    for (int i = 0; i < contacts; ++i) {
+      std::mt19937 rng(seed * 1000003u + static_cast<unsigned>(link) * 7919u + static_cast<unsigned>(i));
+      Eigen::VectorXd q(model.n());
+      std::uniform_real_distribution<double> u(0.0, 1.0);
+      for (int j = 0; j < model.n(); ++j) {
+        const double lo = model.positionLower()[j] + 0.3, hi = model.positionUpper()[j] - 0.3;
+        q[j] = lo + (hi - lo) * u(rng);
+      }
+      computeDynamics(model, data, q, Eigen::VectorXd::Zero(model.n()));
+      sim::ContactSample c;
+      if (!sim::sampleContact(model, data, link, {}, rng, c)) {
+        --i;
+        continue;
+      }
+      const Eigen::Vector3d F = c.force;
+      plant.reset(q);
+      plant.setContact(c.contact, [F](double t, const Eigen::Vector3d&, const Eigen::Vector3d&) {
+        return std::clamp((t - kRampStart) / kRampTime, 0.0, 1.0) * F;
+      });
+      pipe.reset();
+      double t5 = NAN, t_conv = NAN, us_sum = 0, us_max = 0;
+      int valid_steps = 0, hold_steps = 0;
+      const PipelineOutput* out = nullptr;
+      for (int k = 0; k <= steps; ++k) {
+        const double t = k * s.dt;
+        const sim::RobotReadings& rd = plant.readings();
+        meas.q = rd.q;
+        meas.dq = rd.dq;
+        meas.tau_msr = rd.tau_msr;
+        meas.g_robot = rd.g_robot;
+        const auto t0 = std::chrono::steady_clock::now();
+        out = &pipe.update(meas, ref);
+        const double us = 1e6 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        us_sum += us;
+        us_max = std::max(us_max, us);
+        const sim::PlantTruth& tr = plant.truth();
+        // (truth's force is the last step's: before the ramp it can still be the previous contact's)
+        if (std::isnan(t5) && t > kRampStart && tr.contact_force.norm() >= 5.0) t5 = t;
+        const ProprioceptiveFix& fx = out->localization;
+        const bool good = fx.valid() && fx.contact.link == link && (fx.point - tr.contact_point).norm() <= kConvergedWithin;
+        if (!std::isnan(t5) && std::isnan(t_conv) && good) t_conv = t;
+        if (t >= kRampStart + kRampTime) {
+          ++hold_steps;
+          valid_steps += fx.valid();
+        }
+        if (k < steps) plant.step(out->tau);
+      }
+      const ProprioceptiveFix& fx = out->localization;
+      const double err = fx.valid() ? (fx.point - plant.truth().contact_point).norm() : NAN;
+      const double angle = std::acos(std::clamp(-F.normalized().dot(c.normal), -1.0, 1.0));
+      std::fprintf(f, "%d,%d,%.4f,%.4f,%s,%d,%.6g,%.6g,%.4f,%.3f,%.3f\n", link, i, F.norm(), angle,
+                   localizationStatusName(fx.status), fx.valid() ? fx.contact.link : 0, err, t_conv - t5,
+                   static_cast<double>(valid_steps) / std::max(hold_steps, 1), us_sum / (steps + 1), us_max);
+    }
+    std::fclose(f);
+  } catch (const std::exception& e) {
+    std::cerr << "hfvc_localization_study: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}
