@@ -3,6 +3,7 @@
 //
 //   hfvc_localization_study SCENARIO.yaml OUT.csv --link K --contacts N [--seed S]
 //                           [--torque link_side|motor_side|motor_side_model] [--min-link M]
+//                           [--set key=value ...]   (scenario overrides, as hfvc run's)
 //
 // Per contact: a random posture (each joint at least 0.3 rad from its limits), a random
 // touchable point of link K's collision surface and a random push (5-30 N, within 30 deg of
@@ -31,7 +32,7 @@ namespace {
 
 int usage() {
   std::cerr << "usage: hfvc_localization_study SCENARIO.yaml OUT.csv --link K --contacts N [--seed S]\n"
-               "       [--torque link_side|motor_side|motor_side_model] [--min-link M]\n";
+               "       [--torque link_side|motor_side|motor_side_model] [--min-link M] [--set key=value ...]\n";
   return 2;
 }
 
@@ -45,9 +46,11 @@ int main(int argc, char** argv) {
   int link = 7, contacts = 100, min_link = 0;
   unsigned seed = 1;
   std::string torque = "link_side";
+  std::vector<std::pair<std::string, std::string>> extra;
   for (int i = 3; i + 1 < argc; i += 2) {
     const std::string k = argv[i], v = argv[i + 1];
-    if (k == "--link") link = std::stoi(v);
+    if (k == "--set" && v.find('=') != std::string::npos) extra.push_back({v.substr(0, v.find('=')), v.substr(v.find('=') + 1)});
+    else if (k == "--link") link = std::stoi(v);
     else if (k == "--contacts") contacts = std::stoi(v);
     else if (k == "--seed") seed = static_cast<unsigned>(std::stoul(v));
     else if (k == "--torque") torque = v;
@@ -61,6 +64,7 @@ int main(int argc, char** argv) {
                                                              {"controller.supervisor.max_force", "1000"}};
     if (min_link > 0) sets.push_back({"localization.proprioceptive.min_link", std::to_string(min_link)});
     if (torque != "link_side") sets.push_back({"controller.observer.torque", "commanded"});
+    sets.insert(sets.end(), extra.begin(), extra.end());
     sim::Scenario s = sim::loadScenario(scenario, sets, HFVC_SOURCE_DIR);
     const RobotModel& model = *s.model;
     if (link < 1 || link > model.n()) throw std::invalid_argument("--link: must be in [1, " + std::to_string(model.n()) + "]");

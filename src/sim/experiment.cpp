@@ -349,7 +349,7 @@ class SimulatedRobot {
   const RobotReadings& readings() const { return plant_.readings(); }
   const PlantTruth& truth() const { return plant_.truth(); }
 
-  double t_located = kNaN;  ///< [s] the first camera fix
+  double t_located = kNaN;  ///< [s] the first camera fix (proprioceptive: the first fix used)
 
  private:
   const Scenario& s_;

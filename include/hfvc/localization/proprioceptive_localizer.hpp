@@ -45,7 +45,7 @@ struct ProprioceptiveLocalizerParams {
   double clearance = 0.005;         ///< [m]
   double approach_length = 0.08;    ///< [m]
   int confirm_updates = 5;
-  double confirm_distance = 0.01;   ///< [m]
+  double confirm_distance = 0.02;   ///< [m]
 
   template <class V>
   static void describe(V& v) {
