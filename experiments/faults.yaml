@@ -58,6 +58,12 @@ rows:
   - name: contact on link 3
     scenario: exp1_link6_line
     set: {human.link: 3, human.point: "[0.0, -0.07, 0.1]"}
+  - name: contact on link 3, no camera
+    # the residual alone cannot place a push on link 3 (3 joints for 5 unknowns): the
+    # proprioceptive localizer must not give a fix the arm engages on (docs/method.md#proprioceptive-limits)
+    scenario: exp1_link6_line_proprio
+    set: {human.link: 3, human.point: "[0.0, -0.07, 0.1]"}
+    short: true
   - name: contact on link 4
     scenario: exp1_link6_line
     set: {human.link: 4, human.point: "[0.0, -0.07, 0.1]"}

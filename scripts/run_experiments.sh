@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The main job: set-up (idempotent), build, run the paper's two experiments in their realistic
-# and ideal variants and experiment 1 on a second arm (Franka Panda), print the metrics table,
+# and ideal variants, both without a camera (proprioceptive localization), and experiment 1 on a
+# second arm (Franka Panda), print the metrics table,
 # then the realistic bounds over 20 seed triples (default seeds, median, worst), then both
 # experiments on a Franka FR3 through libfranka against franky-sim, and leave logs and figures
 # under out/.
@@ -10,7 +11,8 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BUILD="${HFVC_BUILD_DIR:-$ROOT/build}"
 OUT="${HFVC_OUT_DIR:-$ROOT/out}"
 dirs=()
-for s in exp1_link6_line exp1_link6_line_ideal exp2_link7_circle exp2_link7_circle_ideal panda_link6_line; do
+for s in exp1_link6_line exp1_link6_line_ideal exp2_link7_circle exp2_link7_circle_ideal panda_link6_line \
+         exp1_link6_line_proprio exp2_link7_circle_proprio; do
   "$BUILD/hfvc" run "$ROOT/experiments/$s.yaml" --out "$OUT/$s" > /dev/null
   dirs+=("$OUT/$s")
 done

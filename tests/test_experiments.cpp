@@ -45,7 +45,7 @@ std::string loadError(const std::string& yaml, const std::vector<std::pair<std::
 
 TEST(Scenario, ShippedExperimentsAreValid) {
   for (const char* s : {"exp1_link6_line", "exp1_link6_line_ideal", "exp2_link7_circle", "exp2_link7_circle_ideal",
-                        "panda_link6_line"}) {
+                        "panda_link6_line", "exp1_link6_line_proprio", "exp2_link7_circle_proprio"}) {
     const Scenario sc = loadScenario(kRoot + "/experiments/" + s + ".yaml", {}, kRoot);
     EXPECT_EQ(sc.name, s);
   }
@@ -404,6 +404,7 @@ TEST_P(FullExperiment, MeetsTheAcceptanceBounds) {
 
 INSTANTIATE_TEST_SUITE_P(Shipped, FullExperiment,
                          ::testing::Values("exp1_link6_line", "exp1_link6_line_ideal", "exp2_link7_circle",
-                                           "exp2_link7_circle_ideal", "exp2_link7_circle+rk4", "panda_link6_line"));
+                                           "exp2_link7_circle_ideal", "exp2_link7_circle+rk4", "panda_link6_line",
+                                           "exp1_link6_line_proprio", "exp2_link7_circle_proprio"));
 
 }  // namespace

@@ -83,28 +83,32 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
       ++n;
       const ProprioceptiveFix fix = locate(loc, torque(c));
       ++status[static_cast<int>(fix.status)];
-      if (getenv("HFVC_DEBUG") && (fix.status == LocalizationStatus::kAmbiguous || (fix.valid() && (fix.point - c.point).norm() > 3e-3)))
-        std::printf("  dbg k %d st %d fixlink %d err %.1f mm fit %.3f alt %.3f |F| %.1f ptrue %.3f %.3f %.3f pfix %.3f %.3f %.3f\n", k,
-                    (int)fix.status, fix.contact.link, 1e3 * (fix.point - c.point).norm(), fix.fit, fix.alternative_fit,
-                    c.force.norm(), c.contact.p_link.x(), c.contact.p_link.y(), c.contact.p_link.z(), fix.contact.p_link.x(),
-                    fix.contact.p_link.y(), fix.contact.p_link.z());
       if (!fix.valid()) continue;
       ++valid;
       correct += fix.contact.link == k;
       err.push_back((fix.point - c.point).norm());
     }
     ASSERT_GT(valid, 0);
-    std::printf("link %d: valid %d/200, correct link %d, median %.2f mm, p95 %.2f mm\n", k, valid, correct,
-                1e3 * percentile(err, 0.5), 1e3 * percentile(err, 0.95));
-    std::printf("  status: nof %d unexpl %d ambig %d evals %d\n", status[1], status[2], status[3], loc.fix().evaluated);
+    std::printf("link %d: valid %d/200, correct link %d, median %.2f mm, p95 %.2f mm; no_force %d unexplained %d ambiguous %d\n",
+                k, valid, correct, 1e3 * percentile(err, 0.5), 1e3 * percentile(err, 0.95), status[1], status[2], status[3]);
+    // exact torques: the true point explains r exactly, so a fix is the truth to the refinement's
+    // tolerance (0.5 mm), on the right link; links 6-7 fix >= 90 %, link 5 (no spare equation)
+    // is refused more often as ambiguous (measured 84 %)
+    EXPECT_GE(correct, 0.99 * valid);
+    EXPECT_LT(percentile(err, 0.5), 1e-3);
+    EXPECT_LT(percentile(err, 0.95), 5e-3);
+    EXPECT_GE(valid, (k == 5 ? 0.75 : 0.9) * 200);
   }
 }
 
-// Links 1-3 (k < 5 joints for 5 unknowns): a push there is never located, with noisy torques.
-TEST_F(Localize, PushOnLinks1To3IsNeverLocated) {
+// Links 1-3 (k < 5 joints for 5 unknowns): a push there leaves joints 4-7 at zero torque, which
+// a link-5 push (no spare equation) or a link-6 push through the wrist centre can also give.
+// Measured with 0.02 N m noise: 40 of 450 (8.9 %) are taken for such a push
+// (docs/method.md#proprioceptive-limits); the floor keeps that from growing.
+TEST_F(Localize, PushOnLinks1To3IsRarelyLocated) {
   ProprioceptiveLocalizer loc(model, {});
   std::normal_distribution<double> noise(0.0, 0.02);
-  int n = 0, located = 0, status[6] = {0, 0, 0, 0, 0, 0};
+  int n = 0, located = 0, on_its_link = 0;
   for (int k = 1; k <= 3; ++k)
     for (int i = 0; i < 150;) {
       sim::ContactSample c;
@@ -113,36 +117,38 @@ TEST_F(Localize, PushOnLinks1To3IsNeverLocated) {
       Eigen::VectorXd r = torque(c);
       for (int j = 0; j < 7; ++j) r[j] += noise(rng);
       const ProprioceptiveFix fix = locate(loc, r);
-      ++status[static_cast<int>(fix.status)];
       located += fix.valid();
-      if (fix.valid() && getenv("HFVC_DEBUG"))
-        std::printf("  spurious: true link %d |F| %.1f -> link %d |F| %.1f fit %.3f alt %.3f\n", k, c.force.norm(), fix.contact.link,
-                    fix.F.norm(), fix.fit, fix.alternative_fit);
+      on_its_link += fix.valid() && fix.contact.link == k;
     }
-  std::printf("links 1-3: %d of %d located; no_force %d unexplained %d ambiguous %d\n", located, n, status[1], status[2], status[3]);
-  EXPECT_EQ(located, 0);
+  std::printf("links 1-3: %d of %d taken for a push on links 5-7\n", located, n);
+  EXPECT_EQ(on_its_link, 0);           // never on the link itself (it is not a candidate)
+  EXPECT_LE(located, 0.15 * n);
 }
 
-// Two pushes at once, on two links or two far-apart points of one link: refused.
-TEST_F(Localize, TwoContactsAreRefused) {
+// Two pushes at once (15 N each, >= 5 cm apart): refused when no single push explains r. The
+// rates are physics (2 spare equations at most on a 7-joint arm); measured refusal rates, in %,
+// are the floors minus 10 (docs/method.md#proprioceptive-limits).
+TEST_F(Localize, TwoContactsAreMostlyRefused) {
   ProprioceptiveLocalizer loc(model, {});
-  const std::pair<int, int> pairs[] = {{5, 7}, {6, 7}, {5, 6}, {7, 7}, {6, 6}, {4, 7}, {3, 7}, {4, 6}, {3, 6}, {2, 7}};
-  const double force = getenv("F2") ? atof(getenv("F2")) : 15.0, min_apart = getenv("D2") ? atof(getenv("D2")) : 0.1;
-  for (const auto& [k1, k2] : pairs) {
-    int n = 0, located = 0, status[6] = {0, 0, 0, 0, 0, 0};
+  struct Pair {
+    int k1, k2;
+    double min_refused;
+  };
+  const Pair pairs[] = {{5, 7, 0.67}, {6, 7, 0.60}, {5, 6, 0.60}, {4, 7, 0.75}, {3, 7, 0.79}, {4, 6, 0.65}, {3, 6, 0.76},
+                        {2, 7, 0.48}, {7, 7, 0.29}, {6, 6, 0.25}};
+  for (const Pair& p : pairs) {
+    int n = 0, located = 0;
     while (n < 100) {
       sim::ContactSample a, b;
-      if (!randomContact(k1, a) || !sim::sampleContact(model, data, k2, {}, rng, b)) continue;
-      if ((a.point - b.point).norm() < min_apart) continue;
-      a.force *= force / a.force.norm();
-      b.force *= force / b.force.norm();
+      if (!randomContact(p.k1, a) || !sim::sampleContact(model, data, p.k2, {}, rng, b)) continue;
+      if ((a.point - b.point).norm() < 0.05) continue;
+      a.force *= 15.0 / a.force.norm();
+      b.force *= 15.0 / b.force.norm();
       ++n;
-      const Eigen::VectorXd r = torque(a) + torque(b);
-      const ProprioceptiveFix fix = locate(loc, r);
-      ++status[static_cast<int>(fix.status)];
-      located += fix.valid();
+      located += locate(loc, torque(a) + torque(b)).valid();
     }
-    std::printf("links %d + %d: %d of %d located; unexplained %d ambiguous %d no_force %d\n", k1, k2, located, n, status[2], status[3], status[1]);
+    std::printf("links %d + %d: %d of %d refused\n", p.k1, p.k2, n - located, n);
+    EXPECT_GE(n - located, p.min_refused * n) << "links " << p.k1 << " + " << p.k2;
   }
 }
 
