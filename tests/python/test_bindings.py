@@ -141,12 +141,19 @@ def test_params_everywhere(tmp_path):
     assert cpp.keys() == yaml.keys() and len(cpp) >= 57
     for k in cpp:
         assert _same(cpp[k], yaml[k]), k
+    # a scenario's keys: controller.<path>, except the Pipeline's localization.<path>, which sit
+    # under localization. beside the camera localizer's own keys
+    def path(key):
+        if key.startswith("controller."):
+            return key[len("controller."):]
+        return key if key.startswith("localization.") and key in cpp else None
+
     cli_rows = {}
     for line in subprocess.run([CLI, "params"], check=True, capture_output=True, text=True).stdout.splitlines():
         cells = [c.strip() for c in line.split(" | ")]
-        if line.startswith("| `controller."):
-            cli_rows[cells[0].strip("|` ")[len("controller."):]] = cells[3].strip("`")
-    py_rows = {r["key"][len("controller."):]: r["default"] for r in hfvc.scenario_params() if r["key"].startswith("controller.")}
+        if line.startswith("| `") and path(cells[0].strip("|` ")):
+            cli_rows[path(cells[0].strip("|` "))] = cells[3].strip("`")
+    py_rows = {path(r["key"]): r["default"] for r in hfvc.scenario_params() if path(r["key"])}
     assert cli_rows == py_rows
     assert set(cli_rows) == set(cpp), set(cli_rows) ^ set(cpp)
     for k, text in cli_rows.items():
