@@ -64,6 +64,16 @@ rows:
     scenario: exp1_link6_line_proprio
     set: {human.link: 3, human.point: "[0.0, -0.07, 0.1]"}
     short: true
+  - name: the hand slides 2 cm along link 6
+    # the contact is not fixed on the link: it moves 2 cm along the link's axis in 0.8 s, in the
+    # first second engaged (before the metrics window, which then checks that the contact point
+    # in use followed it: rms/max_contact_point_error in summary.json)
+    scenario: exp1_link6_line
+    set: {human.slide: "[0.0, 0.0, 0.02]", human.slide_start: 1.0, human.slide_time: 0.8}
+  - name: the hand slides 2 cm along link 6, no camera
+    scenario: exp1_link6_line_proprio
+    set: {human.slide: "[0.0, 0.0, 0.02]", human.slide_start: 1.0, human.slide_time: 0.8}
+    short: true
   - name: contact on link 4
     scenario: exp1_link6_line
     set: {human.link: 4, human.point: "[0.0, -0.07, 0.1]"}

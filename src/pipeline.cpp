@@ -112,7 +112,7 @@ StopReason Pipeline::checkInputs(const Measurements& m, const ControlReference& 
         (robot_g && std::abs(m.g_robot[i]) > bound(1.0, model_.torqueLimit()[i])))
       return StopReason::kImplausibleInput;
   }
-  if (m.contact_valid) {
+  if (m.contact_valid && params_.localization.source != ContactSource::kProprioceptive) {  // (unused then)
     if (m.contact.link < 1 || m.contact.link > n || !m.contact.p_link.allFinite() || !(m.contact_age >= 0.0) ||
         !std::isfinite(m.contact_age))
       return StopReason::kInvalidContact;
@@ -130,6 +130,7 @@ const PipelineOutput& Pipeline::fault(StopReason why) noexcept {
   out_.stop_reason = sup_state_.stop_reason;
   out_.tau.setZero();
   out_.torque_saturated = false;
+  out_.localization_used = false;
   saturated_prev_ = false;
   tau_applied_prev_.setZero();
   if (params_.robot_compensates_gravity && g_used_.allFinite()) tau_applied_prev_ = g_used_;
@@ -223,8 +224,10 @@ void Pipeline::updateContact(const Measurements& meas) noexcept {
     contact_age_ = meas.contact_valid ? meas.contact_age : contact_age_ + dt_;
   else
     contact_age_ = proprio ? 0.0 : contact_age_ + dt_;
-  // proprioceptive: the touch's mean stays available between fixes (its age says how old it is)
-  const bool available = camera ? meas.contact_valid : (params_.contact_fixes > 0 ? mean_link_ > 0 : proprio);
+  // proprioceptive: engaged, the touch's mean stays in use between fixes (its age says how old
+  // it is); not engaged, only in a cycle with a fix, so that a stale mean of an earlier touch
+  // never engages on a push the localizer cannot place
+  const bool available = camera ? meas.contact_valid : proprio;
   out_.contact_available = latched || available;
   if (out_.contact_available) {
     if (params_.contact_fixes > 0 && mean_link_ > 0)

@@ -4,6 +4,7 @@
 #include "hfvc/localization/proprioceptive_localizer.hpp"
 #include "hfvc/sim/contact_sampler.hpp"
 #include "support/ideal_plant.hpp"
+#include "support/rig.hpp"
 
 #include <gtest/gtest.h>
 
@@ -150,6 +151,43 @@ TEST_F(Localize, TwoContactsAreMostlyRefused) {
     std::printf("links %d + %d: %d of %d refused\n", p.k1, p.k2, n - located, n);
     EXPECT_GE(n - located, p.min_refused * n) << "links " << p.k1 << " + " << p.k2;
   }
+}
+
+// In the Pipeline, without a camera, at rest with exact torques (tau_msr = g - J_c^T F): a light
+// touch on link 7 (4 N: located, below engage_force), 0.3 s without a touch, then 15 N on link 3,
+// which the residual cannot place. The mean of the first touch must not be used to engage on the
+// second (it did, 36 cm away, before the fix: found in review).
+TEST(LocalizePipeline, AStaleTouchNeverEngagesOnALaterPushElsewhere) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  PipelineParams p = PipelineParams::defaults(7);
+  p.localization.source = ContactSource::kProprioceptive;
+  Pipeline pipe(model, p, 1e-3);
+  RobotData d(model);
+  const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, -0.2, 0.0, 1.8, 0.0, -0.6, 0.0).finished();
+  computeDynamics(model, d, q, Eigen::VectorXd::Zero(7));
+  auto push = [&](int link, const Eigen::Vector3d& p_link, const Eigen::Vector3d& n_link, double f) {
+    computeContactKinematics(model, d, {link, p_link});
+    const Eigen::Vector3d F = -f * (d.pin.oMi[static_cast<size_t>(link)].rotation() * n_link);
+    return Eigen::VectorXd(d.J_c.transpose() * F);
+  };
+  Measurements meas;
+  meas.resize(7);
+  meas.q = q;
+  meas.g_robot = d.g;
+  ControlReference ref;
+  const Eigen::VectorXd none = Eigen::VectorXd::Zero(7);
+  const Eigen::VectorXd wrist = push(7, Eigen::Vector3d(0.045, 0.0, 0.025), Eigen::Vector3d(1, 0, 0), 4.0);
+  const Eigen::VectorXd upper = push(3, Eigen::Vector3d(0.07, 0.0, 0.1), Eigen::Vector3d(1, 0, 0), 15.0);
+  int located_wrist = 0, engaged = 0;
+  for (int k = 0; k < 1500; ++k) {
+    const Eigen::VectorXd& tau_ext = k < 300 ? none : k < 600 ? wrist : k < 900 ? none : upper;
+    meas.tau_msr = d.g - tau_ext;
+    const PipelineOutput& out = pipe.update(meas, ref);
+    located_wrist += k < 600 && out.localization.valid() && out.localization.contact.link == 7;
+    engaged += out.mode == Mode::kEngaged;
+  }
+  EXPECT_GT(located_wrist, 100);  // the first touch was located
+  EXPECT_EQ(engaged, 0);
 }
 
 }  // namespace

@@ -123,7 +123,7 @@ struct PipelineParams {
     v(&P::compensate_friction, {"compensate_friction", "", {}, "while engaged, add the residual's friction model (observer.friction) to the command: for joints that lose friction after the command (franky-sim; a real FR3's torque control compensates its own)"});
     v(&P::contact_max_distance, {"contact_max_distance", "m", above(0, 1), "a located contact farther than this from its link's collision surface is invalid input (fault: invalid_contact)"});
     v(&P::max_desired_force, {"max_desired_force", "N", above(0, 1e4), "cap on F_d, below supervisor.max_force (ISO/TS 15066 hand: 140 N); a larger F_d is replaced by the cap and F_d_capped set"});
-    v(&P::contact_fixes, {"contact_fixes", "", within(0, 1e6), "camera fixes averaged into the contact point (link frame), also while engaged; beyond this many the mean forgets with weight 1/contact_fixes (0: the paper's single fix latched at engagement)"});
+    v(&P::contact_fixes, {"contact_fixes", "", within(0, 1e6), "fixes averaged into the contact point (link frame), also while engaged; beyond this many the mean forgets with weight 1/contact_fixes (0: the paper's single fix latched at engagement). Camera: one fix per frame (30 Hz: 300 is 10 s); proprioceptive: one per cycle with a valid fix (1 kHz: 300 is 0.3 s)"});
     v(&P::contact_gap, {"contact_gap", "s", above(0, 60), "while not engaged, a camera fix after a longer gap starts a new contact mean (a new touch)"});
     v.rule("max_desired_force", [](const P& p, const std::string& at) {
       return p.max_desired_force < p.supervisor.max_force

@@ -170,6 +170,7 @@ class MetricsAccumulator {
         ec2_ += ec * ec;
         ec_max_ = std::max(ec_max_, ec);
         wrong_link_ += x.out.contact.link != s_.touch.link;
+        ++with_contact_;
       }
       u_sum_ += Eigen::Vector3d(x.out.R.col(0));
       v_sum_ += Eigen::Vector3d(x.out.R.col(1));
@@ -192,10 +193,10 @@ class MetricsAccumulator {
     m["rms_force_error"] = {rmsOf(ef2_, in_window_), "N", "RMS(|F| - F_d), true force"};
     m["rms_estimate_error"] = {rmsOf(ee2_, in_window_), "N", "RMS(|F_hat| - |F|)"};
     m["rms_velocity_error"] = {rmsOf(ev2_, in_window_), "m/s", "RMS |nu_true - nu_d| in the estimated (u, v) plane"};
-    m["rms_contact_point_error"] = {rmsOf(ec2_, in_window_), "m", "RMS |x_c used - x_c true| (the localization's error, world)"};
-    m["max_contact_point_error"] = {in_window_ ? ec_max_ : kNaN, "m", "max |x_c used - x_c true|"};
-    m["wrong_link_share"] = {in_window_ ? static_cast<double>(wrong_link_) / static_cast<double>(in_window_) : kNaN, "",
-                             "share of the window's samples with the contact on another link than the touched one"};
+    m["rms_contact_point_error"] = {rmsOf(ec2_, with_contact_), "m", "RMS |x_c used - x_c true| over the window's samples with a contact (the localization's error, world)"};
+    m["max_contact_point_error"] = {with_contact_ ? ec_max_ : kNaN, "m", "max |x_c used - x_c true|"};
+    m["wrong_link_share"] = {with_contact_ ? static_cast<double>(wrong_link_) / static_cast<double>(with_contact_) : kNaN, "",
+                             "share of the window's samples with a contact on another link than the touched one"};
     if (in_window_ > 10) pathMetrics(m);
     m["rest_time_after_release"] = {last_fast_ - s_.human.t_release, "s",
                                     "time from the release until the contact speed stays below 5 mm/s"};
@@ -266,7 +267,7 @@ class MetricsAccumulator {
   std::size_t in_window_ = 0, window_index_ = 0, stride_ = 1;
   bool disengaged_ = false, first_ = true;
   double ef2_ = 0, ee2_ = 0, ev2_ = 0, ec2_ = 0, ec_max_ = 0;
-  std::size_t wrong_link_ = 0;
+  std::size_t wrong_link_ = 0, with_contact_ = 0;
   Eigen::Vector3d u_sum_ = Eigen::Vector3d::Zero(), v_sum_ = Eigen::Vector3d::Zero();
   std::vector<Eigen::Vector3d> points_;
   double last_fast_, max_ratio_ = 0, min_margin_ = 0;
@@ -344,6 +345,12 @@ class SimulatedRobot {
     meas.contact_age = std::isnan(t_fix_) ? 0.0 : t - t_fix_;
   }
 
+  /// The hand's slide on the link (Scenario::slide), at time t.
+  void slide(double t) {
+    if (s_.slide.isZero()) return;
+    const double a = std::clamp((t - s_.slide_start) / s_.slide_time, 0.0, 1.0);
+    plant_.moveContact(s_.touch.p_link + a * s_.slide);
+  }
   void apply(const Eigen::VectorXd& tau) { plant_.step(tau); }
   void apply(const Eigen::VectorXd& tau, double period) { plant_.step(tau, period); }
   const RobotReadings& readings() const { return plant_.readings(); }
@@ -460,6 +467,7 @@ RunResult runExperiment(const Scenario& s, const RunOptions& options) {
       log.record(x);
       metrics.add(x, ev.t_engage);
     }
+    robot.slide(t);
     if (k < steps) faults.jitters() ? robot.apply(out.tau, faults.period()) : robot.apply(out.tau);
   }
   log.end();

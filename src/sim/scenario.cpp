@@ -282,6 +282,9 @@ void humanKeys(Schema& S) {
   // ---- human
   field(S, "human.link", {"", "", within(1, 1000), "link the hand touches"}, HFVC_REF(int, s.touch.link));
   field(S, "human.point", {"", "m", within(-2, 2), "touch point in the link's frame (on its surface)"}, HFVC_REF(V3, s.touch.p_link));
+  field(S, "human.slide", {"", "m", within(-0.5, 0.5), "the hand slides on the link by this much (link frame; the end must be on the surface too; fault injection)"}, HFVC_REF(V3, s.slide));
+  field(S, "human.slide_start", {"", "s", within(0, 1e6), "start of the slide"}, HFVC_REF(double, s.slide_start));
+  field(S, "human.slide_time", {"", "s", above(0, 1e3), "duration of the slide, at constant speed"}, HFVC_REF(double, s.slide_time));
   field(S, "human.direction", {"", "", within(-1e3, 1e3), "push direction (force on the robot), world; normalized"}, HFVC_REF(V3, s.human.direction));
   field(S, "human.stiffness", {"", "N/m", within(50, 1e4), "hand stiffness"}, HFVC_REF(double, s.human.stiffness));
   field(S, "human.damping", {"", "N s/m", within(0, 200), "hand damping"}, HFVC_REF(double, s.human.damping));
@@ -540,6 +543,13 @@ void crossChecks(const Scenario& s, const RobotModel& model) {
     model.validateContact(s.touch, 0.01);
   } catch (const std::invalid_argument& e) {
     throw ConfigError(std::string("human.point: ") + e.what());
+  }
+  if (!s.slide.isZero()) {
+    try {
+      model.validateContact({s.touch.link, s.touch.p_link + s.slide}, 0.01);
+    } catch (const std::invalid_argument& e) {
+      throw ConfigError(std::string("human.slide: the end of the slide is off the link: ") + e.what());
+    }
   }
   if (s.franka.handle.link > 0) {
     if (s.franka.handle.link > n)

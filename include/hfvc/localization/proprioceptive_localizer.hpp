@@ -51,7 +51,7 @@ struct ProprioceptiveLocalizerParams {
   static void describe(V& v) {
     using P = ProprioceptiveLocalizerParams;
     v(&P::min_link, {"min_link", "", within(1, 1000), "candidate links min_link..n (at most n); a link with fewer than 5 joints before it cannot fix a point (docs/method.md#proprioceptive)"});
-    v(&P::spacing, {"spacing", "m", within(0.002, 0.2), "spacing of the candidate grid on the collision surfaces (finer: more candidates, slower)"});
+    v(&P::spacing, {"spacing", "m", within(0.01, 0.2), "spacing of the candidate grid on the collision surfaces; the cost grows as 1/spacing^2 (LWR4 links 5-7: 306 points, 16 us at 0.025; ~1900 at 0.01)"});
     v(&P::refine_tolerance, {"refine_tolerance", "m", within(1e-5, 0.05), "the refinement on the surface stops at this step"});
     v(&P::cone_angle, {"cone_angle", "rad", above(0, 1.5707963267948966), "a candidate's force must lie within this angle of its inward surface normal (a push)"});
     v(&P::min_force, {"min_force", "N", above(0, 1e4), "no fix below this |F|"});

@@ -89,6 +89,8 @@ class MujocoPlant {
   void reset(const Eigen::VectorXd& q0);
   /// Where the human acts: a point of link k. The law may be empty (no contact).
   void setContact(const ContactPoint& c, ContactForceLaw law);
+  /// Moves the contact point on its link (link frame [m]); the law stays. No validation, no allocation.
+  void moveContact(const Eigen::Vector3d& p_link) { contact_.p_link = p_link; }
   /// Applies tau_cmd [N m] (without gravity: the plant adds g_robot) for one control period.
   void step(const Eigen::VectorXd& tau_cmd);
   /// The same over an actual period [s] that differs from dt (jitter injection): the

@@ -63,6 +63,10 @@ struct Scenario {
   double dt = 1e-3;           ///< [s] control period (Pipeline, plant, localizer)
   Eigen::VectorXd q0;         ///< [rad]
   ContactPoint touch{6, Eigen::Vector3d(0.0, -0.065, 0.04)};  ///< where the hand touches (ground truth)
+  /// The hand slides on the link: the touch point moves by `slide` (link frame [m]) at constant
+  /// speed from slide_start over slide_time [s] (a fault: the contact is not fixed on the link).
+  Eigen::Vector3d slide = Eigen::Vector3d::Zero();
+  double slide_start = 0.0, slide_time = 1.0;
   PipelineParams controller;
   ReferenceParams reference;
   PlantParams plant;
