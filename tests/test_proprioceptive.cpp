@@ -1,6 +1,7 @@
 // Localization without a camera: the link, the point and the force from the residual alone,
 // checked against known truth (exact and noisy synthetic residuals r = J_c^T F), its refusals
-// (links it cannot localize, two contacts), and its real-time discipline.
+// (links it cannot localize, two contacts), and the Pipeline without a camera. Its allocation-
+// free update is checked in tests/test_realtime.cpp (RealTimeProprioceptive).
 #include "hfvc/localization/proprioceptive_localizer.hpp"
 #include "hfvc/sim/contact_sampler.hpp"
 #include "support/ideal_plant.hpp"
@@ -9,31 +10,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <atomic>
-#include <new>
 #include <iostream>
 #include <random>
 
 using namespace hfvc;
 
-namespace {
-
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-
-}  // namespace
-
-
-void* operator new(std::size_t size) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(size)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t size) { return operator new(size); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
 
 namespace {
 

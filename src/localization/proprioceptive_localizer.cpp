@@ -22,14 +22,6 @@ Eigen::Matrix3d skew(const Eigen::Vector3d& p) {
   return S;
 }
 
-/// Signed distance [m] from p (the cylinder's frame) to a capped cylinder (negative inside).
-double cylinderDistance(const LinkCylinder& c, const Eigen::Vector3d& p_link) {
-  const Eigen::Vector3d p = c.pose_in_link.inverse() * p_link;
-  const double dr = std::hypot(p.x(), p.y()) - c.radius, dz = std::abs(p.z()) - 0.5 * c.length;
-  if (dr > 0.0 || dz > 0.0) return std::hypot(std::max(dr, 0.0), std::max(dz, 0.0));
-  return std::max(dr, dz);
-}
-
 }  // namespace
 
 const char* localizationStatusName(LocalizationStatus s) {
@@ -65,7 +57,7 @@ ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, Propri
         surface(s, p, nrm);
         // not inside (or in a crevice with) another cylinder of the same link
         for (int cj = 0; cj < static_cast<int>(cyls.size()); ++cj)
-          if (cj != ci && cylinderDistance(cyls[static_cast<size_t>(cj)], p) < params_.clearance) return;
+          if (cj != ci && cyls[static_cast<size_t>(cj)].signedDistance(p) < params_.clearance) return;
         grid_.push_back(s);
         grid_p_.push_back(p);
         grid_n_.push_back(nrm);
@@ -138,7 +130,7 @@ void ProprioceptiveLocalizer::surface(const SurfacePoint& s, Eigen::Vector3d& p_
 double ProprioceptiveLocalizer::distanceToLink(const RobotData& data, int k, const Eigen::Vector3d& x) const {
   const Eigen::Vector3d p = data.pin.oMi[static_cast<size_t>(k)].actInv(x);
   double d = kInf;
-  for (const LinkCylinder& c : model_.linkGeometry(k)) d = std::min(d, cylinderDistance(c, p));
+  for (const LinkCylinder& c : model_.linkGeometry(k)) d = std::min(d, c.signedDistance(p));
   return d;
 }
 
@@ -152,11 +144,8 @@ bool ProprioceptiveLocalizer::insideRobot(const RobotData& data, const Eigen::Ve
     const auto& cyls = model_.linkGeometry(k);
     for (int ci = 0; ci < static_cast<int>(cyls.size()); ++ci) {
       if (k == except_link && (except_cylinder < 0 || ci == except_cylinder)) continue;
-      const LinkCylinder& c = cyls[static_cast<size_t>(ci)];
       const Eigen::Vector3d pc = inv_pose_[K][static_cast<size_t>(ci)] * p;
-      const double dr = std::hypot(pc.x(), pc.y()) - c.radius, dz = std::abs(pc.z()) - 0.5 * c.length;
-      const double d = dr > 0.0 || dz > 0.0 ? std::hypot(std::max(dr, 0.0), std::max(dz, 0.0)) : std::max(dr, dz);
-      if (d < margin) return true;
+      if (cyls[static_cast<size_t>(ci)].signedDistanceLocal(pc) < margin) return true;
     }
   }
   return false;

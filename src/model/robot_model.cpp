@@ -138,12 +138,7 @@ const std::vector<LinkCylinder>& RobotModel::linkGeometry(int k) const {
 double RobotModel::distanceToLinkSurface(int k, const Eigen::Vector3d& p_link) const {
   double best = std::numeric_limits<double>::infinity();
   for (const LinkCylinder& c : linkGeometry(k)) {
-    const Eigen::Vector3d p = c.pose_in_link.inverse() * p_link;
-    const double dr = std::hypot(p.x(), p.y()) - c.radius;
-    const double dz = std::abs(p.z()) - 0.5 * c.length;
-    const double outside = std::hypot(std::max(dr, 0.0), std::max(dz, 0.0));
-    const double inside = std::min(std::max(dr, dz), 0.0);
-    const double d = outside + inside;
+    const double d = c.signedDistance(p_link);
     if (std::abs(d) < std::abs(best)) best = d;
   }
   return best;

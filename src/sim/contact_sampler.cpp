@@ -5,14 +5,6 @@
 
 namespace hfvc::sim {
 
-namespace {
-double cylinderDistance(const LinkCylinder& c, const Eigen::Vector3d& p_link) {
-  const Eigen::Vector3d p = c.pose_in_link.inverse() * p_link;
-  const double dr = std::hypot(p.x(), p.y()) - c.radius, dz = std::abs(p.z()) - 0.5 * c.length;
-  if (dr > 0.0 || dz > 0.0) return std::hypot(std::max(dr, 0.0), std::max(dz, 0.0));
-  return std::max(dr, dz);
-}
-}  // namespace
 
 double distanceToRobot(const RobotModel& model, const RobotData& data, const Eigen::Vector3d& x, int skip_link,
                        int skip_cylinder) {
@@ -21,7 +13,7 @@ double distanceToRobot(const RobotModel& model, const RobotData& data, const Eig
     const Eigen::Vector3d p = data.pin.oMi[static_cast<size_t>(k)].actInv(x);
     const auto& cyls = model.linkGeometry(k);
     for (int ci = 0; ci < static_cast<int>(cyls.size()); ++ci)
-      if (!(k == skip_link && ci == skip_cylinder)) d = std::min(d, cylinderDistance(cyls[static_cast<size_t>(ci)], p));
+      if (!(k == skip_link && ci == skip_cylinder)) d = std::min(d, cyls[static_cast<size_t>(ci)].signedDistance(p));
   }
   return d;
 }

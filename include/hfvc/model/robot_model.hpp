@@ -18,6 +18,8 @@
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -34,6 +36,15 @@ struct LinkCylinder {
   Eigen::Isometry3d pose_in_link = Eigen::Isometry3d::Identity();  ///< cylinder frame in link frame
   double radius = 0.0;                                             ///< [m]
   double length = 0.0;                                             ///< total length along z [m]
+
+  /// Signed distance [m] from a point given in the cylinder's own frame to its surface
+  /// (negative inside).
+  double signedDistanceLocal(const Eigen::Vector3d& p) const {
+    const double dr = std::hypot(p.x(), p.y()) - radius, dz = std::abs(p.z()) - 0.5 * length;
+    return std::hypot(std::max(dr, 0.0), std::max(dz, 0.0)) + std::min(std::max(dr, dz), 0.0);
+  }
+  /// The same for a point given in the link's frame.
+  double signedDistance(const Eigen::Vector3d& p_link) const { return signedDistanceLocal(pose_in_link.inverse() * p_link); }
 };
 
 /// The robot's constant description: kinematics, inertia, limits and collision geometry.
