@@ -1,8 +1,11 @@
 // hfvc — command-line runner for scenarios.
 //
 //   hfvc run SCENARIO.yaml --out DIR [--set key=value ...] [--log npy|csv|both] [--no-plots]
+//            [--video [--views 1|2]]
 //       simulates, then writes DIR/log.npy (default; or log.csv, or both), DIR/summary.json
-//       and DIR/*.png
+//       and DIR/*.png; with --video also DIR/run.mp4 and DIR/video.json (scripts/render_video.py)
+//   hfvc render DIR [--views 1|2]
+//       renders DIR/run.mp4 for an earlier result (replacing its video, if any; nothing else changes)
 //   hfvc validate SCENARIO.yaml [--set key=value ...]
 //       checks every parameter without running
 //   hfvc params
@@ -45,6 +48,8 @@ namespace {
 
 int usage() {
   std::cerr << "usage: hfvc run SCENARIO.yaml --out DIR [--set key=value ...] [--log npy|csv|both] [--no-plots]\n"
+               "                [--video [--views 1|2]]\n"
+               "       hfvc render DIR [--views 1|2]\n"
                "       hfvc validate SCENARIO.yaml [--set key=value ...]\n"
                "       hfvc params\n";
   return 2;
@@ -54,6 +59,8 @@ struct Args {
   std::string cmd, scenario, out;
   std::vector<std::pair<std::string, std::string>> sets;
   bool plots = true;
+  bool video = false;
+  std::string views;        ///< "" (default 1) | 1 | 2
   std::string log = "npy";  ///< npy | csv | both
 };
 
@@ -80,6 +87,14 @@ bool parse(int argc, char** argv, Args& a) {
       }
     } else if (s == "--no-plots") {
       a.plots = false;
+    } else if (s == "--video") {
+      a.video = true;
+    } else if (s == "--views" && i + 1 < argc) {
+      a.views = argv[++i];
+      if (a.views != "1" && a.views != "2") {
+        std::cerr << "hfvc: --views must be 1 or 2 (got '" << a.views << "')\n";
+        return false;
+      }
     } else if (a.scenario.empty() && s.rfind("--", 0) != 0) {
       a.scenario = s;
     } else {
@@ -143,6 +158,45 @@ void checkDiskSpace(const sim::Scenario& s, const std::string& log, const fs::pa
   }
 }
 
+/// scripts/render_video.py: renders the result in `from` into `to` (run.mp4, video.json).
+std::string renderVideo(const fs::path& from, const fs::path& to, const std::string& views) {
+  const std::string script = std::string(HFVC_SOURCE_DIR) + "/scripts/render_video.py";
+  return runProgram({HFVC_PYTHON, script, from.string(), "--to", to.string(), "--views", views.empty() ? "1" : views});
+}
+
+/// hfvc render DIR: a new video for an earlier result, written through a ResultDir like a run,
+/// so that a failed or interrupted render leaves DIR exactly as it was.
+int renderExisting(const Args& a) {
+  const fs::path dir = a.scenario;
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) {
+    std::cerr << "hfvc: render: '" << dir.string() << "' is not a folder\n";
+    return 2;
+  }
+  if (const std::string why = sim::ResultDir::whyNotAResult(dir); !why.empty()) {
+    std::cerr << "hfvc: render: '" << dir.string() << "': " << why << "; give the folder of an hfvc run\n";
+    return 2;
+  }
+  try {
+    sim::ResultDir out(dir.string());
+    // the earlier files, copied (never linked: nothing in DIR is ever written through)
+    for (const auto& e : fs::directory_iterator(dir)) {
+      const std::string name = e.path().filename().string();
+      if (name == sim::ResultDir::kMarker || name == "run.mp4" || name == "video.json") continue;
+      fs::copy_file(e.path(), out.staging() / name);
+    }
+    std::cout << "rendering " << dir.string() << "/run.mp4 ...\n" << std::flush;
+    if (const std::string err = renderVideo(dir, out.staging(), a.views); !err.empty())
+      throw std::runtime_error("rendering failed: " + err);
+    out.commit();
+    std::cout << "wrote " << out.target().string() << "/run.mp4\n";
+  } catch (const std::exception& e) {
+    std::cerr << "hfvc: render failed: " << e.what() << "\n";
+    return 1;  // ~ResultDir removes the temporary folder; DIR is as it was
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -152,7 +206,15 @@ int main(int argc, char** argv) {
     printParams();
     return 0;
   }
-  if ((a.cmd != "run" && a.cmd != "validate") || a.scenario.empty()) return usage();
+  if (a.cmd == "render") {
+    if (a.scenario.empty() || !a.out.empty() || !a.sets.empty() || a.video || !a.plots) return usage();
+    return renderExisting(a);
+  }
+  if (!a.views.empty() && !a.video) {
+    std::cerr << "hfvc: --views needs --video\n";
+    return 2;
+  }
+  if ((a.cmd != "run" && a.cmd != "validate") || a.scenario.empty() || (a.cmd == "validate" && a.video)) return usage();
   if (a.cmd == "run" && a.out.empty()) {
     std::cerr << "hfvc: run needs --out DIR\n";
     return 2;
@@ -192,6 +254,11 @@ int main(int argc, char** argv) {
       const std::string script = std::string(HFVC_SOURCE_DIR) + "/scripts/plot_run.py";
       if (const std::string err = runProgram({HFVC_PYTHON, script, out->staging().string()}); !err.empty())
         throw std::runtime_error("plotting failed: " + err);
+    }
+    if (a.video) {
+      std::cout << "rendering the video ...\n" << std::flush;
+      if (const std::string err = renderVideo(out->staging(), out->staging(), a.views); !err.empty())
+        throw std::runtime_error("rendering the video failed: " + err);
     }
     out->commit();
     std::cout << s.name << ": simulated " << s.duration << " s in " << r.wall_time << " s ("

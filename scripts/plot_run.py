@@ -2,6 +2,11 @@
 """Figures for one hfvc run, analogous to the paper's Figs. 3-5 and 7-9.
 
 usage: plot_run.py DIR      (reads DIR/log.npy or DIR/log.csv, and DIR/summary.json; writes DIR/*.png)
+
+paper_comparison.png puts the quantities of the paper's Figs. 3-5 (a line, exp. 1) or 7-9 (a
+circle, exp. 2) on one page, in the paper's layout, axes and units, to hold next to the paper:
+residual, |F_hat| and the velocity error over time; the contact path in the Cartesian plane
+orthogonal to the main push axis (XZ for exp. 1, YZ for exp. 2) and in XY; the path in 3-D.
 """
 import json
 import sys
@@ -119,6 +124,80 @@ def main(out):
     fig.tight_layout()
     fig.savefig(out / "path_3d.png", dpi=110)
     plt.close(fig)
+    paper_comparison(out, log, summary)
+
+
+def paper_comparison(out, log, summary):
+    """One page with the paper's Figs. 3-5 or 7-9, in their layout: left, the three time plots of
+    Fig. 3/7 (top to bottom); right, Fig. 4/8 (a) and (b), then Fig. 5/9."""
+    t = log["t"]
+    engaged = log["state"] == "engaged"
+    n = sum(1 for k in log if k.startswith("r") and k[1:].isdigit())
+    circle = summary["metrics"].get("circle_radius", {}).get("value") is not None
+    figs = (7, 8, 9) if circle else (3, 4, 5)
+    # the paper names the motion plane by the Cartesian axes orthogonal to the main push
+    if engaged.any():
+        push = np.array([np.nanmean(log[f"Fhat_{c}"][engaged]) for c in "xyz"])
+    else:
+        push = np.array([0.0, 1.0, 0.0])
+    axis = int(np.argmax(np.abs(push)))
+    plane = [a for a in range(3) if a != axis]
+    names = "XYZ"
+    P = np.stack([log["xc_x"], log["xc_y"], log["xc_z"]], axis=1)
+    fig = plt.figure(figsize=(14, 9))
+    gs = fig.add_gridspec(3, 2, width_ratios=[1.3, 1.0])
+    ax_r = fig.add_subplot(gs[0, 0])
+    ax_f = fig.add_subplot(gs[1, 0], sharex=ax_r)
+    ax_e = fig.add_subplot(gs[2, 0], sharex=ax_r)
+    for i in range(1, n + 1):
+        ax_r.plot(t, log[f"r{i}"], label=f"r{i}", linewidth=0.8)
+    ax_r.set_ylabel("r [Nm]")
+    ax_r.legend(ncol=n, fontsize=7, loc="upper right")
+    ax_r.set_title(f"Fig. {figs[0]} [top]: residual vector components", fontsize=9)
+    ax_f.plot(t, log["Fhat_norm"], label="||F_hat|| (estimated)", linewidth=0.9)
+    ax_f.plot(t, log["F_norm"], label="||F|| (true, not in the paper)", linewidth=0.7, alpha=0.7)
+    ax_f.set_ylabel("||F_hat|| [N]")
+    ax_f.legend(fontsize=7, loc="upper right")
+    ax_f.set_title(f"Fig. {figs[0]} [center]: norm of the estimated contact force", fontsize=9)
+    e_u = np.where(engaged, log["nud_u"] - log["nu_true_u"], np.nan)
+    e_v = np.where(engaged, log["nud_v"] - log["nu_true_v"], np.nan)
+    ax_e.plot(t, e_u, label="e_nu,u", linewidth=0.8)
+    ax_e.plot(t, e_v, label="e_nu,v", linewidth=0.8)
+    ax_e.set_ylabel("velocity error [m/s]")
+    ax_e.set_xlabel("time [s]")
+    ax_e.legend(fontsize=7, loc="upper right")
+    ax_e.set_title(f"Fig. {figs[0]} [bottom]: velocity error nu_d - nu (engaged)", fontsize=9)
+    for ax in (ax_r, ax_f, ax_e):
+        ax.grid(alpha=0.3)
+    right = gs[:, 1].subgridspec(3, 2, height_ratios=[1, 0.05, 1.3], wspace=0.45)
+    ax_a = fig.add_subplot(right[0, 0])
+    ax_b = fig.add_subplot(right[0, 1])
+    ax_3 = fig.add_subplot(right[2, :], projection="3d")
+    sel = engaged
+    ax_a.plot(P[sel, plane[0]], P[sel, plane[1]], linewidth=0.8)
+    ax_a.set_xlabel(f"{names[plane[0]]} [m]")
+    ax_a.set_ylabel(f"{names[plane[1]]} [m]")
+    ax_a.set_title(f"Fig. {figs[1]} [left]: x_c in the {names[plane[0]]}{names[plane[1]]} plane", fontsize=9)
+    ax_b.plot(P[sel, 0], P[sel, 1], linewidth=0.8)
+    ax_b.set_xlabel("X [m]")
+    ax_b.set_ylabel("Y [m]")
+    ax_b.set_title(f"Fig. {figs[1]} [right]: x_c in the XY plane (top)", fontsize=9)
+    for ax in (ax_a, ax_b):
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+    ax_3.plot(P[sel, 0], P[sel, 1], P[sel, 2], linewidth=0.8)
+    ax_3.set_xlabel("X [m]")
+    ax_3.set_ylabel("Y [m]")
+    ax_3.set_zlabel("Z [m]")
+    ax_3.tick_params(labelsize=7)
+    ax_3.set_title(f"Fig. {figs[2]}: x_c in 3-D (engaged)", fontsize=9)
+    fig.suptitle(f"{summary['scenario']}: the quantities of the paper's Figs. {figs[0]}-{figs[2]} "
+                 f"(main push along {names[axis]})")
+    fig.tight_layout()
+    fig.savefig(out / "paper_comparison.png", dpi=100)
+    plt.close(fig)
+    return figs, names[plane[0]] + names[plane[1]]
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The main job: set-up (idempotent), build, run the paper's two experiments in their realistic
 # and ideal variants, both without a camera (proprioceptive localization), and experiment 1 on a
-# second arm (Franka Panda), print the metrics table,
+# second arm (Franka Panda), with a rendered video of the two realistic runs, print the metrics table,
 # then the realistic bounds over 20 seed triples (default seeds, median, worst), then both
 # experiments on a Franka FR3 through libfranka against franky-sim, and leave logs and figures
 # under out/.
@@ -13,7 +13,11 @@ OUT="${HFVC_OUT_DIR:-$ROOT/out}"
 dirs=()
 for s in exp1_link6_line exp1_link6_line_ideal exp2_link7_circle exp2_link7_circle_ideal panda_link6_line \
          exp1_link6_line_proprio exp2_link7_circle_proprio; do
-  "$BUILD/hfvc" run "$ROOT/experiments/$s.yaml" --out "$OUT/$s" > /dev/null
+  # a video (run.mp4) of each realistic experiment: about 10 s and 70 s to render (README "Video");
+  # HFVC_SKIP_VIDEO=1 skips them, `build/hfvc render out/<scenario>` renders any other
+  video=()
+  if [[ "${HFVC_SKIP_VIDEO:-0}" != 1 && ( $s == exp1_link6_line || $s == exp2_link7_circle ) ]]; then video=(--video); fi
+  "$BUILD/hfvc" run "$ROOT/experiments/$s.yaml" --out "$OUT/$s" "${video[@]}" > /dev/null
   dirs+=("$OUT/$s")
 done
 echo
@@ -30,4 +34,5 @@ if [[ "${HFVC_SKIP_FRANKA:-0}" != 1 ]]; then
   done
   echo
 fi
-echo "Logs (log.npy; 'hfvc run --log csv' for text), metrics (summary.json) and figures (*.png) are in: $OUT/<scenario>/"
+echo "Logs (log.npy; 'hfvc run --log csv' for text), metrics (summary.json), figures (*.png, paper_comparison.png)"
+echo "and videos (run.mp4) are in: $OUT/<scenario>/"

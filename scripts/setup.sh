@@ -11,9 +11,11 @@ BUILD_TYPE="${HFVC_BUILD_TYPE:-Release}"
 
 log() { printf '[setup] %s\n' "$*" >&2; }
 
-# 1. System packages from Debian (compiler, CMake, Ninja, GoogleTest, Google Benchmark, nlohmann-json).
+# 1. System packages from Debian (compiler, CMake, Ninja, GoogleTest, Google Benchmark, nlohmann-json;
+# for the videos: ffmpeg with libx264, and Mesa's EGL with its software renderer, llvmpipe).
 need=()
-for p in g++ cmake ninja-build libgtest-dev libbenchmark-dev nlohmann-json3-dev; do
+for p in g++ cmake ninja-build libgtest-dev libbenchmark-dev nlohmann-json3-dev \
+         ffmpeg libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0; do
   dpkg -s "$p" >/dev/null 2>&1 || need+=("$p")
 done
 if ((${#need[@]})); then

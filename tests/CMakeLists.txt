@@ -75,6 +75,12 @@ add_test(NAME pytest_bindings
          COMMAND ${HFVC_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/python)
 set_tests_properties(pytest_bindings PROPERTIES ENVIRONMENT "HFVC_CLI=$<TARGET_FILE:hfvc_cli>" TIMEOUT 600)
 
+# The video of a run (hfvc run --video, hfvc render): a short run of experiment 1 rendered offscreen
+# (MuJoCo on Mesa's EGL) and encoded (ffmpeg), then decoded and checked (tests/video/test_video.py).
+add_test(NAME video_render
+         COMMAND ${HFVC_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/video)
+set_tests_properties(video_render PROPERTIES ENVIRONMENT "HFVC_CLI=$<TARGET_FILE:hfvc_cli>" TIMEOUT 600)
+
 # The Franka bridge over libfranka (pylibfranka) against franky-sim, a libfranka-protocol FR3
 # simulator run as a subprocess on a loopback address (tests/franka/test_franka_bridge.py). Its
 # closed loops run at 1 kHz wall-clock, so the test runs alone (RUN_SERIAL): a second core busy

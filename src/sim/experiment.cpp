@@ -23,6 +23,9 @@ void RunResult::writeSummaryJson(const std::string& path) const {
   auto num = [](double v) -> nlohmann::json { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
   nlohmann::json j;
   j["scenario"] = scenario_name;
+  j["robot_urdf"] = robot_urdf;
+  j["duration_s"] = num(duration);
+  j["dt_s"] = num(dt);
   j["wall_time_s"] = num(wall_time);
   j["events"] = nlohmann::json::object();
   for (const auto& [k, v] : events) j["events"][k] = num(v);
@@ -441,6 +444,9 @@ RunResult runExperiment(const Scenario& s, const RunOptions& options) {
   FaultInjector faults(s.faults, s.dt);
   RunResult res;
   res.scenario_name = s.name;
+  res.robot_urdf = s.urdf;
+  res.duration = s.duration;
+  res.dt = s.dt;
   Recorder log(model.n(), s, options, res.log);
   MetricsAccumulator metrics(s);
   Measurements meas;

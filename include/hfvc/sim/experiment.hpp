@@ -101,6 +101,9 @@ struct RunResult {
   std::map<std::string, Metric> metrics;
   std::map<std::string, double> events;  ///< times [s] of first contact, engagement, stop, ...
   std::string scenario_name;
+  std::string robot_urdf;                ///< the robot's URDF (absolute), for replaying the log (render_video.py)
+  double duration = 0.0;                 ///< [s] simulated
+  double dt = 0.0;                       ///< [s] control period
   double wall_time = 0.0;                ///< [s] to simulate
   /// Written with nlohmann::json (names escaped, non-finite values as null).
   void writeSummaryJson(const std::string& path) const;

@@ -43,7 +43,7 @@ class ResultDir {
   /// Every file name a run of hfvc writes. A stale temporary holding anything else is kept.
   static constexpr const char* kKnownFiles[] = {".hfvc-partial", ".hfvc-result", "log.npy", "log.csv", "summary.json",
                                                 "residual_force_velocity.png", "path_plane_and_top.png", "path_3d.png",
-                                                "truth.csv"};
+                                                "truth.csv", "paper_comparison.png", "run.mp4", ".run.mp4.partial", "video.json"};
 
   /// Checks `path` and creates the temporary sibling. Throws ResultDirError (nothing touched).
   explicit ResultDir(const std::string& path);
