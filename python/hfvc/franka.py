@@ -300,7 +300,9 @@ def structured(log: np.ndarray) -> np.ndarray:
 
 
 def summary(res: BridgeResult, scenario, robot_ip: str, realtime: str) -> dict:
-    return json_safe({"scenario": scenario.name, "robot_ip": robot_ip, "realtime": realtime, "status": res.status,
+    # robot_urdf and duration_s as hfvc run writes them: `hfvc render DIR` replays the log with them
+    return json_safe({"scenario": scenario.name, "robot_urdf": scenario.urdf, "duration_s": scenario.duration,
+            "robot_ip": robot_ip, "realtime": realtime, "status": res.status,
             "error": res.error, "cycles": res.rows, "stops": res.stop_reasons,
             "cycle_time": _timing(res.cycle_time), "cycle_gap": _timing(res.gap)})
 
