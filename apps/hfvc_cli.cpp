@@ -6,6 +6,8 @@
 //       and DIR/*.png; with --video also DIR/run.mp4 and DIR/video.json (scripts/render_video.py)
 //   hfvc render DIR [--views 1|2]
 //       renders DIR/run.mp4 for an earlier result (replacing its video, if any; nothing else changes)
+//   hfvc sweep SWEEP.yaml --out DIR [--address ADDR] [--workers N] [--no-report]
+//       a Monte Carlo campaign on Ray (python/hfvc/sweep.py, docs/sweeps.md); resumable
 //   hfvc validate SCENARIO.yaml [--set key=value ...]
 //       checks every parameter without running
 //   hfvc params
@@ -50,6 +52,7 @@ int usage() {
   std::cerr << "usage: hfvc run SCENARIO.yaml --out DIR [--set key=value ...] [--log npy|csv|both] [--no-plots]\n"
                "                [--video [--views 1|2]]\n"
                "       hfvc render DIR [--views 1|2]\n"
+               "       hfvc sweep SWEEP.yaml --out DIR [--address ADDR] [--workers N] [--no-report]\n"
                "       hfvc validate SCENARIO.yaml [--set key=value ...]\n"
                "       hfvc params\n";
   return 2;
@@ -200,6 +203,16 @@ int renderExisting(const Args& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc >= 2 && std::string(argv[1]) == "sweep") {
+    // the sweep driver is Python (Ray): this process becomes it, so Ctrl-C reaches it directly
+    std::vector<char*> args = {const_cast<char*>(HFVC_PYTHON), const_cast<char*>("-m"), const_cast<char*>("hfvc.sweep")};
+    for (int i = 2; i < argc; ++i) args.push_back(argv[i]);
+    args.push_back(nullptr);
+    execv(HFVC_PYTHON, args.data());
+    std::cerr << "hfvc: sweep: cannot start '" << HFVC_PYTHON << "': " << std::strerror(errno)
+              << " (run scripts/setup.sh)\n";
+    return 1;
+  }
   Args a;
   if (!parse(argc, argv, a)) return usage();
   if (a.cmd == "params") {

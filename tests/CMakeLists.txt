@@ -81,6 +81,13 @@ add_test(NAME video_render
          COMMAND ${HFVC_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/video)
 set_tests_properties(video_render PROPERTIES ENVIRONMENT "HFVC_CLI=$<TARGET_FILE:hfvc_cli>" TIMEOUT 600)
 
+# Monte Carlo sweeps on Ray (hfvc sweep): SWEEP.yaml checks, sampling, failure isolation, timeouts,
+# resumption, Ctrl-C, the output folder's rules, exact replay, and a 20-sample sweep of experiment 1
+# on 2 local workers whose report is rendered in headless Chromium (tests/sweep/test_sweep.py).
+add_test(NAME sweep
+         COMMAND ${HFVC_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/sweep)
+set_tests_properties(sweep PROPERTIES ENVIRONMENT "HFVC_CLI=$<TARGET_FILE:hfvc_cli>" TIMEOUT 900)
+
 # The Franka bridge over libfranka (pylibfranka) against franky-sim, a libfranka-protocol FR3
 # simulator run as a subprocess on a loopback address (tests/franka/test_franka_bridge.py). Its
 # closed loops run at 1 kHz wall-clock, so the test runs alone (RUN_SERIAL): a second core busy

@@ -48,6 +48,7 @@ from ._hfvc import (  # noqa: F401
     log_column_names,
     load_scenario,
     run_scenario,
+    sample_contact,
 )
 
 MODES = ["idle", "engaged", "stopping", "hold", "fault"]

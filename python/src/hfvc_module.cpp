@@ -13,6 +13,7 @@
 #include "hfvc/observer/residual_observer.hpp"
 #include "hfvc/pipeline.hpp"
 #include "hfvc/supervisor/supervisor.hpp"
+#include "hfvc/sim/contact_sampler.hpp"
 #include "hfvc/sim/experiment.hpp"
 #include "hfvc/sim/human_partner.hpp"
 #include "hfvc/sim/result_dir.hpp"
@@ -429,6 +430,40 @@ void bindModel(nb::module_& m) {
         computeContactKinematics(*model, d, c);
       },
       "model"_a, "data"_a, "link"_a, "p_link"_a, "x_c, xdot_c, J_c, J_c' dq of a point of link k (1..n), after compute_dynamics.");
+  m.def(
+      "sample_contact",
+      [](const std::shared_ptr<RobotModel>& model, nb::handle q, int link, std::uint32_t seed, double min_force,
+         double max_force, double max_angle_deg) -> nb::object {
+        const Vec qv = vecArg("q", q, model->n());
+        requireLink("link", link, model->n());
+        if (!(min_force > 0 && min_force <= 1e4))
+          argError("min_force: must be in (0, 1e4] N (got " + std::to_string(min_force) + ")");
+        if (!(max_force >= min_force && max_force <= 1e4))
+          argError("max_force: must be in [min_force, 1e4] N (got " + std::to_string(max_force) + ")");
+        if (!(max_angle_deg >= 0 && max_angle_deg < 90))
+          argError("max_angle_deg: must be in [0, 90) deg (got " + std::to_string(max_angle_deg) + ")");
+        RobotData d(*model);
+        computeDynamics(*model, d, qv, Vec::Zero(model->n()));
+        sim::ContactSamplerParams p;
+        p.min_force = min_force;
+        p.max_force = max_force;
+        p.max_angle = max_angle_deg * 3.14159265358979323846 / 180.0;
+        std::mt19937 rng(seed);
+        sim::ContactSample c;
+        if (!sim::sampleContact(*model, d, link, p, rng, c)) return nb::none();
+        nb::dict out;
+        out["link"] = c.contact.link;
+        out["point_link"] = Eigen::Vector3d(c.contact.p_link);
+        out["point"] = Eigen::Vector3d(c.point);
+        out["normal"] = Eigen::Vector3d(c.normal);
+        out["force"] = Eigen::Vector3d(c.force);
+        return out;
+      },
+      "model"_a, "q"_a, "link"_a, "seed"_a, "min_force"_a = 5.0, "max_force"_a = 30.0, "max_angle_deg"_a = 30.0,
+      "A random physical contact on link k at posture q (sim::sampleContact): a point uniform over the link's "
+      "collision surface that a hand can reach, and a push within max_angle_deg of the inward normal. Returns "
+      "{link, point_link [m, link frame], point [m, world], normal (outward, world), force [N, world]}, or None "
+      "if no reachable point was found in 1000 draws. The same seed gives the same contact.");
 }
 
 // the parameter structs

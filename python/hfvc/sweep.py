@@ -1,0 +1,643 @@
+"""Monte Carlo campaigns on Ray: `hfvc sweep SWEEP.yaml --out DIR [--address ADDR] [--workers N]`
+(docs/sweeps.md).
+
+A sweep is a base scenario, a number of samples, a master seed, distributions for scenario keys,
+derived keys (a physical contact on a link, a posture, a velocity direction, a scale on a
+vector), and the checks each run is held to (acceptance bounds and safety checks). Every sample
+is drawn from the master seed alone, so sample i is the same on every machine and in every
+re-run; every sample is validated with the scenario loader before any run starts.
+
+Each sample is one Ray task that runs the library in-process (hfvc.run, the bindings). Results
+land in DIR/samples/NNNNNN.json as they finish (written whole, then renamed); DIR/results.csv
+(one row per sample) is rebuilt from them every few seconds and at the end, so pandas reads it
+directly. A re-run with the same DIR and SWEEP.yaml skips the samples already done. A sample
+that raises, crashes its worker or outlives the timeout is recorded as failed, with the error,
+and the sweep goes on. Ctrl-C stops it with DIR consistent: every finished sample is kept, and
+the rest run on the next call.
+
+DIR holds only what the sweep writes; a folder that is not a sweep of the same SWEEP.yaml is
+refused before anything is written, and a file hfvc wrote that was changed since is never
+overwritten.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+MARKER = ".hfvc-sweep"
+MARKER_HEADER = "hfvc sweep v1"
+DISTS = ("uniform", "log_uniform", "normal", "choice", "integer", "seed")
+DERIVED = ("contact", "posture", "planar_velocity", "scale")
+SAFETY_CHECKS = ("torque", "force_cap", "rest", "finite")
+STOP_REASONS = ["none", "released", "law_unusable", "over_speed", "over_force", "non_finite", "joint_limit",
+                "camera_timeout", "implausible_input", "invalid_contact", "non_finite_torque", "invalid_reference",
+                "no_answer"]
+REST_SPEED = 0.005   # m/s: "at rest", as the rest_time_after_release metric and the fault matrix
+REST_DWELL = 0.1     # s below REST_SPEED
+REST_LIMIT = 0.5     # s: every stop brings the contact point to rest within this
+FORCE_MARGIN = 1.10  # the true force stays below the force cap (supervisor.max_force) + 10 %
+
+
+class SweepError(ValueError):
+    """A SWEEP.yaml, a sampled value or an output folder that cannot be used; the message names it."""
+
+
+# ------------------------------------------------------------------ the specification
+def _root():
+    return Path(__file__).resolve().parents[2] if (Path(__file__).resolve().parents[2] / "experiments").is_dir() \
+        else Path.cwd()
+
+
+def _fmt(x):
+    return str(int(x)) if math.isfinite(x) and x == int(x) and abs(x) < 1e16 else f"{x:g}"
+
+
+def _num(where, v, lo=-math.inf, hi=math.inf, integer=False):
+    rng = f"[{_fmt(lo)}, {_fmt(hi)}]"
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise SweepError(f"{where}: must be a finite number in {rng} (got {v!r})")
+    if integer and int(v) != v:
+        raise SweepError(f"{where}: must be an integer in {rng} (got {v!r})")
+    if not lo <= v <= hi:
+        raise SweepError(f"{where}: must be in {rng} (got {v!r})")
+    return int(v) if integer else float(v)
+
+
+def _keys(where, d, allowed, required=()):
+    if not isinstance(d, dict):
+        raise SweepError(f"{where}: must be a mapping (got {d!r})")
+    for k in d:
+        if k not in allowed:
+            raise SweepError(f"{where}.{k}: unknown key; allowed: {', '.join(allowed)}")
+    for k in required:
+        if k not in d:
+            raise SweepError(f"{where}: needs '{k}'")
+
+
+def _dist(where, d):
+    """A distribution: 'seed', or {dist: uniform|log_uniform|normal|choice|integer|seed, ...}."""
+    if d == "seed":
+        d = {"dist": "seed"}
+    if not isinstance(d, dict) or "dist" not in d:
+        raise SweepError(f"{where}: must be 'seed' or a mapping with dist: one of {', '.join(DISTS)} (got {d!r})")
+    kind = d["dist"]
+    if kind not in DISTS:
+        raise SweepError(f"{where}.dist: must be one of {', '.join(DISTS)} (got {kind!r})")
+    if kind in ("uniform", "log_uniform", "integer"):
+        _keys(where, d, ("dist", "low", "high"), ("low", "high"))
+        lo = _num(f"{where}.low", d["low"], integer=kind == "integer")
+        hi = _num(f"{where}.high", d["high"], lo=lo, integer=kind == "integer")
+        if kind == "log_uniform" and lo <= 0:
+            raise SweepError(f"{where}.low: must be > 0 for log_uniform (got {lo:g})")
+        return {"dist": kind, "low": lo, "high": hi}
+    if kind == "normal":
+        _keys(where, d, ("dist", "mean", "std", "low", "high"), ("mean", "std"))
+        out = {"dist": kind, "mean": _num(f"{where}.mean", d["mean"]), "std": _num(f"{where}.std", d["std"], lo=0)}
+        out["low"] = _num(f"{where}.low", d.get("low", -math.inf)) if "low" in d else -math.inf
+        out["high"] = _num(f"{where}.high", d.get("high", math.inf), lo=out["low"]) if "high" in d else math.inf
+        return out
+    if kind == "choice":
+        _keys(where, d, ("dist", "values"), ("values",))
+        if not isinstance(d["values"], list) or not d["values"]:
+            raise SweepError(f"{where}.values: must be a non-empty list (got {d['values']!r})")
+        return {"dist": kind, "values": list(d["values"])}
+    _keys(where, d, ("dist",))
+    return {"dist": "seed"}
+
+
+def _derived(where, d):
+    _keys(where, d, ("kind", "links", "cone_deg", "margin", "max_speed", "keys", "factor", "min_force", "max_force"),
+          ("kind",))
+    kind = d["kind"]
+    if kind not in DERIVED:
+        raise SweepError(f"{where}.kind: must be one of {', '.join(DERIVED)} (got {kind!r})")
+    if kind == "contact":
+        links = d.get("links")
+        if not isinstance(links, list) or not links:
+            raise SweepError(f"{where}.links: must be a non-empty list of link numbers (got {links!r})")
+        return {"kind": kind, "links": [_num(f"{where}.links", k, 1, 1000, integer=True) for k in links],
+                "cone_deg": _num(f"{where}.cone_deg", d.get("cone_deg", 30.0), 0, 89)}
+    if kind == "posture":
+        return {"kind": kind, "margin": _num(f"{where}.margin", d.get("margin", 0.3), 0, 3)}
+    if kind == "planar_velocity":
+        return {"kind": kind, "max_speed": _num(f"{where}.max_speed", d.get("max_speed", 0.04), 0, 0.5)}
+    keys = d.get("keys")
+    if not isinstance(keys, list) or not keys or not all(isinstance(k, str) for k in keys):
+        raise SweepError(f"{where}.keys: must be a non-empty list of scenario keys (got {keys!r})")
+    if "factor" not in d:
+        raise SweepError(f"{where}: needs 'factor', a distribution of the scale factor")
+    return {"kind": kind, "keys": keys, "factor": _dist(f"{where}.factor", d["factor"])}
+
+
+def load_spec(path):
+    """Reads and checks SWEEP.yaml (every key and value; the scenario keys are checked by
+    validate_samples). Returns the normalised spec, with the base scenario's absolute path."""
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except OSError as e:
+        raise SweepError(f"cannot read '{path}': {e.strerror}") from None
+    except yaml.YAMLError as e:
+        raise SweepError(f"'{path}' is not valid YAML: {e}") from None
+    _keys(str(path), raw, ("name", "base", "samples", "seed", "timeout", "sample", "derived", "bounds", "safety",
+                           "set", "description"), ("base", "samples"))
+    base = Path(str(raw["base"]))
+    if not base.is_absolute():
+        # relative to the sweep file, else to the repository
+        cands = [path.resolve().parent / base, _root() / base]
+        base = next((c for c in cands if c.is_file()), cands[0])
+    if not base.is_file():
+        raise SweepError(f"base: the scenario '{raw['base']}' does not exist (looked at {base})")
+    spec = {
+        "name": str(raw.get("name", path.stem)),
+        "description": str(raw.get("description", "")),
+        "base": str(base.resolve()),
+        "samples": _num("samples", raw["samples"], 1, 1e7, integer=True),
+        "seed": _num("seed", raw.get("seed", 1), 0, 2**32 - 1, integer=True),
+        "timeout": _num("timeout", raw.get("timeout", 300), 1, 86400),
+        "set": {},
+        "sample": {},
+        "derived": {},
+    }
+    fixed = raw.get("set") or {}
+    _keys("set", fixed, list(fixed))
+    spec["set"] = {str(k): v for k, v in fixed.items()}
+    sample = raw.get("sample") or {}
+    if not isinstance(sample, dict):
+        raise SweepError(f"sample: must be a mapping of scenario keys to distributions (got {sample!r})")
+    spec["sample"] = {str(k): _dist(f"sample.{k}", v) for k, v in sample.items()}
+    derived = raw.get("derived") or {}
+    if not isinstance(derived, dict):
+        raise SweepError(f"derived: must be a mapping of names to derived keys (got {derived!r})")
+    spec["derived"] = {str(k): _derived(f"derived.{k}", v) for k, v in derived.items()}
+    spec["bounds"] = _bounds(raw.get("bounds", "acceptance"))
+    safety = raw.get("safety", True)
+    if safety is True:
+        safety = list(SAFETY_CHECKS)
+    elif safety is False or safety is None:
+        safety = []
+    if not isinstance(safety, list) or any(s not in SAFETY_CHECKS for s in safety):
+        raise SweepError(f"safety: must be true, false or a list of {', '.join(SAFETY_CHECKS)} (got {safety!r})")
+    spec["safety"] = safety
+    return spec
+
+
+def _bounds(b):
+    if b == "acceptance":
+        raw = yaml.safe_load((_root() / "experiments" / "acceptance.yaml").read_text())["bounds"]
+        return {k: {"op": v["op"], "value": float(v["value"])} for k, v in raw.items()}
+    if not isinstance(b, dict):
+        raise SweepError(f"bounds: must be 'acceptance' or a mapping metric: {{op: '<=' or '>=', value}} (got {b!r})")
+    out = {}
+    for k, v in b.items():
+        _keys(f"bounds.{k}", v, ("op", "value"), ("op", "value"))
+        if v["op"] not in ("<=", ">="):
+            raise SweepError(f"bounds.{k}.op: must be '<=' or '>=' (got {v['op']!r})")
+        out[str(k)] = {"op": v["op"], "value": _num(f"bounds.{k}.value", v["value"])}
+    return out
+
+
+def spec_hash(spec):
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
+
+
+# ------------------------------------------------------------------ sampling
+def _draw(rng, d):
+    k = d["dist"]
+    if k == "uniform":
+        return float(rng.uniform(d["low"], d["high"]))
+    if k == "log_uniform":
+        return float(math.exp(rng.uniform(math.log(d["low"]), math.log(d["high"]))))
+    if k == "integer":
+        return int(rng.integers(d["low"], d["high"] + 1))
+    if k == "normal":
+        for _ in range(1000):
+            v = float(rng.normal(d["mean"], d["std"]))
+            if d["low"] <= v <= d["high"]:
+                return v
+        return float(min(max(d["mean"], d["low"]), d["high"]))
+    if k == "choice":
+        return d["values"][int(rng.integers(len(d["values"])))]
+    return int(rng.integers(1, 2**31 - 1))  # seed
+
+
+def _base_value(scenario_yaml, key):
+    """The key's value in the base scenario file, else its schema default (as `hfvc params`)."""
+    node = scenario_yaml
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            import hfvc
+
+            for p in hfvc.scenario_params():
+                if p["key"] == key:
+                    return yaml.safe_load(p["default"])
+            return None
+        node = node[part]
+    return node
+
+
+def draw_samples(spec):
+    """Every sample's --set values, drawn from the master seed: sample i uses the generator
+    seeded with (master seed, i) only, so it does not depend on the other samples."""
+    import hfvc
+
+    base_yaml = yaml.safe_load(Path(spec["base"]).read_text())
+    need_model = any(d["kind"] in ("contact", "posture") for d in spec["derived"].values())
+    scenario = hfvc.load(spec["base"], spec["set"]) if need_model else None
+    samples = []
+    for i in range(spec["samples"]):
+        rng = np.random.default_rng([spec["seed"], i])
+        sets = dict(spec["set"])
+        for key, d in spec["sample"].items():
+            sets[key] = _draw(rng, d)
+        for name, d in spec["derived"].items():
+            sets.update(_derive(rng, name, d, sets, base_yaml, scenario))
+        samples.append(sets)
+    return samples
+
+
+def _derive(rng, name, d, sets, base_yaml, scenario):
+    import hfvc
+
+    if d["kind"] == "posture":
+        model = scenario.model
+        lo, hi = np.asarray(model.position_lower), np.asarray(model.position_upper)
+        if np.any(hi - lo <= 2 * d["margin"]):
+            raise SweepError(f"derived.{name}.margin: {d['margin']} rad leaves no room inside a joint's limits")
+        return {"robot.q0": [float(v) for v in rng.uniform(lo + d["margin"], hi - d["margin"])]}
+    if d["kind"] == "planar_velocity":
+        speed, ang = rng.uniform(0, d["max_speed"]), rng.uniform(0, 2 * math.pi)
+        return {"reference.nu_d": [float(speed * math.cos(ang)), float(speed * math.sin(ang))]}
+    if d["kind"] == "scale":
+        f = float(_draw(rng, d["factor"]))
+        out = {}
+        for key in d["keys"]:
+            v = sets.get(key, _base_value(base_yaml, key))
+            if v is None:
+                raise SweepError(f"derived.{name}.keys: '{key}' is not set in the base scenario, so it cannot be scaled")
+            out[key] = [float(x) * f for x in v] if isinstance(v, list) else float(v) * f
+        out[f"{name}.factor"] = f
+        return out
+    # contact: a link, a point on its collision surface at the initial posture, a push in the cone
+    q0 = sets.get("robot.q0", _base_value(base_yaml, "robot.q0"))
+    q0 = np.asarray(q0 if isinstance(q0, list) else [q0] * scenario.model.n, dtype=float)
+    link = int(d["links"][int(rng.integers(len(d["links"])))])
+    if link > scenario.model.n:
+        raise SweepError(f"derived.{name}.links: link {link} is beyond the robot's {scenario.model.n} links")
+    for _ in range(20):
+        c = hfvc.sample_contact(scenario.model, q0, link, int(rng.integers(1, 2**31 - 1)), 5.0, 30.0, d["cone_deg"])
+        if c is not None:
+            f = np.asarray(c["force"])
+            return {"human.link": link, "human.point": [float(v) for v in c["point_link"]],
+                    "human.direction": [float(v) for v in f / np.linalg.norm(f)]}
+    raise SweepError(f"derived.{name}: no reachable point on link {link} at posture {list(q0)}")
+
+
+def validate_samples(spec, samples):
+    """Loads every sample's scenario (the loader of `hfvc validate`); the first error is raised
+    with the sample's number and the message of `hfvc validate`."""
+    import hfvc
+
+    for i, sets in enumerate(samples):
+        try:
+            hfvc.load(spec["base"], sets)
+        except ValueError as e:
+            raise SweepError(f"sample {i}: {e}") from None
+
+
+# ------------------------------------------------------------------ one run, in a worker
+def _stops(log):
+    """Every entry into stopping or fault, with the time the contact point took to come to rest."""
+    t, state = log["t"], log["state"].astype(int)
+    speed = np.sqrt(log["xc_dot_x"] ** 2 + log["xc_dot_y"] ** 2 + log["xc_dot_z"] ** 2)
+    stopping = np.isin(state, (2, 4))
+    starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
+    dwell = max(1, int(round(REST_DWELL / float(t[1] - t[0]))))
+    out = []
+    for i in starts:
+        run = np.convolve((speed[i:] < REST_SPEED).astype(int), np.ones(dwell, dtype=int), mode="valid")
+        at = np.flatnonzero(run == dwell)
+        out.append({"t": float(t[i]), "reason": STOP_REASONS[int(log["stop_reason"][i])],
+                    "rest": float(t[i + at[0]] - t[i]) if len(at) else math.inf})
+    return out
+
+
+def evaluate(result, scenario, spec):
+    """The row of one finished run: every metric, the bound and safety checks, the stops."""
+    log, metrics = result["log"], result["metrics"]
+    row = {f"metric.{k}": (float(v) if v is not None and math.isfinite(v) else None) for k, v in metrics.items()}
+    stops = _stops(log)
+    state = log["state"].astype(int)
+    engaged = bool((state == 1).any())
+    row["engaged"] = engaged
+    row["stop_reasons"] = ";".join(s["reason"] for s in stops)
+    row["max_rest_after_stop"] = max((s["rest"] for s in stops), default=0.0)
+    row["max_true_force"] = float(np.nanmax(log["F_norm"]))
+    row["max_torque_ratio_log"] = float(np.nanmax(log["tau_ratio"]))
+    cap = float(scenario.controller.supervisor.max_force)
+    failed = []
+    if "torque" in spec["safety"] and row["max_torque_ratio_log"] > 1.0 + 1e-9:
+        failed.append(f"safety.torque: ratio {row['max_torque_ratio_log']:.3f} > 1")
+    if "force_cap" in spec["safety"] and row["max_true_force"] > FORCE_MARGIN * cap:
+        failed.append(f"safety.force_cap: true force {row['max_true_force']:.1f} N > {FORCE_MARGIN * cap:.1f} N")
+    if "rest" in spec["safety"]:
+        for s in stops:
+            if s["rest"] > REST_LIMIT:
+                failed.append(f"safety.rest: not at rest {s['rest']:.3f} s after the {s['reason']} stop at {s['t']:.2f} s")
+    if "finite" in spec["safety"]:
+        for k in ("tau1", "F_norm", "Fhat_norm", "q1"):
+            if k in log and not np.all(np.isfinite(log[k])):
+                failed.append(f"safety.finite: {k} has a non-finite value")
+    row["safety_ok"] = not failed
+    for k, b in spec["bounds"].items():
+        v = row.get(f"metric.{k}")
+        if f"metric.{k}" not in row:
+            continue  # the metric does not apply (a circle bound on a line)
+        ok = v is not None and (v <= b["value"] if b["op"] == "<=" else v >= b["value"])
+        row[f"bound.{k}"] = ok
+        if not ok:
+            failed.append(f"bound.{k}: {v if v is None else f'{v:.4g}'} (bound {b['op']} {b['value']:g})")
+    row["bounds_ok"] = all(row.get(f"bound.{k}", True) for k in spec["bounds"])
+    row["checks_failed"] = "; ".join(failed)
+    row["ok"] = not failed
+    return row
+
+
+def run_sample(base, sets, spec):
+    """One sample, in-process: load, run, evaluate (the log stays in the worker)."""
+    import hfvc
+
+    t0 = time.perf_counter()
+    scenario = hfvc.load(base, sets)
+    result = hfvc.run_scenario(scenario)
+    row = evaluate(result, scenario, spec)
+    row["sim_wall_time"] = float(result["wall_time"])
+    row["wall_time"] = time.perf_counter() - t0
+    return row
+
+
+# ------------------------------------------------------------------ the output folder
+class SweepDir:
+    """DIR of a sweep: new (or empty), or an earlier sweep of the same SWEEP.yaml. It holds the
+    marker, samples/NNNNNN.json, results.csv, report.html and figures/. Files are written whole
+    (temporary + rename); a file hfvc wrote is overwritten only if it is still what hfvc wrote
+    (its SHA-256 is in the marker's manifest)."""
+
+    def __init__(self, path, spec):
+        self.path = Path(path).resolve()
+        self.hash = spec_hash(spec)
+        self.manifest = {}
+        marker = self.path / MARKER
+        if self.path.exists() and not self.path.is_dir():
+            raise SweepError(f"output folder '{self.path}': exists and is not a folder; hfvc would not replace it")
+        if self.path.is_dir() and any(self.path.iterdir()):
+            if not marker.is_file():
+                raise SweepError(f"output folder '{self.path}': exists and is not an hfvc sweep (no {MARKER}); "
+                                 "choose another --out, or move the folder away")
+            try:
+                m = json.loads(marker.read_text())
+            except ValueError:
+                raise SweepError(f"output folder '{self.path}': its {MARKER} is not an hfvc sweep marker") from None
+            if m.get("header") != MARKER_HEADER:
+                raise SweepError(f"output folder '{self.path}': its {MARKER} is not an hfvc sweep marker")
+            if m.get("spec_sha256") != self.hash:
+                raise SweepError(f"output folder '{self.path}': holds a sweep of another SWEEP.yaml ({m.get('name')}, "
+                                 "or the same file changed since); a sweep resumes only with the same file. "
+                                 "Choose another --out")
+            self.manifest = m.get("files", {})
+            # every file hfvc will write again must still be what it wrote: checked before any run
+            for rel, sha in self.manifest.items():
+                f = self.path / rel
+                if rel.startswith("samples/") or not (f.exists() or f.is_symlink()):
+                    continue
+                if f.is_symlink() or not f.is_file() or hashlib.sha256(f.read_bytes()).hexdigest() != sha:
+                    raise SweepError(f"'{f}' changed since this sweep wrote it; hfvc does not overwrite it. "
+                                     "Move it away, or choose another --out")
+        (self.path / "samples").mkdir(parents=True, exist_ok=True)
+        (self.path / "figures").mkdir(exist_ok=True)
+        self.spec = spec
+        self._write_marker()
+
+    def _write_marker(self):
+        data = {"header": MARKER_HEADER, "name": self.spec["name"], "spec_sha256": self.hash, "spec": self.spec,
+                "files": self.manifest}
+        tmp = self.path / (MARKER + ".tmp")
+        tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+        os.replace(tmp, self.path / MARKER)
+
+    def write(self, rel, data: bytes):
+        """Writes DIR/rel whole; refuses to replace a file hfvc did not write or that changed."""
+        target = self.path / rel
+        if target.exists() or target.is_symlink():
+            known = self.manifest.get(rel)
+            if target.is_symlink() or not target.is_file() or known is None or \
+                    hashlib.sha256(target.read_bytes()).hexdigest() != known:
+                raise SweepError(f"'{target}' was not written by this sweep, or was changed since; hfvc does not "
+                                 "overwrite it. Move it away")
+        tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+        self.manifest[rel] = hashlib.sha256(data).hexdigest()
+        if not rel.startswith("samples/"):
+            self._write_marker()
+
+    def done(self):
+        out = {}
+        for p in sorted((self.path / "samples").glob("[0-9]*.json")):
+            try:
+                row = json.loads(p.read_text())
+                out[int(row["sample"])] = row
+            except (ValueError, KeyError):
+                continue  # written whole then renamed: only a file from elsewhere lands here
+        return out
+
+    def write_sample(self, row):
+        self.write(f"samples/{row['sample']:06d}.json", json.dumps(row, sort_keys=True).encode())
+
+    def flush_manifest(self):
+        self._write_marker()
+
+
+def flat(v):
+    return json.dumps(v) if isinstance(v, (list, dict)) else v
+
+
+def results_csv(rows, spec):
+    """One row per sample: its number, status, error, the sampled values, every metric and check."""
+    keys = ["sample", "status", "error", "ok", "safety_ok", "bounds_ok", "engaged", "checks_failed", "stop_reasons",
+            "wall_time", "sim_wall_time", "max_true_force", "max_rest_after_stop", "max_torque_ratio_log"]
+    sampled = sorted({k for r in rows for k in r.get("sets", {})})
+    rest = sorted({k for r in rows for k in r if k.startswith(("metric.", "bound."))})
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(keys + [f"set.{k}" for k in sampled] + rest)
+    for r in sorted(rows, key=lambda r: r["sample"]):
+        w.writerow([flat(r.get(k)) for k in keys] + [flat(r.get("sets", {}).get(k)) for k in sampled] +
+                   [flat(r.get(k)) for k in rest])
+    return buf.getvalue().encode()
+
+
+# ------------------------------------------------------------------ the driver
+class Progress:
+    """done / total, the failure count and the ETA (tqdm, on stderr)."""
+
+    def __init__(self, total, done, failed):
+        from tqdm import tqdm
+
+        self.failed = failed
+        self.bar = tqdm(total=total, initial=done, unit="sample", dynamic_ncols=True, file=sys.stderr,
+                        mininterval=0.5 if sys.stderr.isatty() else 10.0)
+        self.bar.set_postfix(failed=failed, refresh=False)
+
+    def step(self, failed):
+        self.failed += failed
+        self.bar.set_postfix(failed=self.failed, refresh=False)
+        self.bar.update(1)
+
+    def close(self):
+        self.bar.close()
+
+
+def replay_command(spec, sets):
+    import shlex
+
+    base = os.path.relpath(spec["base"], _root()) if spec["base"].startswith(str(_root())) else spec["base"]
+    parts = ["./build/hfvc", "run", base, "--out", "out/replay"]
+    for k, v in sets.items():
+        if k.endswith(".factor") and k.split(".")[0] in spec["derived"]:
+            continue  # a derived scale's factor is in the scaled keys' values
+        parts += ["--set", f"{k}={json.dumps(v) if isinstance(v, (list, dict)) else repr(v) if isinstance(v, float) else v}"]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def scenario_sets(sets, spec):
+    """The --set values of a sample, without the derived scale factors (which are not scenario keys)."""
+    return {k: v for k, v in sets.items() if not (k.endswith(".factor") and k.split(".")[0] in spec["derived"])}
+
+
+def run_sweep(spec_path, out, address=None, workers=None, quiet=False, task=None):
+    """Runs (or resumes) the sweep. Returns (rows, interrupted). `task` replaces run_sample (tests)."""
+    spec = load_spec(spec_path)
+    samples = draw_samples(spec)
+    validate_samples(spec, [scenario_sets(s, spec) for s in samples])
+    d = SweepDir(out, spec)
+    rows = d.done()
+    todo = [i for i in range(spec["samples"]) if i not in rows]
+    prog = Progress(spec["samples"], len(rows), sum(1 for r in rows.values() if r["status"] != "done"))
+    interrupted = False
+    if todo:
+        import ray
+
+        if not ray.is_initialized():
+            kw = {"address": address} if address else {"num_cpus": workers or os.cpu_count(),
+                                                         "include_dashboard": False}
+            ray.init(log_to_driver=False, logging_level="ERROR", configure_logging=True, **kw)
+        n_slots = workers or int(ray.cluster_resources().get("CPU", 1))
+        remote = ray.remote(num_cpus=1, max_retries=0)(task or run_sample)
+        pending = {}  # ref -> (sample, start time)
+        queue = list(todo)
+        last_csv = time.monotonic()
+        old_handler = signal.getsignal(signal.SIGINT)
+        stop = {"now": False}
+
+        def on_sigint(signum, frame):
+            stop["now"] = True
+
+        signal.signal(signal.SIGINT, on_sigint)
+        try:
+            while (queue or pending) and not stop["now"]:
+                while queue and len(pending) < n_slots:
+                    i = queue.pop(0)
+                    sets = scenario_sets(samples[i], spec)
+                    pending[remote.remote(spec["base"], sets, spec)] = (i, time.monotonic())
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+                now = time.monotonic()
+                finished = []
+                for ref in ready:
+                    i, t0 = pending.pop(ref)
+                    try:
+                        row = ray.get(ref)
+                        row.update(status="done", error="")
+                    except Exception as e:  # noqa: BLE001 - any failure of a sample is recorded, never fatal
+                        row = {"status": "failed", "error": _short_error(e), "ok": False, "wall_time": now - t0}
+                    finished.append((i, row))
+                for ref, (i, t0) in list(pending.items()):
+                    if now - t0 > spec["timeout"]:
+                        ray.cancel(ref, force=True)
+                        pending.pop(ref)
+                        finished.append((i, {"status": "timeout", "ok": False, "wall_time": now - t0,
+                                             "error": f"timeout: no result within {spec['timeout']:g} s"}))
+                for i, row in finished:
+                    row["sample"] = i
+                    row["sets"] = samples[i]
+                    d.write_sample(row)
+                    rows[i] = row
+                    prog.step(row["status"] != "done")
+                if now - last_csv > 5.0:
+                    d.write("results.csv", results_csv(list(rows.values()), spec))
+                    last_csv = now
+        finally:
+            signal.signal(signal.SIGINT, old_handler)
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            interrupted = stop["now"]
+    prog.close()
+    d.write("results.csv", results_csv(list(rows.values()), spec))
+    return d, spec, rows, interrupted
+
+
+def _short_error(e):
+    """The last line of a task's error (its exception), plus its type."""
+    text = str(e).strip()
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    cause = getattr(e, "cause", None)
+    if cause is not None:
+        return f"{type(cause).__name__}: {cause}"
+    return lines[-1] if lines else type(e).__name__
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="hfvc sweep", description="Monte Carlo campaign of an hfvc scenario on Ray "
+                                "(docs/sweeps.md)")
+    p.add_argument("sweep", help="SWEEP.yaml")
+    p.add_argument("--out", required=True, help="output folder (new, or an earlier sweep of the same file)")
+    p.add_argument("--address", help="a Ray cluster's address (default: a local Ray with --workers CPUs)")
+    p.add_argument("--workers", type=int, help="parallel runs (default: the CPUs of this machine or the cluster)")
+    p.add_argument("--no-report", action="store_true", help="skip report.html")
+    a = p.parse_args(argv)
+    if a.workers is not None and not 1 <= a.workers <= 4096:
+        print(f"hfvc sweep: --workers must be in [1, 4096] (got {a.workers})", file=sys.stderr)
+        return 2
+    try:
+        d, spec, rows, interrupted = run_sweep(a.sweep, a.out, a.address, a.workers)
+    except SweepError as e:
+        print(f"hfvc sweep: {e}", file=sys.stderr)
+        return 2
+    if not a.no_report:
+        from .sweep_report import write_report
+
+        write_report(d, spec, list(rows.values()))
+    n_ok = sum(1 for r in rows.values() if r.get("ok"))
+    n_fail = sum(1 for r in rows.values() if r["status"] != "done")
+    print(f"{spec['name']}: {len(rows)}/{spec['samples']} samples, {n_ok} within every check, {n_fail} failed to run"
+          f"{' (interrupted: run the same command to resume)' if interrupted else ''}; results in {d.path}")
+    return 130 if interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
