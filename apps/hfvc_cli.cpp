@@ -62,6 +62,7 @@ struct Args {
   std::string cmd, scenario, out;
   std::vector<std::pair<std::string, std::string>> sets;
   bool plots = true;
+  bool log_given = false;
   bool video = false;
   std::string views;        ///< "" (default 1) | 1 | 2
   std::string log = "npy";  ///< npy | csv | both
@@ -84,6 +85,7 @@ bool parse(int argc, char** argv, Args& a) {
       a.sets.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
     } else if (s == "--log" && i + 1 < argc) {
       a.log = argv[++i];
+      a.log_given = true;
       if (a.log != "npy" && a.log != "csv" && a.log != "both") {
         std::cerr << "hfvc: --log must be one of npy | csv | both (got '" << a.log << "')\n";
         return false;
@@ -180,6 +182,15 @@ int renderExisting(const Args& a) {
     std::cerr << "hfvc: render: '" << dir.string() << "': " << why << "; give the folder of an hfvc run\n";
     return 2;
   }
+  {
+    const fs::path abs = fs::weakly_canonical(fs::absolute(dir), ec), cwd = fs::weakly_canonical(fs::current_path(), ec);
+    if (!ec && (cwd == abs || cwd.string().rfind(abs.string() + "/", 0) == 0)) {
+      std::cerr << "hfvc: render: '" << dir.string() << "' is the current folder or holds it, and the render replaces "
+                << "the folder as a whole; run it from outside, e.g. cd .. && hfvc render " << abs.filename().string()
+                << "\n";
+      return 2;
+    }
+  }
   try {
     sim::ResultDir out(dir.string());
     // the earlier files, copied (never linked: nothing in DIR is ever written through)
@@ -187,6 +198,7 @@ int renderExisting(const Args& a) {
       const std::string name = e.path().filename().string();
       if (name == sim::ResultDir::kMarker || name == "run.mp4" || name == "video.json") continue;
       fs::copy_file(e.path(), out.staging() / name);
+      fs::last_write_time(out.staging() / name, fs::last_write_time(e.path()));  // the copy keeps its time
     }
     std::cout << "rendering " << dir.string() << "/run.mp4 ...\n" << std::flush;
     if (const std::string err = renderVideo(dir, out.staging(), a.views); !err.empty())
@@ -220,7 +232,7 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (a.cmd == "render") {
-    if (a.scenario.empty() || !a.out.empty() || !a.sets.empty() || a.video || !a.plots) return usage();
+    if (a.scenario.empty() || !a.out.empty() || !a.sets.empty() || a.video || !a.plots || a.log_given) return usage();
     return renderExisting(a);
   }
   if (!a.views.empty() && !a.video) {
@@ -268,12 +280,19 @@ int main(int argc, char** argv) {
       if (const std::string err = runProgram({HFVC_PYTHON, script, out->staging().string()}); !err.empty())
         throw std::runtime_error("plotting failed: " + err);
     }
+    std::string video_error;
     if (a.video) {
       std::cout << "rendering the video ...\n" << std::flush;
-      if (const std::string err = renderVideo(out->staging(), out->staging(), a.views); !err.empty())
-        throw std::runtime_error("rendering the video failed: " + err);
+      video_error = renderVideo(out->staging(), out->staging(), a.views);
+      std::error_code ec;
+      if (!video_error.empty()) fs::remove(out->staging() / ".run.mp4.partial", ec);  // a renderer that died hard
     }
-    out->commit();
+    out->commit();  // the run is kept even if its video failed
+    if (!video_error.empty()) {
+      std::cerr << "hfvc: the run is in " << out->target().string() << ", but rendering its video failed: "
+                << video_error << " (see above); render it again with: hfvc render " << out->target().string() << "\n";
+      return 1;
+    }
     std::cout << s.name << ": simulated " << s.duration << " s in " << r.wall_time << " s ("
               << s.duration / r.wall_time << "x real time); results in " << out->target().string() << "\n";
     for (const auto& [k, m] : r.metrics) std::cout << "  " << k << " = " << m.value << " " << m.unit << "\n";

@@ -26,6 +26,10 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported
+GL_BACKENDS = ("egl", "osmesa", "glfw")
+if os.environ["MUJOCO_GL"] not in GL_BACKENDS:
+    sys.exit(f"render_video: MUJOCO_GL must be one of {', '.join(GL_BACKENDS)} (got '{os.environ['MUJOCO_GL']}'); "
+             "egl (Mesa's software EGL, the default) needs no GPU and no display")
 if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
@@ -36,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from plot_run import load_log  # noqa: E402
 
 # Colours (RGBA). The estimated force is drawn emissive so that its pixels keep their colour
-# under the lights: tests/python/test_video.py finds them by colour.
+# under the lights: tests/video/test_video.py finds them by colour.
 COLORS = {
     "F_hat": [1.0, 0.45, 0.0, 1.0],   # orange: the estimated force, thick
     "F_true": [0.85, 0.1, 0.85, 1.0],  # magenta: the true force, thin
@@ -103,16 +107,21 @@ def set_q(model, data, log, i, n):
 def cameras(model, data, log, rows, n, views):
     """Free cameras that frame the arm over the whole run: the look-at point is the middle of
     the bodies' and the contact's bounding box, the distance fits its extent in the field of
-    view. The main view looks across the mean push at 75 deg, so the arrows show their length;
+    view. The main view looks across the mean push at 50 deg, so that both the arrows and the
+    motion plane show (each at about 3/4 of its size);
     the second ("plane") looks along the push, at the motion plane face-on (the paper's Figs. 4a
     and 8a)."""
-    pts = []
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    robot = model.geom_type != mujoco.mjtGeom.mjGEOM_PLANE
     for i in rows[:: max(1, len(rows) // 60)]:
         set_q(model, data, log, i, n)
-        pts.extend(data.xpos[1:])
-        pts.append(vec(log, "xc_", i))
-    pts = np.array(pts)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
+        # every geom of the robot with its bounding sphere (the base included), and the contact
+        r = model.geom_rbound[robot][:, None]
+        lo = np.minimum(lo, (data.geom_xpos[robot] - r).min(axis=0))
+        hi = np.maximum(hi, (data.geom_xpos[robot] + r).max(axis=0))
+        xc = vec(log, "xc_", i)
+        if np.all(np.isfinite(xc)):
+            lo, hi = np.minimum(lo, xc - 0.1), np.maximum(hi, xc + 0.1)
     center = 0.5 * (lo + hi)
     radius = max(0.3, 0.5 * np.linalg.norm(hi - lo))
     F = np.stack([log["F_x"], log["F_y"], log["F_z"]], axis=1)
@@ -120,8 +129,8 @@ def cameras(model, data, log, rows, n, views):
     push = F[touching].mean(axis=0) if touching.any() else np.array([0.0, 1.0, 0.0])
     az_push = math.degrees(math.atan2(push[1], push[0]))
     fovy = model.vis.global_.fovy
-    dist = 0.95 * radius / math.sin(math.radians(fovy) / 2)
-    specs = [("main", az_push + 75.0, -20.0)]
+    dist = 0.9 * radius / math.sin(math.radians(fovy) / 2)
+    specs = [("main", az_push + 50.0, -25.0)]
     if views == 2:
         specs.append(("plane", az_push, -8.0))
     cams = []
@@ -223,11 +232,20 @@ def render(run_dir, to_dir, views=1, fps=30, width=960, height=720, force_scale=
     if not urdf or duration is None:
         fail(f"'{run_dir / 'summary.json'}' has no robot_urdf or duration_s: it was written by an older hfvc; "
              "re-run the scenario")
-    if not Path(urdf).is_file():
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not 0 < duration <= 1e6:
+        fail(f"'{run_dir / 'summary.json'}': duration_s must be a number in (0, 1e6] s (got {duration!r})")
+    if not isinstance(urdf, str) or not Path(urdf).is_file():
         fail(f"the robot's URDF '{urdf}' named in summary.json does not exist")
-    log = load_log(run_dir)
-    if "q_true1" not in log:
-        fail(f"the log in '{run_dir}' has no q_true columns")
+    try:
+        log = load_log(run_dir)
+    except (OSError, ValueError, IndexError) as e:
+        fail(f"cannot read the log in '{run_dir}' (log.npy or log.csv): {e}")
+    missing = [c for c in ("t", "state", "q_true1", "xc_x", "F_x", "Fhat_x", "Fhat_norm", "F_norm", "F_d")
+               if c not in log]
+    if missing:
+        fail(f"the log in '{run_dir}' has no {', '.join(missing)} column(s)")
+    if len(log["t"]) < 2:
+        fail(f"the log in '{run_dir}' has {len(log['t'])} row(s); a video needs at least 2")
     # load_log maps the state codes to names; keep names
     n = sum(1 for k in log if k.startswith("q_true"))
     t = np.asarray(log["t"], dtype=float)
@@ -244,9 +262,14 @@ def render(run_dir, to_dir, views=1, fps=30, width=960, height=720, force_scale=
     times, rows = frame_rows(t, duration, fps)
     cams = cameras(model, data, log, rows, n, views)
 
-    ctx = mujoco.GLContext(W, height)
-    ctx.make_current()
-    con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+    try:
+        ctx = mujoco.GLContext(W, height)
+        ctx.make_current()
+        con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+    except Exception as e:  # noqa: BLE001 - any backend's failure gets the same clear message
+        fail(f"cannot create an offscreen OpenGL context with MUJOCO_GL={os.environ['MUJOCO_GL']}: "
+             f"{type(e).__name__}: {e}. egl needs Debian's libegl1, libegl-mesa0 and libgl1-mesa-dri "
+             "(scripts/setup.sh installs them)")
     mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
     opt = mujoco.MjvOption()
     pert = mujoco.MjvPerturb()
@@ -307,12 +330,16 @@ def render(run_dir, to_dir, views=1, fps=30, width=960, height=720, force_scale=
             enc.stdin.write(np.ascontiguousarray(rgb[::-1]).tobytes())
         enc.stdin.close()
         if enc.wait() != 0:
-            fail(f"ffmpeg exited with {enc.returncode}")
-    except BaseException:
+            raise BrokenPipeError
+    except BaseException as e:
         if enc.poll() is None:
             enc.kill()
-            enc.wait()
+        enc.wait()
         tmp.unlink(missing_ok=True)
+        if isinstance(e, KeyboardInterrupt):
+            sys.exit("render_video: interrupted; no video written")
+        if isinstance(e, BrokenPipeError):
+            fail(f"ffmpeg stopped (exit code {enc.returncode}); no video written")
         raise
     finally:
         con.free()

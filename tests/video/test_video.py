@@ -148,6 +148,46 @@ def test_a_frame_while_engaged_shows_the_arm_and_the_force_arrow(result):
     assert np.all(np.hypot(xs - tip[0], ys - tip[1]) < reach)
 
 
+def decode_frames(video, first, last, width, height):
+    p = subprocess.run(["ffmpeg", "-v", "error", "-i", str(video), "-vf", f"select=between(n\\,{first}\\,{last})",
+                        "-vsync", "0", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"], capture_output=True, check=True)
+    return np.frombuffer(p.stdout, dtype=np.uint8).reshape(-1, height, width, 3).astype(int)
+
+
+def test_each_frame_shows_its_own_instant_of_the_log(result):
+    """While |F_hat| rises after the touch (0 to 15 N in about 0.4 s), the arrow's tail moves by
+    about a centimetre a frame. In every frame of the rise with |F_hat| >= 6 N, the arrow ends
+    where that frame's own log row puts it: orange at 90 % of its length, none at 115 %. The same
+    check against the row 3 frames (0.1 s) earlier fails on most of these frames: it tells frames apart."""
+    meta = json.loads((result / "video.json").read_text())
+    summary = json.loads((result / "summary.json").read_text())
+    log = load_log(result)
+    view, k = meta["views"][0], meta["force_scale_m_per_N"]
+    t_touch = summary["events"]["t_touch"]
+
+    def row(frame):
+        return np.searchsorted(log["t"], frame / FPS + 1e-9, side="right") - 1
+
+    frames = [f for f in range(int(t_touch * FPS), int((t_touch + 0.6) * FPS))
+              if 6.0 <= log["Fhat_norm"][row(f)] and log["state"][row(f)] in (0, 1)]
+    assert len(frames) >= 5, frames
+    imgs = decode_frames(result / "run.mp4", frames[0], frames[-1], meta["width"], meta["height"])
+
+    def ends_there(img, i):
+        x = np.array([log[f"xc_hat_{c}"][i] for c in "xyz"])
+        if not np.all(np.isfinite(x)):
+            x = np.array([log[f"xc_{c}"][i] for c in "xyz"])
+        F = np.array([log[f"Fhat_{c}"][i] for c in "xyz"])
+        inside = near(img, *project(view, meta["height"], x - 0.9 * k * F), 3, orange)
+        beyond = near(img, *project(view, meta["height"], x - 1.15 * k * F), 2, orange)
+        return inside and not beyond
+
+    own = [ends_there(imgs[f - frames[0]], row(f)) for f in frames]
+    assert sum(own) >= 0.9 * len(own), own
+    shifted = [ends_there(imgs[f - frames[0]], row(f - 3)) for f in frames]
+    assert sum(shifted) <= 0.5 * len(shifted), shifted
+
+
 def sha(path):
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
