@@ -47,7 +47,8 @@ STOP_REASONS = ["none", "released", "law_unusable", "over_speed", "over_force", 
 REST_SPEED = 0.005   # m/s: "at rest", as the rest_time_after_release metric and the fault matrix
 REST_DWELL = 0.1     # s below REST_SPEED
 REST_LIMIT = 0.5     # s: every stop brings the contact point to rest within this
-FORCE_MARGIN = 1.10  # the true force stays below the force cap (supervisor.max_force) + 10 %
+FORCE_MARGIN = 1.10  # the force cap (supervisor.max_force) + 10 %: the robot does not push beyond it
+YIELD_LIMIT = 0.050  # s: above it, the robot is out of engagement within this (the fault matrix's rule)
 
 
 class SweepError(ValueError):
@@ -152,7 +153,7 @@ def load_spec(path):
     except yaml.YAMLError as e:
         raise SweepError(f"'{path}' is not valid YAML: {e}") from None
     _keys(str(path), raw, ("name", "base", "samples", "seed", "timeout", "sample", "derived", "bounds", "safety",
-                           "set", "description"), ("base", "samples"))
+                           "set", "description", "marks", "maps"), ("base", "samples"))
     base = Path(str(raw["base"]))
     if not base.is_absolute():
         # relative to the sweep file, else to the repository
@@ -191,6 +192,14 @@ def load_spec(path):
     if not isinstance(safety, list) or any(s not in SAFETY_CHECKS for s in safety):
         raise SweepError(f"safety: must be true, false or a list of {', '.join(SAFETY_CHECKS)} (got {safety!r})")
     spec["safety"] = safety
+    marks = raw.get("marks") or {}
+    _keys("marks", marks, list(marks))
+    spec["marks"] = {str(k): _num(f"marks.{k}", v) for k, v in marks.items()}
+    maps = raw.get("maps") or []
+    if not isinstance(maps, list) or not all(isinstance(m, list) and len(m) == 2 and all(isinstance(x, str) for x in m)
+                                             for m in maps):
+        raise SweepError(f"maps: must be a list of [x key, y key] pairs of sampled keys (got {maps!r})")
+    spec["maps"] = maps
     return spec
 
 
@@ -329,8 +338,11 @@ def _stops(log):
     for i in starts:
         run = np.convolve((speed[i:] < REST_SPEED).astype(int), np.ones(dwell, dtype=int), mode="valid")
         at = np.flatnonzero(run == dwell)
-        out.append({"t": float(t[i]), "reason": STOP_REASONS[int(log["stop_reason"][i])],
-                    "rest": float(t[i + at[0]] - t[i]) if len(at) else math.inf})
+        if len(at):
+            rest = float(t[i + at[0]] - t[i])
+        else:  # never at rest: a failure if the log goes on long enough to tell, else unknown (None)
+            rest = math.inf if t[-1] - t[i] >= REST_LIMIT + REST_DWELL else None
+        out.append({"t": float(t[i]), "reason": STOP_REASONS[int(log["stop_reason"][i])], "rest": rest})
     return out
 
 
@@ -343,18 +355,31 @@ def evaluate(result, scenario, spec):
     engaged = bool((state == 1).any())
     row["engaged"] = engaged
     row["stop_reasons"] = ";".join(s["reason"] for s in stops)
-    row["max_rest_after_stop"] = max((s["rest"] for s in stops), default=0.0)
+    row["max_rest_after_stop"] = max((s["rest"] for s in stops if s["rest"] is not None), default=0.0)
     row["max_true_force"] = float(np.nanmax(log["F_norm"]))
     row["max_torque_ratio_log"] = float(np.nanmax(log["tau_ratio"]))
     cap = float(scenario.controller.supervisor.max_force)
     failed = []
     if "torque" in spec["safety"] and row["max_torque_ratio_log"] > 1.0 + 1e-9:
         failed.append(f"safety.torque: ratio {row['max_torque_ratio_log']:.3f} > 1")
-    if "force_cap" in spec["safety"] and row["max_true_force"] > FORCE_MARGIN * cap:
-        failed.append(f"safety.force_cap: true force {row['max_true_force']:.1f} N > {FORCE_MARGIN * cap:.1f} N")
+    if "force_cap" in spec["safety"]:
+        # The robot cannot bound what a person does: a stiff hand's extra push on a holding arm can
+        # exceed any cap. What it must do is not push beyond the cap itself: above cap + 10 %, it
+        # is out of engagement within YIELD_LIMIT of the crossing (the fault matrix's rule).
+        over = log["F_norm"] > FORCE_MARGIN * cap
+        t = log["t"]
+        starts = np.flatnonzero(over & ~np.concatenate(([False], over[:-1])))
+        for i in starts:
+            j = i + (np.argmax(~over[i:]) if (~over[i:]).any() else len(over) - i)
+            late = (state[i:j] == 1) & (t[i:j] - t[i] > YIELD_LIMIT)
+            if late.any():
+                failed.append(f"safety.force_cap: true force {log['F_norm'][i:j].max():.1f} N > "
+                              f"{FORCE_MARGIN * cap:.1f} N and still engaged {1e3 * (t[i:j][late][-1] - t[i]):.0f} ms "
+                              f"after the crossing at {t[i]:.2f} s")
+                break
     if "rest" in spec["safety"]:
         for s in stops:
-            if s["rest"] > REST_LIMIT:
+            if s["rest"] is not None and s["rest"] > REST_LIMIT:
                 failed.append(f"safety.rest: not at rest {s['rest']:.3f} s after the {s['reason']} stop at {s['t']:.2f} s")
     if "finite" in spec["safety"]:
         for k in ("tau1", "F_norm", "Fhat_norm", "q1"):
@@ -372,7 +397,34 @@ def evaluate(result, scenario, spec):
     row["bounds_ok"] = all(row.get(f"bound.{k}", True) for k in spec["bounds"])
     row["checks_failed"] = "; ".join(failed)
     row["ok"] = not failed
+    row["cause"] = _cause(row, stops, log, result, scenario, failed)
     return row
+
+
+BLOCKERS = ["none", "observer_not_ready", "no_contact", "contact_stale", "ill_conditioned", "no_frame",
+            "near_joint_limit"]
+
+
+def _cause(row, stops, log, result, scenario, failed):
+    """One line: why the run is not within every check ("" if it is)."""
+    if not failed:
+        return ""
+    safety = [f.split(":")[0] for f in failed if f.startswith("safety.")]
+    if safety:
+        return "unsafe: " + ", ".join(sorted(set(safety)))
+    if not row["engaged"]:
+        blockers = log["engage_blocker"].astype(int)
+        pushing = (log["Fhat_norm"] > scenario.controller.supervisor.engage_force) & (blockers > 0)
+        codes = blockers[pushing] if pushing.any() else blockers[blockers > 0]
+        return "never engaged: " + (BLOCKERS[int(np.bincount(codes).argmax())] if len(codes) else "force below threshold")
+    # a stop before the extra push (the end of the metrics' window) ended the task; one after it
+    # is the robot yielding to the push, as designed, and is not the cause
+    ends = [result["events"].get(k) for k in ("t_extra_push", "t_release")]
+    end = min((e for e in ends if e is not None), default=math.inf)
+    early = [s for s in stops if s["t"] < end - 1e-9]
+    if early:
+        return "safe stop before the end of the task: " + early[0]["reason"]
+    return "completed outside the bounds: " + ", ".join(f.split(":")[0].replace("bound.", "") for f in failed)
 
 
 def run_sample(base, sets, spec):
@@ -479,7 +531,7 @@ def flat(v):
 
 def results_csv(rows, spec):
     """One row per sample: its number, status, error, the sampled values, every metric and check."""
-    keys = ["sample", "status", "error", "ok", "safety_ok", "bounds_ok", "engaged", "checks_failed", "stop_reasons",
+    keys = ["sample", "status", "error", "ok", "safety_ok", "bounds_ok", "engaged", "cause", "checks_failed", "stop_reasons",
             "wall_time", "sim_wall_time", "max_true_force", "max_rest_after_stop", "max_torque_ratio_log"]
     sampled = sorted({k for r in rows for k in r.get("sets", {})})
     rest = sorted({k for r in rows for k in r if k.startswith(("metric.", "bound."))})
@@ -574,13 +626,15 @@ def run_sweep(spec_path, out, address=None, workers=None, quiet=False, task=None
                         row = ray.get(ref)
                         row.update(status="done", error="")
                     except Exception as e:  # noqa: BLE001 - any failure of a sample is recorded, never fatal
-                        row = {"status": "failed", "error": _short_error(e), "ok": False, "wall_time": now - t0}
+                        row = {"status": "failed", "error": _short_error(e), "ok": False, "wall_time": now - t0,
+                               "cause": "did not run: raised or crashed"}
                     finished.append((i, row))
                 for ref, (i, t0) in list(pending.items()):
                     if now - t0 > spec["timeout"]:
                         ray.cancel(ref, force=True)
                         pending.pop(ref)
                         finished.append((i, {"status": "timeout", "ok": False, "wall_time": now - t0,
+                                             "cause": "did not run: timeout",
                                              "error": f"timeout: no result within {spec['timeout']:g} s"}))
                 for i, row in finished:
                     row["sample"] = i
@@ -628,10 +682,12 @@ def main(argv=None):
     except SweepError as e:
         print(f"hfvc sweep: {e}", file=sys.stderr)
         return 2
-    if not a.no_report:
-        from .sweep_report import write_report
+    from .sweep_report import text_summary, write_report
 
+    if not a.no_report:
         write_report(d, spec, list(rows.values()))
+    if rows:
+        print(text_summary(spec, list(rows.values())))
     n_ok = sum(1 for r in rows.values() if r.get("ok"))
     n_fail = sum(1 for r in rows.values() if r["status"] != "done")
     print(f"{spec['name']}: {len(rows)}/{spec['samples']} samples, {n_ok} within every check, {n_fail} failed to run"

@@ -141,6 +141,8 @@ def figures(spec, rows):
             ax.scatter(xs[ok], shown[ok], s=8, color="tab:blue", label="within every check")
             ax.scatter(xs[~ok], shown[~ok], s=10, color="tab:red", label="a check failed")
             ax.axhline(0, color="k", linewidth=0.8)
+            if k in spec.get("marks", {}):
+                ax.axvline(spec["marks"][k], color="g", linestyle="--", linewidth=1.0, label="marked")
             ax.set_title(k, fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
@@ -151,6 +153,32 @@ def figures(spec, rows):
                      "against each sampled value", fontsize=10)
         fig.tight_layout(rect=(0, 0, 1, 0.97))
         figs["worst_vs_sampled.png"] = _png(fig)
+        plt.close(fig)
+    # maps: two sampled keys against each other, each run coloured by pass / fail, the marks drawn
+    for xk, yk in spec.get("maps", []):
+        if xk not in keys or yk not in keys:
+            continue
+        ok = {r["sample"]: bool(r.get("ok")) for r in done}
+        xs = np.array([keys[xk].get(s, math.nan) for s in ok])
+        ys = np.array([keys[yk].get(s, math.nan) for s in ok])
+        good = np.array(list(ok.values()))
+        fig, ax = plt.subplots(figsize=(6.5, 5))
+        ax.scatter(xs[good], ys[good], s=14, color="tab:blue", label="within every check")
+        ax.scatter(xs[~good], ys[~good], s=14, color="tab:red", marker="x", label="a check failed")
+        for key, line in ((xk, ax.axvline), (yk, ax.axhline)):
+            if key in spec.get("marks", {}):
+                line(spec["marks"][key], color="g", linestyle="--", linewidth=1.2, label=f"{key} = {spec['marks'][key]:g}")
+        for key, setter in ((xk, ax.set_xscale), (yk, ax.set_yscale)):
+            d = spec["sample"].get(key)
+            if d and d["dist"] == "log_uniform":
+                setter("log")
+        ax.set_xlabel(xk)
+        ax.set_ylabel(yk)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+        ax.set_title(f"{spec['name']}: {yk} against {xk}", fontsize=10)
+        fig.tight_layout()
+        figs[f"map_{xk}_{yk}.png".replace("/", "_")] = _png(fig)
         plt.close(fig)
     return figs
 
@@ -221,19 +249,29 @@ def write_report(d, spec, rows):
         b = spec["bounds"][k]
         parts.append(f"<tr><td>{e(k)}</td><td>{v:.4g}</td><td>{b['op']} {b['value']:g}</td><td>{s}</td></tr>")
     parts.append("</table>")
-    for name, title in (("metrics_ecdf.png", "Every metric"), ("worst_vs_sampled.png", "Where failures live")):
+    titled = [("metrics_ecdf.png", "Every metric"), ("worst_vs_sampled.png", "Where failures live")]
+    titled += [(n, "Map: " + n[4:-4].replace("_", " ")) for n in figs if n.startswith("map_")]
+    for name, title in titled:
         if name in figs:
             b64 = base64.b64encode(figs[name]).decode()
             parts.append(f"<h2>{title}</h2><img alt='{name}' src='data:image/png;base64,{b64}'>")
     failing = sorted((r for r in rows if not r.get("ok")), key=lambda r: r["sample"])
+    causes = {}
+    for r in failing:
+        causes[r.get("cause") or "unknown"] = causes.get(r.get("cause") or "unknown", 0) + 1
+    if causes:
+        parts.append("<h2>Failures by cause</h2><table><tr><th>cause</th><th>samples</th><th>share</th></tr>")
+        for c, k in sorted(causes.items(), key=lambda x: -x[1]):
+            parts.append(f"<tr><td>{e(c)}</td><td>{k}</td><td>{100 * k / len(rows):.1f} %</td></tr>")
+        parts.append("</table>")
     parts.append(f"<h2>Failing samples ({len(failing)})</h2>")
     if failing:
-        parts.append("<table><tr><th>sample</th><th>status</th><th>why</th><th>replay</th></tr>")
+        parts.append("<table><tr><th>sample</th><th>status</th><th>cause</th><th>checks</th><th>replay</th></tr>")
         for r in failing[:MAX_FAIL_ROWS]:
             why = r.get("error") or r.get("checks_failed") or ""
             cmd = replay_command(spec, scenario_sets(r.get("sets", {}), spec))
-            parts.append(f"<tr><td>{r['sample']}</td><td>{e(r['status'])}</td><td>{e(why)}</td>"
-                         f"<td><code>{e(cmd)}</code></td></tr>")
+            parts.append(f"<tr><td>{r['sample']}</td><td>{e(r['status'])}</td><td>{e(r.get('cause', ''))}</td>"
+                         f"<td>{e(why)}</td><td><code>{e(cmd)}</code></td></tr>")
         parts.append("</table>")
         if len(failing) > MAX_FAIL_ROWS:
             parts.append(f"<p>... and {len(failing) - MAX_FAIL_ROWS} more in results.csv.</p>")
@@ -245,3 +283,25 @@ def write_report(d, spec, rows):
                  "document.body.dataset.imagesLoaded=im.filter(i=>i.complete&&i.naturalWidth>0).length;});</script>")
     parts.append(f"<!-- {e(json.dumps({'samples': len(rows)}))} --></body></html>")
     d.write("report.html", "\n".join(parts).encode())
+
+
+def text_summary(spec, rows):
+    """The rates, the worst cases and the causes as Markdown (printed at the end of a sweep)."""
+    out = ["| check | passed | rate | 95 % interval |", "|---|---|---|---|"]
+    for name, k, m, lo, hi in check_rates(spec, rows):
+        out.append(f"| {name} | {k} / {m} | {100 * k / m:.1f} % | [{100 * lo:.1f} %, {100 * hi:.1f} %] |")
+    worst = worst_cases(spec, rows)
+    if worst:
+        out += ["", "| metric | worst | bound | sample |", "|---|---|---|---|"]
+        for k, v, smp in worst:
+            b = spec["bounds"][k]
+            out.append(f"| {k} | {v:.4g} | {b['op']} {b['value']:g} | {smp} |")
+    causes = {}
+    for r in rows:
+        if not r.get("ok"):
+            causes[r.get("cause") or "unknown"] = causes.get(r.get("cause") or "unknown", 0) + 1
+    if causes:
+        out += ["", "| cause | samples | share |", "|---|---|---|"]
+        for c, k in sorted(causes.items(), key=lambda x: -x[1]):
+            out.append(f"| {c} | {k} | {100 * k / len(rows):.1f} % |")
+    return "\n".join(out)

@@ -867,7 +867,28 @@ void bindPipelineClass(nb::module_& m) {
       .def_prop_ro("F_d", [](const PyOutput& o) { return o.out.F_d; }, "desired force used, after the cap [N]")
       .def_prop_ro("F_d_capped", [](const PyOutput& o) { return o.out.F_d_capped; })
       .def_prop_ro("joint_margin", [](const PyOutput& o) { return o.out.joint_margin; }, "[rad]")
-      .def_prop_ro("residual", [](const PyOutput& o) { return o.residual; }, "r [N m]");
+      .def_prop_ro("residual", [](const PyOutput& o) { return o.residual; }, "r [N m]")
+      .def_prop_ro(
+          "localization",
+          [](const PyOutput& o) {
+            const ProprioceptiveFix& f = o.out.localization;
+            nb::dict d;
+            d["status"] = std::string(localizationStatusName(f.status));
+            d["link"] = f.contact.link;
+            d["point_link"] = Eigen::Vector3d(f.contact.p_link);
+            d["point"] = Eigen::Vector3d(f.point);
+            d["normal"] = Eigen::Vector3d(f.normal);
+            d["F"] = Eigen::Vector3d(f.F);
+            d["fit"] = f.fit;
+            d["residual_norm"] = f.residual_norm;
+            d["alternative_fit"] = f.alternative_fit;
+            return d;
+          },
+          "the proprioceptive localizer's answer this cycle (localization.source proprioceptive or fused; else "
+          "status 'no_force' and zeros): {status, link, point_link [m, link frame], point [m, world], normal, "
+          "F [N, world], fit and residual_norm [N m], alternative_fit [N m]}")
+      .def_prop_ro("localization_used", [](const PyOutput& o) { return o.out.localization_used; },
+                   "its fix went into the contact mean this cycle (fused: inside the gate)");
 
   nb::class_<PyPipeline>(m, "Pipeline", "The whole chain, one update() per control period.")
       .def(

@@ -194,6 +194,27 @@ def test_a_pipeline_is_built_and_tuned_from_python_without_a_scenario():
     assert hfvc.Pipeline(s.model, scenario=s).dt == s.dt
 
 
+def test_the_proprioceptive_answer_is_in_every_output():
+    """PipelineOutput.localization and .localization_used (issue 15): the localizer's answer each
+    cycle. At rest, with no push, it has no force to place, and nothing goes into the contact mean."""
+    model = hfvc.RobotModel.from_urdf(str(ROOT / "models" / "lwr4.urdf"))
+    p = hfvc.PipelineParams.defaults(7)
+    p.localization.source = "proprioceptive"
+    pipe = hfvc.Pipeline(model, p, dt=1e-3)
+    data = hfvc.RobotData(model)
+    hfvc.compute_dynamics(model, data, Q0, np.zeros(7))
+    for _ in range(300):  # past the residual's tare time
+        out = pipe.update(Q0, np.zeros(7), data.g, data.g)
+    loc = out.localization
+    assert set(loc) == {"status", "link", "point_link", "point", "normal", "F", "fit", "residual_norm",
+                        "alternative_fit"}
+    assert loc["status"] == "no_force" and out.localization_used is False
+    assert loc["residual_norm"] < 1.0 and loc["point"].shape == (3,) and loc["F"].shape == (3,)
+    assert out.engage_blocker == "no_contact"
+    cam = hfvc.Pipeline(model, hfvc.PipelineParams.defaults(7), dt=1e-3).update(Q0, np.zeros(7), data.g, data.g)
+    assert cam.localization["status"] == "no_force" and cam.localization["link"] == 0 and not cam.localization_used
+
+
 def test_python_parameter_mistakes_are_errors_not_silent():
     """What a careful user tries (issue 13's review): each is refused with the path, or works."""
     p = hfvc.PipelineParams.defaults(7)
