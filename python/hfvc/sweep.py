@@ -51,14 +51,27 @@ FORCE_MARGIN = 1.10  # the force cap (supervisor.max_force) + 10 %: the robot do
 YIELD_LIMIT = 0.050  # s: above it, the robot is out of engagement within this (the fault matrix's rule)
 
 
+# Every metric runExperiment can report (src/sim/experiment.cpp); a test checks this list against
+# the metrics of a line and a circle run, so a bound on a misspelt metric is an error, not ignored.
+METRICS = ("engage_delay", "window_samples", "disengaged_in_window", "rms_force_error", "rms_estimate_error",
+           "rms_velocity_error", "rms_contact_point_error", "max_contact_point_error", "wrong_link_share",
+           "rest_time_after_release", "stop_delay", "max_torque_ratio", "min_joint_margin", "path_slope",
+           "path_slope_expected", "path_slope_error", "circle_radius", "circle_radius_expected",
+           "circle_radius_error", "circle_laps", "circle_rms_deviation")
+BIG = 1e12        # |a distribution's parameter| at most this (wider ranges overflow the generator)
+BIG_INT = 2**53   # |an integer distribution's bound| at most this
+
+
 class SweepError(ValueError):
     """A SWEEP.yaml, a sampled value or an output folder that cannot be used; the message names it."""
 
 
 # ------------------------------------------------------------------ the specification
-def _root():
-    return Path(__file__).resolve().parents[2] if (Path(__file__).resolve().parents[2] / "experiments").is_dir() \
-        else Path.cwd()
+def _root(base):
+    """The repository of a scenario: the folder its relative paths (and experiments/) are in."""
+    import hfvc
+
+    return Path(hfvc.repo_root_of(base))
 
 
 def _fmt(x):
@@ -98,16 +111,18 @@ def _dist(where, d):
         raise SweepError(f"{where}.dist: must be one of {', '.join(DISTS)} (got {kind!r})")
     if kind in ("uniform", "log_uniform", "integer"):
         _keys(where, d, ("dist", "low", "high"), ("low", "high"))
-        lo = _num(f"{where}.low", d["low"], integer=kind == "integer")
-        hi = _num(f"{where}.high", d["high"], lo=lo, integer=kind == "integer")
+        big = BIG_INT if kind == "integer" else BIG
+        lo = _num(f"{where}.low", d["low"], -big, big, integer=kind == "integer")
+        hi = _num(f"{where}.high", d["high"], lo, big, integer=kind == "integer")
         if kind == "log_uniform" and lo <= 0:
             raise SweepError(f"{where}.low: must be > 0 for log_uniform (got {lo:g})")
         return {"dist": kind, "low": lo, "high": hi}
     if kind == "normal":
         _keys(where, d, ("dist", "mean", "std", "low", "high"), ("mean", "std"))
-        out = {"dist": kind, "mean": _num(f"{where}.mean", d["mean"]), "std": _num(f"{where}.std", d["std"], lo=0)}
-        out["low"] = _num(f"{where}.low", d.get("low", -math.inf)) if "low" in d else -math.inf
-        out["high"] = _num(f"{where}.high", d.get("high", math.inf), lo=out["low"]) if "high" in d else math.inf
+        out = {"dist": kind, "mean": _num(f"{where}.mean", d["mean"], -BIG, BIG),
+               "std": _num(f"{where}.std", d["std"], 0, BIG)}
+        out["low"] = _num(f"{where}.low", d["low"], -BIG, BIG) if "low" in d else -math.inf
+        out["high"] = _num(f"{where}.high", d["high"], max(out["low"], -BIG), BIG) if "high" in d else math.inf
         return out
     if kind == "choice":
         _keys(where, d, ("dist", "values"), ("values",))
@@ -157,7 +172,7 @@ def load_spec(path):
     base = Path(str(raw["base"]))
     if not base.is_absolute():
         # relative to the sweep file, else to the repository
-        cands = [path.resolve().parent / base, _root() / base]
+        cands = [path.resolve().parent / base, Path.cwd() / base]
         base = next((c for c in cands if c.is_file()), cands[0])
     if not base.is_file():
         raise SweepError(f"base: the scenario '{raw['base']}' does not exist (looked at {base})")
@@ -173,7 +188,8 @@ def load_spec(path):
         "derived": {},
     }
     fixed = raw.get("set") or {}
-    _keys("set", fixed, list(fixed))
+    if not isinstance(fixed, dict):
+        raise SweepError(f"set: must be a mapping of scenario keys to values (got {fixed!r})")
     spec["set"] = {str(k): v for k, v in fixed.items()}
     sample = raw.get("sample") or {}
     if not isinstance(sample, dict):
@@ -182,8 +198,16 @@ def load_spec(path):
     derived = raw.get("derived") or {}
     if not isinstance(derived, dict):
         raise SweepError(f"derived: must be a mapping of names to derived keys (got {derived!r})")
-    spec["derived"] = {str(k): _derived(f"derived.{k}", v) for k, v in derived.items()}
-    spec["bounds"] = _bounds(raw.get("bounds", "acceptance"))
+    for k in derived:
+        if not isinstance(k, str) or not k or "." in k:
+            raise SweepError(f"derived: a name must be a word without dots (got {k!r}); it names the derived key")
+    # postures first: a contact is drawn at the sample's own initial posture
+    order = sorted(derived, key=lambda k: 0 if (isinstance(derived[k], dict) and derived[k].get("kind") == "posture") else 1)
+    spec["derived"] = {str(k): _derived(f"derived.{k}", derived[k]) for k in order}
+    # the base's contents are part of what a resumed sweep must match
+    spec["base_sha256"] = hashlib.sha256(Path(spec["base"]).read_bytes()).hexdigest()
+    spec["bounds"] = _bounds(raw.get("bounds", "acceptance"), _root(spec["base"]),
+                             ideal=Path(spec["base"]).stem.endswith("_ideal"))
     safety = raw.get("safety", True)
     if safety is True:
         safety = list(SAFETY_CHECKS)
@@ -193,24 +217,43 @@ def load_spec(path):
         raise SweepError(f"safety: must be true, false or a list of {', '.join(SAFETY_CHECKS)} (got {safety!r})")
     spec["safety"] = safety
     marks = raw.get("marks") or {}
-    _keys("marks", marks, list(marks))
+    if not isinstance(marks, dict):
+        raise SweepError(f"marks: must be a mapping of sampled keys to values (got {marks!r})")
     spec["marks"] = {str(k): _num(f"marks.{k}", v) for k, v in marks.items()}
     maps = raw.get("maps") or []
     if not isinstance(maps, list) or not all(isinstance(m, list) and len(m) == 2 and all(isinstance(x, str) for x in m)
                                              for m in maps):
         raise SweepError(f"maps: must be a list of [x key, y key] pairs of sampled keys (got {maps!r})")
+    sampled = set(spec["sample"]) | {f"{n}.factor" for n, d in spec["derived"].items() if d["kind"] == "scale"} | \
+        {k for d in spec["derived"].values() if d["kind"] == "scale" for k in d["keys"]}
+    derived_keys = {"posture": ["robot.q0"], "contact": ["human.link", "human.point", "human.direction"],
+                    "planar_velocity": ["reference.nu_d"]}
+    for d in spec["derived"].values():
+        sampled.update(derived_keys.get(d["kind"], []))
+    for m in maps:
+        for k in m:
+            if k.split("[")[0] not in sampled and k != "|reference.nu_d|":
+                raise SweepError(f"maps: '{k}' is not a sampled key; the sampled keys are: {', '.join(sorted(sampled))}")
     spec["maps"] = maps
     return spec
 
 
-def _bounds(b):
+def _bounds(b, root, ideal=False):
     if b == "acceptance":
-        raw = yaml.safe_load((_root() / "experiments" / "acceptance.yaml").read_text())["bounds"]
-        return {k: {"op": v["op"], "value": float(v["value"])} for k, v in raw.items()}
+        f = root / "experiments" / "acceptance.yaml"
+        if not f.is_file():
+            raise SweepError(f"bounds: 'acceptance' means {f}, which does not exist; give the bounds as "
+                             "{metric: {op, value}}")
+        acc = yaml.safe_load(f.read_text())
+        tighten = set(acc.get("tighten", [])) if ideal else set()  # as summarize.py: ideal bases, bound / 10
+        return {k: {"op": v["op"], "value": float(v["value"]) / (10.0 if k in tighten else 1.0)}
+                for k, v in acc["bounds"].items()}
     if not isinstance(b, dict):
         raise SweepError(f"bounds: must be 'acceptance' or a mapping metric: {{op: '<=' or '>=', value}} (got {b!r})")
     out = {}
     for k, v in b.items():
+        if k not in METRICS:
+            raise SweepError(f"bounds.{k}: unknown metric; the metrics are: {', '.join(METRICS)}")
         _keys(f"bounds.{k}", v, ("op", "value"), ("op", "value"))
         if v["op"] not in ("<=", ">="):
             raise SweepError(f"bounds.{k}.op: must be '<=' or '>=' (got {v['op']!r})")
@@ -236,7 +279,8 @@ def _draw(rng, d):
             v = float(rng.normal(d["mean"], d["std"]))
             if d["low"] <= v <= d["high"]:
                 return v
-        return float(min(max(d["mean"], d["low"]), d["high"]))
+        raise SweepError(f"a normal({d['mean']:g}, {d['std']:g}) gave no value inside [{d['low']:g}, {d['high']:g}] "
+                         "in 1000 draws: the interval holds almost none of its mass")
     if k == "choice":
         return d["values"][int(rng.integers(len(d["values"])))]
     return int(rng.integers(1, 2**31 - 1))  # seed
@@ -264,13 +308,19 @@ def draw_samples(spec):
 
     base_yaml = yaml.safe_load(Path(spec["base"]).read_text())
     need_model = any(d["kind"] in ("contact", "posture") for d in spec["derived"].values())
-    scenario = hfvc.load(spec["base"], spec["set"]) if need_model else None
+    try:
+        scenario = hfvc.load(spec["base"], spec["set"]) if need_model else None
+    except ValueError as e:
+        raise SweepError(f"set: {e}") from None
     samples = []
     for i in range(spec["samples"]):
         rng = np.random.default_rng([spec["seed"], i])
         sets = dict(spec["set"])
         for key, d in spec["sample"].items():
-            sets[key] = _draw(rng, d)
+            try:
+                sets[key] = _draw(rng, d)
+            except SweepError as e:
+                raise SweepError(f"sample.{key}: {e}") from None
         for name, d in spec["derived"].items():
             sets.update(_derive(rng, name, d, sets, base_yaml, scenario))
         samples.append(sets)
@@ -295,7 +345,11 @@ def _derive(rng, name, d, sets, base_yaml, scenario):
         for key in d["keys"]:
             v = sets.get(key, _base_value(base_yaml, key))
             if v is None:
-                raise SweepError(f"derived.{name}.keys: '{key}' is not set in the base scenario, so it cannot be scaled")
+                raise SweepError(f"derived.{name}.keys: '{key}' is not a scenario key (hfvc params lists them)")
+            nums = v if isinstance(v, list) else [v]
+            if not nums or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in nums):
+                raise SweepError(f"derived.{name}.keys: '{key}' is not a number or a list of numbers, so it cannot "
+                                 f"be scaled (got {v!r})")
             out[key] = [float(x) * f for x in v] if isinstance(v, list) else float(v) * f
         out[f"{name}.factor"] = f
         return out
@@ -318,8 +372,11 @@ def validate_samples(spec, samples):
     """Loads every sample's scenario (the loader of `hfvc validate`); the first error is raised
     with the sample's number and the message of `hfvc validate`."""
     import hfvc
+    from tqdm import tqdm
 
-    for i, sets in enumerate(samples):
+    show = len(samples) >= 500
+    for i, sets in enumerate(tqdm(samples, desc="checking the samples", unit="sample", file=sys.stderr,
+                                  disable=not show, mininterval=1.0)):
         try:
             hfvc.load(spec["base"], sets)
         except ValueError as e:
@@ -393,7 +450,7 @@ def evaluate(result, scenario, spec):
         ok = v is not None and (v <= b["value"] if b["op"] == "<=" else v >= b["value"])
         row[f"bound.{k}"] = ok
         if not ok:
-            failed.append(f"bound.{k}: {v if v is None else f'{v:.4g}'} (bound {b['op']} {b['value']:g})")
+            failed.append(f"bound.{k}: {'not computed' if v is None else f'{v:.4g}'} (bound {b['op']} {b['value']:g})")
     row["bounds_ok"] = all(row.get(f"bound.{k}", True) for k in spec["bounds"])
     row["checks_failed"] = "; ".join(failed)
     row["ok"] = not failed
@@ -424,6 +481,8 @@ def _cause(row, stops, log, result, scenario, failed):
     early = [s for s in stops if s["t"] < end - 1e-9]
     if early:
         return "safe stop before the end of the task: " + early[0]["reason"]
+    if not row.get("metric.window_samples"):
+        return "engaged too late: no samples in the metrics' window (engagement + 1 s to the extra push)"
     return "completed outside the bounds: " + ", ".join(f.split(":")[0].replace("bound.", "") for f in failed)
 
 
@@ -508,14 +567,32 @@ class SweepDir:
         if not rel.startswith("samples/"):
             self._write_marker()
 
-    def done(self):
+    def done(self, samples):
+        """The samples already finished: samples/NNNNNN.json for NNNNNN < the sample count. Each
+        must be whole, be what this sweep wrote (its SHA-256, if the marker has it), and hold
+        exactly this sweep's draw for its number; else the sweep refuses to start. Other files
+        there are left alone."""
         out = {}
-        for p in sorted((self.path / "samples").glob("[0-9]*.json")):
+        for p in sorted((self.path / "samples").glob("*.json")):
+            if len(p.stem) != 6 or not p.stem.isdigit() or int(p.stem) >= len(samples) or not p.is_file():
+                continue  # not one of this sweep's names: someone else's, left alone
+            i, rel, data = int(p.stem), f"samples/{p.name}", p.read_bytes()
+            sha = hashlib.sha256(data).hexdigest()
+            known = self.manifest.get(rel)
+            if known is not None and known != sha:
+                raise SweepError(f"'{p}' changed since this sweep wrote it; hfvc neither uses nor overwrites it. "
+                                 "Move it away to run that sample again")
             try:
-                row = json.loads(p.read_text())
-                out[int(row["sample"])] = row
-            except (ValueError, KeyError):
-                continue  # written whole then renamed: only a file from elsewhere lands here
+                row = json.loads(data)
+                ok = (isinstance(row, dict) and row.get("sample") == i and row.get("status") in ("done", "failed", "timeout")
+                      and row.get("sets") == json.loads(json.dumps(samples[i])))
+            except ValueError:
+                ok = False
+            if not ok:
+                raise SweepError(f"'{p}' is not sample {i} of this sweep (unreadable, or drawn otherwise); hfvc "
+                                 "neither uses nor overwrites it. Move it away to run that sample again")
+            self.manifest[rel] = sha
+            out[i] = row
         return out
 
     def write_sample(self, row):
@@ -568,7 +645,8 @@ class Progress:
 def replay_command(spec, sets):
     import shlex
 
-    base = os.path.relpath(spec["base"], _root()) if spec["base"].startswith(str(_root())) else spec["base"]
+    root = str(_root(spec["base"]))
+    base = os.path.relpath(spec["base"], root) if spec["base"].startswith(root + os.sep) else spec["base"]
     parts = ["./build/hfvc", "run", base, "--out", "out/replay"]
     for k, v in sets.items():
         if k.endswith(".factor") and k.split(".")[0] in spec["derived"]:
@@ -588,7 +666,7 @@ def run_sweep(spec_path, out, address=None, workers=None, quiet=False, task=None
     samples = draw_samples(spec)
     validate_samples(spec, [scenario_sets(s, spec) for s in samples])
     d = SweepDir(out, spec)
-    rows = d.done()
+    rows = d.done(samples)
     todo = [i for i in range(spec["samples"]) if i not in rows]
     prog = Progress(spec["samples"], len(rows), sum(1 for r in rows.values() if r["status"] != "done"))
     interrupted = False
@@ -682,6 +760,9 @@ def main(argv=None):
     except SweepError as e:
         print(f"hfvc sweep: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("hfvc sweep: interrupted before any sample ran; nothing was written", file=sys.stderr)
+        return 130
     from .sweep_report import text_summary, write_report
 
     if not a.no_report:

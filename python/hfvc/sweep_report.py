@@ -203,16 +203,27 @@ def check_rates(spec, rows):
 
 
 def worst_cases(spec, rows):
-    """The worst sample of each bounded metric: (metric, value, sample)."""
+    """The worst sample of each bounded metric: (metric, value, sample, runs where it was not
+    computed). A metric not computed (None: e.g. no samples in the window) fails its bound, and
+    is counted apart from the worst value."""
     out = []
     for k, b in spec["bounds"].items():
         vals = [(r.get(f"metric.{k}"), r["sample"]) for r in rows if r["status"] == "done" and f"metric.{k}" in r]
+        missing = sum(1 for v, _ in vals if v is None)
         vals = [(v, s) for v, s in vals if v is not None]
-        if not vals:
+        if not vals and not missing:
             continue
-        v, s = max(vals) if b["op"] == "<=" else min(vals)
-        out.append((k, v, s))
+        v, s = (max(vals) if b["op"] == "<=" else min(vals)) if vals else (math.nan, None)
+        out.append((k, v, s, missing))
     return out
+
+
+def _pct(k, m):
+    return f"{100 * k / m:.1f} %" if m else "–"
+
+
+def _ci(lo, hi):
+    return f"[{100 * lo:.1f} %, {100 * hi:.1f} %]" if math.isfinite(lo) else "–"
 
 
 def write_report(d, spec, rows):
@@ -239,15 +250,15 @@ def write_report(d, spec, rows):
         "<th>95 % interval</th></tr>",
     ]
     for name, k, m, lo, hi in rates:
-        rate = k / m if m else math.nan
         cls = " class='bad'" if k < m else ""
-        parts.append(f"<tr{cls}><td>{e(name)}</td><td>{k} / {m}</td><td>{100 * rate:.1f} %</td>"
-                     f"<td>[{100 * lo:.1f} %, {100 * hi:.1f} %]</td></tr>")
+        parts.append(f"<tr{cls}><td>{e(name)}</td><td>{k} / {m}</td><td>{_pct(k, m)}</td><td>{_ci(lo, hi)}</td></tr>")
     parts.append("</table><h2>Worst sample of each bounded metric</h2><table><tr><th>metric</th><th>worst</th>"
-                 "<th>bound</th><th>sample</th></tr>")
-    for k, v, s in worst_cases(spec, rows):
+                 "<th>bound</th><th>sample</th><th>not computed (fails)</th></tr>")
+    for k, v, s, missing in worst_cases(spec, rows):
         b = spec["bounds"][k]
-        parts.append(f"<tr><td>{e(k)}</td><td>{v:.4g}</td><td>{b['op']} {b['value']:g}</td><td>{s}</td></tr>")
+        cls = " class='bad'" if missing else ""
+        parts.append(f"<tr{cls}><td>{e(k)}</td><td>{v:.4g}</td><td>{b['op']} {b['value']:g}</td><td>{s}</td>"
+                     f"<td>{missing}</td></tr>")
     parts.append("</table>")
     titled = [("metrics_ecdf.png", "Every metric"), ("worst_vs_sampled.png", "Where failures live")]
     titled += [(n, "Map: " + n[4:-4].replace("_", " ")) for n in figs if n.startswith("map_")]
@@ -289,13 +300,13 @@ def text_summary(spec, rows):
     """The rates, the worst cases and the causes as Markdown (printed at the end of a sweep)."""
     out = ["| check | passed | rate | 95 % interval |", "|---|---|---|---|"]
     for name, k, m, lo, hi in check_rates(spec, rows):
-        out.append(f"| {name} | {k} / {m} | {100 * k / m:.1f} % | [{100 * lo:.1f} %, {100 * hi:.1f} %] |")
+        out.append(f"| {name} | {k} / {m} | {_pct(k, m)} | {_ci(lo, hi)} |")
     worst = worst_cases(spec, rows)
     if worst:
-        out += ["", "| metric | worst | bound | sample |", "|---|---|---|---|"]
-        for k, v, smp in worst:
+        out += ["", "| metric | worst | bound | sample | not computed (fails) |", "|---|---|---|---|---|"]
+        for k, v, smp, missing in worst:
             b = spec["bounds"][k]
-            out.append(f"| {k} | {v:.4g} | {b['op']} {b['value']:g} | {smp} |")
+            out.append(f"| {k} | {v:.4g} | {b['op']} {b['value']:g} | {smp} | {missing} |")
     causes = {}
     for r in rows:
         if not r.get("ok"):

@@ -53,7 +53,7 @@ def sha(p):
     ({"samples": 0}, "samples: must be in [1, 10000000] (got 0)"),
     ({"samples": 2.5}, "samples: must be an integer"),
     ({"sample": {"human.stiffness": {"dist": "uniform", "low": 5, "high": 1}}},
-     "sample.human.stiffness.high: must be in [5, inf] (got 1)"),
+     "sample.human.stiffness.high: must be in [5, 1000000000000] (got 1)"),
     ({"sample": {"human.stiffness": {"dist": "gamma"}}},
      "sample.human.stiffness.dist: must be one of uniform, log_uniform, normal, choice, integer, seed (got 'gamma')"),
     ({"sample": {"human.stiffness": {"dist": "log_uniform", "low": 0, "high": 1}}}, "must be > 0 for log_uniform"),
@@ -67,6 +67,15 @@ def sha(p):
     ({"colour": "red"}, "colour: unknown key"),
     ({"base": "nowhere.yaml"}, "base: the scenario 'nowhere.yaml' does not exist"),
     ({"timeout": 0}, "timeout: must be in [1, 86400] (got 0)"),
+    ({"bounds": {"rms_force_eror": {"op": "<=", "value": 1}}}, "bounds.rms_force_eror: unknown metric; the metrics are:"),
+    ({"set": 5}, "set: must be a mapping of scenario keys to values (got 5)"),
+    ({"marks": 5}, "marks: must be a mapping of sampled keys to values (got 5)"),
+    ({"maps": [["human.stiffness", "reference.F_d"]]}, "maps: 'human.stiffness' is not a sampled key"),
+    ({"derived": {"plant.fr": {"kind": "posture"}}}, "derived: a name must be a word without dots (got 'plant.fr')"),
+    ({"sample": {"human.stiffness": {"dist": "integer", "low": 1, "high": 1e30}}},
+     "sample.human.stiffness.high: must be in [1, 9007199254740992] (got 1e+30)"),
+    ({"sample": {"human.stiffness": {"dist": "uniform", "low": -1e308, "high": 1e308}}},
+     "sample.human.stiffness.low: must be in [-1000000000000, 1000000000000] (got -1e+308)"),
 ])
 def test_a_bad_sweep_file_is_refused_with_the_key_range_and_value(tmp_path, fields, message):
     p = spec_file(tmp_path, **fields)
@@ -90,6 +99,29 @@ def test_a_bad_scenario_value_is_refused_before_any_run_with_the_error_of_hfvc_v
     assert why.startswith("human.stiffness:") and why in r.stderr, (why, r.stderr)
     assert "sample 0:" in r.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("fields, message", [
+    ({"sample": {"human.stiffness": {"dist": "normal", "mean": 0, "std": 1, "low": 1000, "high": 2000}}},
+     "sample.human.stiffness: a normal(0, 1) gave no value inside [1000, 2000] in 1000 draws"),
+    ({"derived": {"f": {"kind": "scale", "keys": ["plant.integrator"], "factor": {"dist": "uniform", "low": 1, "high": 2}}}},
+     "derived.f.keys: 'plant.integrator' is not a number or a list of numbers, so it cannot be scaled (got 'euler')"),
+    ({"derived": {"f": {"kind": "scale", "keys": ["plant.nothing"], "factor": {"dist": "uniform", "low": 1, "high": 2}}}},
+     "derived.f.keys: 'plant.nothing' is not a scenario key"),
+    ({"set": {"foo.bar": 1}, "derived": {"c": {"kind": "contact", "links": [6]}}}, "set: foo.bar: unknown key"),
+])
+def test_a_sweep_that_cannot_be_drawn_is_refused_before_any_run(tmp_path, fields, message):
+    p = spec_file(tmp_path, **fields)
+    r = cli("sweep", p, "--out", tmp_path / "out")
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_every_metric_of_a_run_is_known_so_a_misspelt_bound_is_an_error():
+    import hfvc
+
+    names = set(hfvc.run(EXP1)["metrics"]) | set(hfvc.run(EXP2)["metrics"])
+    assert names == set(sweep.METRICS)
 
 
 def test_bad_command_lines(tmp_path):
@@ -216,6 +248,41 @@ def test_a_sample_that_raises_crashes_or_hangs_is_recorded_and_the_sweep_goes_on
     sweep.run_sweep(p, tmp_path / "out", workers=2, task=fake_task_factory(calls))
     new = sorted(c.name.split("-")[0] for c in calls.iterdir())
     assert len(new) == ncalls + 1 and new.count("1004") == 2
+
+
+def test_a_changed_base_a_corrupt_sample_or_a_stray_file_is_never_mixed_in(tmp_path, ray_local, monkeypatch):
+    (tmp_path / "experiments").mkdir()  # a copy of the repository's layout: experiments/, models/
+    (tmp_path / "models").symlink_to(ROOT / "models")
+    shutil.copy(ROOT / "experiments" / "acceptance.yaml", tmp_path / "experiments")
+    base = tmp_path / "experiments" / "base.yaml"
+    shutil.copy(EXP1, base)
+    p, n = fake_spec(tmp_path, 4)
+    spec = yaml.safe_load(p.read_text())
+    spec["base"] = str(base)
+    p.write_text(yaml.safe_dump(spec))
+    monkeypatch.setattr(sweep, "draw_samples", lambda spec: [{"human.seed": 1000 + 4 + i} for i in range(n)])
+    calls = tmp_path / "calls"
+    calls.mkdir()
+    out = tmp_path / "out"
+    sweep.run_sweep(p, out, workers=2, task=fake_task_factory(calls))
+    ncalls = len(list(calls.iterdir()))
+    # a user's file in samples/ with a number beyond the sweep: left alone, not counted
+    (out / "samples" / "000099.json").write_text('{"sample": 99, "status": "done"}')
+    _, _, rows, _ = sweep.run_sweep(p, out, workers=2, task=fake_task_factory(calls))
+    assert sorted(rows) == list(range(n)) and (out / "samples" / "000099.json").exists()
+    # a sample file changed: refused before anything runs, the file kept
+    f = out / "samples" / "000001.json"
+    f.write_text('{"sample": 1}')
+    with pytest.raises(sweep.SweepError, match="000001.json' changed since this sweep wrote it"):
+        sweep.run_sweep(p, out, workers=2, task=fake_task_factory(calls))
+    assert f.read_text() == '{"sample": 1}' and len(list(calls.iterdir())) == ncalls
+    f.unlink()
+    sweep.run_sweep(p, out, workers=2, task=fake_task_factory(calls))
+    assert len(list(calls.iterdir())) == ncalls + 1
+    # the base scenario's contents changed: the folder holds a sweep of another scenario
+    base.write_text(base.read_text().replace("stiffness: 500", "stiffness: 600"))
+    with pytest.raises(sweep.SweepError, match="holds a sweep of another SWEEP.yaml"):
+        sweep.run_sweep(p, out, workers=2, task=fake_task_factory(calls))
 
 
 def test_the_output_folder_is_never_taken_from_the_user(tmp_path, ray_local, monkeypatch):
