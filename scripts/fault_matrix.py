@@ -203,8 +203,13 @@ under the first cause that applies:
 | completed outside the bounds: rms_force_error, rms_estimate_error, rms_velocity_error | 1 | 0.1 % |
 
 - **Unsafe** means a safety check failed. Four runs failed one, the rest check: the contact point
-  was not at rest within 0.5 s of a stop, but after 0.53–1.25 s. Three of them had a stiff hand
-  (2767–4614 N/m). Why they came to rest slowly is not analysed yet.
+  was not at rest within 0.5 s of a stop, but after 0.53–1.25 s. The causes, from replays:
+  - an unmodelled 0.99 kg payload let the arm sag at 126 mm/s in the brake phase after a
+    release stop;
+  - a joint-limit stop was hit at 228 mm/s;
+  - a 64 N extra push from a 3849 N/m hand moved the holding arm;
+  - an over-force stop left 58 mm/s in the brake phase.
+  Details are in docs/sweeps.md#measured.
 - **The other causes are safe.** They are refusals (`never engaged`) or safe stops, or runs
   that completed outside the loose bounds.
 - The report lists each failing sample with the command that replays it.
