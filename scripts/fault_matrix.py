@@ -17,19 +17,10 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from hfvc.stops import FORCE_MARGIN, REST_LIMIT, YIELD_LIMIT, names, stops as find_stops
 
 ROOT = Path(__file__).resolve().parent.parent
-MODES = ["idle", "engaged", "stopping", "hold", "fault"]
-STOP_REASONS = ["none", "released", "law_unusable", "over_speed", "over_force", "non_finite", "joint_limit",
-                "camera_timeout", "implausible_input", "invalid_contact", "non_finite_torque", "invalid_reference", "no_answer"]
-BLOCKERS = ["none", "observer_not_ready", "no_contact", "contact_stale", "ill_conditioned", "no_frame",
-            "near_joint_limit"]
-REST_SPEED = 0.005     # m/s: "at rest", as the rest_time_after_release metric
-REST_LIMIT = 0.5       # s: every stop brings the contact point to rest within this
-REST_DWELL = 0.1       # s: "at rest" = below REST_SPEED for this long (later motion a push causes
-                       # on the holding arm is the person's, and is not counted)
-FORCE_MARGIN = 1.10    # the true force stays below the safety threshold + 10 %
-YIELD_LIMIT = 0.050    # s: beyond the threshold, the robot leaves engagement within this
+BLOCKERS = names()["engage_blocker"]
 
 
 def slug(name):
@@ -66,25 +57,12 @@ def scenario_value(row, key, default):
 
 def evaluate(row, summary, log, bounds):
     t, state = log["t"], log["state"].astype(int)
-    speed = np.sqrt(log["xc_dot_x"] ** 2 + log["xc_dot_y"] ** 2 + log["xc_dot_z"] ** 2)
     force = log["F_norm"]
     max_force = scenario_value(row, "controller.supervisor.max_force", 80.0)
     t_release = summary["events"]["t_release"]
     res = {"checks": [], "max_force": float(force.max()), "max_tau_ratio": float(log["tau_ratio"].max())}
 
-    # stops: entries into stopping or fault
-    stopping = np.isin(state, (2, 4))
-    starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
-    stops = []
-    dwell = max(1, int(round(REST_DWELL / float(t[1] - t[0]))))
-    for i in starts:
-        slow = speed[i:] < REST_SPEED
-        # first index from which `dwell` consecutive samples are slow
-        run = np.convolve(slow.astype(int), np.ones(dwell, dtype=int), mode="valid")
-        at_rest = np.flatnonzero(run == dwell)
-        rest = float(t[i + at_rest[0]] - t[i]) if len(at_rest) else np.inf
-        reason = STOP_REASONS[int(log["stop_reason"][i])]
-        stops.append({"t": float(t[i]), "reason": reason, "rest": rest})
+    stops = find_stops(log)
     res["stops"] = stops
     res["rest"] = max((s["rest"] for s in stops), default=0.0)
 

@@ -51,7 +51,6 @@ COLORS = {
     "hand": [0.95, 0.75, 0.6, 0.45],   # translucent skin: the hand
     "arm": [0.78, 0.8, 0.84, 1.0],
 }
-MODES = ["idle", "engaged", "stopping", "hold", "fault"]
 
 
 def fail(msg):
@@ -146,19 +145,47 @@ def cameras(model, data, log, rows, n, views):
 
 
 class SceneDrawer:
-    """Adds the overlay geoms to an mjvScene after mjv_updateScene."""
+    """Adds the overlay geoms to an mjvScene after mjv_updateScene. The trail's segments are
+    computed once, when a point is added, and only copied into each frame's scene."""
 
     def __init__(self, scn, force_scale):
         self.scn = scn
         self.k = force_scale
+        self.zero, self.eye = np.zeros(3), np.eye(3).flatten()
+        self.rgba = {k: np.array(v, dtype=np.float32) for k, v in COLORS.items()}
+        self.trail_points = []
+        self.trail_segments = []  # (size, pos, mat) of each mjGEOM_LINE, from mjv_connector
+        self._scratch = mujoco.MjvGeom()
+
+    def add_trail_point(self, x):
+        """Appends x to the contact path, if it is 2 mm or more from the last point (fewer geoms)."""
+        if self.trail_points and np.linalg.norm(x - self.trail_points[-1]) < 2e-3:
+            return
+        if self.trail_points:
+            g = self._scratch
+            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, self.zero, self.zero, self.eye, self.rgba["trail"])
+            mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, 3, self.trail_points[-1], x)
+            self.trail_segments.append((g.size.copy(), g.pos.copy(), g.mat.flatten().copy()))
+        self.trail_points.append(x)
+
+    def trail(self):
+        for size, pos, mat in self.trail_segments:
+            scn = self.scn
+            if scn.ngeom >= scn.maxgeom:
+                return
+            g = scn.geoms[scn.ngeom]
+            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, size, pos, mat, self.rgba["trail"])
+            g.emission = 1.0
+            g.category = mujoco.mjtCatBit.mjCAT_DECOR
+            scn.ngeom += 1
 
     def _new(self, rgba, emission=0.0):
         scn = self.scn
         if scn.ngeom >= scn.maxgeom:
             return None
         g = scn.geoms[scn.ngeom]
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.zeros(3), np.zeros(3), np.eye(3).flatten(),
-                            np.array(rgba, dtype=np.float32))
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, self.zero, self.zero, self.eye,
+                            np.asarray(rgba, dtype=np.float32))
         g.emission = emission
         g.category = mujoco.mjtCatBit.mjCAT_DECOR
         scn.ngeom += 1
@@ -188,7 +215,7 @@ class SceneDrawer:
 
 
 def overlay_text(log, i, summary, con, viewport):
-    state = MODES[int(log["state"][i])] if np.issubdtype(np.asarray(log["state"]).dtype, np.number) else str(log["state"][i])
+    state = str(log["state"][i])  # plot_run.load_log gives the mode names
     left = "\n".join([summary.get("scenario", ""), "time", "state", "|F_hat| (orange)", "|F| true (magenta)", "F_d"])
     right = "\n".join(["", f"{log['t'][i]:6.2f} s", state, f"{log['Fhat_norm'][i]:5.1f} N",
                        f"{log['F_norm'][i]:5.1f} N", f"{log['F_d'][i]:5.1f} N"])
@@ -284,11 +311,9 @@ def render(run_dir, to_dir, views=1, fps=30, width=960, height=720, force_scale=
            "-s", f"{W}x{height}", "-r", str(fps), "-i", "-", "-c:v", "libx264", "-preset", "veryfast",
            "-crf", "20", "-pix_fmt", "yuv420p", "-movflags", "+faststart", "-f", "mp4", str(tmp)]
     enc = subprocess.Popen(cmd, stdin=subprocess.PIPE)
-    trail, gl_meta = [], []
+    gl_meta = []
+    is_engaged = np.asarray(log["state"]) == "engaged"  # load_log gives the mode names
     try:
-        engaged_code = 1
-        state = np.asarray(log["state"])
-        is_engaged = (state == "engaged") if state.dtype.kind in "US" else (state == engaged_code)
         for k, i in enumerate(rows):
             set_q(model, data, log, i, n)
             xc = vec(log, "xc_", i)
@@ -298,15 +323,13 @@ def render(run_dir, to_dir, views=1, fps=30, width=960, height=720, force_scale=
             if not np.all(np.isfinite(xh)):
                 xh = xc
             if is_engaged[i] and np.all(np.isfinite(xc)):
-                if not trail or np.linalg.norm(xc - trail[-1]) > 2e-3:  # every 2 mm: fewer geoms
-                    trail.append(xc)
+                draw.add_trail_point(xc)
             for v, (name, cam) in enumerate(cams):
                 mujoco.mjv_updateScene(model, data, opt, pert, cam, mujoco.mjtCatBit.mjCAT_ALL, scn)
                 fn = np.linalg.norm(F)
                 if fn > 0.5:  # the hand: a sphere that touches the link at the contact, on the push side
                     draw.sphere(xc - 0.035 * F / fn, 0.035, COLORS["hand"])
-                for a, b in zip(trail[:-1], trail[1:]):
-                    draw.connector(mujoco.mjtGeom.mjGEOM_LINE, 3, a, b, COLORS["trail"], emission=1.0)
+                draw.trail()
                 if np.linalg.norm(Fh) > 0.5:
                     draw.force(xh, Fh, COLORS["F_hat"], 0.012)
                 if fn > 0.5:

@@ -13,7 +13,7 @@ OUT="${HFVC_OUT_DIR:-$ROOT/out}"
 dirs=()
 for s in exp1_link6_line exp1_link6_line_ideal exp2_link7_circle exp2_link7_circle_ideal panda_link6_line \
          exp1_link6_line_proprio exp2_link7_circle_proprio; do
-  # a video (run.mp4) of each realistic experiment: about 10 s and 85 s to render (README "Video");
+  # a video (run.mp4) of each realistic experiment: about 9 s and 51 s to render (README "Video");
   # HFVC_SKIP_VIDEO=1 skips them, `build/hfvc render out/<scenario>` renders any other
   video=()
   if [[ "${HFVC_SKIP_VIDEO:-0}" != 1 && ( $s == exp1_link6_line || $s == exp2_link7_circle ) ]]; then video=(--video); fi

@@ -36,19 +36,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .stops import FORCE_MARGIN, REST_DWELL, REST_LIMIT, YIELD_LIMIT, names, stops as find_stops
+
 MARKER = ".hfvc-sweep"
 MARKER_HEADER = "hfvc sweep v1"
 DISTS = ("uniform", "log_uniform", "normal", "choice", "integer", "seed")
 DERIVED = ("contact", "posture", "planar_velocity", "scale")
 SAFETY_CHECKS = ("torque", "force_cap", "rest", "finite")
-STOP_REASONS = ["none", "released", "law_unusable", "over_speed", "over_force", "non_finite", "joint_limit",
-                "camera_timeout", "implausible_input", "invalid_contact", "non_finite_torque", "invalid_reference",
-                "no_answer"]
-REST_SPEED = 0.005   # m/s: "at rest", as the rest_time_after_release metric and the fault matrix
-REST_DWELL = 0.1     # s below REST_SPEED
-REST_LIMIT = 0.5     # s: every stop brings the contact point to rest within this
-FORCE_MARGIN = 1.10  # the force cap (supervisor.max_force) + 10 %: the robot does not push beyond it
-YIELD_LIMIT = 0.050  # s: above it, the robot is out of engagement within this (the fault matrix's rule)
 
 
 # Every metric runExperiment can report (src/sim/experiment.cpp); a test checks this list against
@@ -385,21 +379,13 @@ def validate_samples(spec, samples):
 
 # ------------------------------------------------------------------ one run, in a worker
 def _stops(log):
-    """Every entry into stopping or fault, with the time the contact point took to come to rest."""
-    t, state = log["t"], log["state"].astype(int)
-    speed = np.sqrt(log["xc_dot_x"] ** 2 + log["xc_dot_y"] ** 2 + log["xc_dot_z"] ** 2)
-    stopping = np.isin(state, (2, 4))
-    starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
-    dwell = max(1, int(round(REST_DWELL / float(t[1] - t[0]))))
-    out = []
-    for i in starts:
-        run = np.convolve((speed[i:] < REST_SPEED).astype(int), np.ones(dwell, dtype=int), mode="valid")
-        at = np.flatnonzero(run == dwell)
-        if len(at):
-            rest = float(t[i + at[0]] - t[i])
-        else:  # never at rest: a failure if the log goes on long enough to tell, else unknown (None)
-            rest = math.inf if t[-1] - t[i] >= REST_LIMIT + REST_DWELL else None
-        out.append({"t": float(t[i]), "reason": STOP_REASONS[int(log["stop_reason"][i])], "rest": rest})
+    """The fault matrix's stops (hfvc.stops), except that a stop never seen at rest too close to
+    the end of the log to tell (less than REST_LIMIT + REST_DWELL left) has rest None: unknown."""
+    t_end = float(log["t"][-1])
+    out = find_stops(log)
+    for s in out:
+        if math.isinf(s["rest"]) and t_end - s["t"] < REST_LIMIT + REST_DWELL:
+            s["rest"] = None
     return out
 
 
@@ -458,9 +444,6 @@ def evaluate(result, scenario, spec):
     return row
 
 
-BLOCKERS = ["none", "observer_not_ready", "no_contact", "contact_stale", "ill_conditioned", "no_frame",
-            "near_joint_limit"]
-
 
 def _cause(row, stops, log, result, scenario, failed):
     """One line: why the run is not within every check ("" if it is)."""
@@ -473,7 +456,7 @@ def _cause(row, stops, log, result, scenario, failed):
         blockers = log["engage_blocker"].astype(int)
         pushing = (log["Fhat_norm"] > scenario.controller.supervisor.engage_force) & (blockers > 0)
         codes = blockers[pushing] if pushing.any() else blockers[blockers > 0]
-        return "never engaged: " + (BLOCKERS[int(np.bincount(codes).argmax())] if len(codes) else "force below threshold")
+        return "never engaged: " + (names()["engage_blocker"][int(np.bincount(codes).argmax())] if len(codes) else "force below threshold")
     # a stop before the extra push (the end of the metrics' window) ended the task; one after it
     # is the robot yielding to the push, as designed, and is not the cause
     ends = [result["events"].get(k) for k in ("t_extra_push", "t_release")]
@@ -597,9 +580,6 @@ class SweepDir:
 
     def write_sample(self, row):
         self.write(f"samples/{row['sample']:06d}.json", json.dumps(row, sort_keys=True).encode())
-
-    def flush_manifest(self):
-        self._write_marker()
 
 
 def flat(v):

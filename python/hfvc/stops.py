@@ -1,0 +1,39 @@
+"""The safety checks' shared pieces, on a run's log (the fault matrix, scripts/fault_matrix.py,
+and the sweeps, hfvc/sweep.py): the limits, the code names, and every stop with the time the
+contact point took to come to rest."""
+import math
+
+import numpy as np
+
+REST_SPEED = 0.005     # m/s: "at rest", as the rest_time_after_release metric
+REST_LIMIT = 0.5       # s: every stop brings the contact point to rest within this
+REST_DWELL = 0.1       # s: "at rest" = below REST_SPEED for this long (later motion a push causes
+                       # on the holding arm is the person's, and is not counted)
+FORCE_MARGIN = 1.10    # the force cap (supervisor.max_force) + 10 %
+YIELD_LIMIT = 0.050    # s: beyond the cap, the robot leaves engagement within this
+
+
+def names():
+    """The C++ enums' names by code: {mode, stop_reason, engage_blocker, frame_status}."""
+    import hfvc
+
+    return hfvc.enum_names()
+
+
+def stops(log):
+    """Every entry into stopping or fault: {t, reason, rest}, rest being the time [s] until the
+    contact point stays below REST_SPEED for REST_DWELL (inf: never, within the log)."""
+    reasons = names()["stop_reason"]
+    t, state = log["t"], log["state"].astype(int)
+    speed = np.sqrt(log["xc_dot_x"] ** 2 + log["xc_dot_y"] ** 2 + log["xc_dot_z"] ** 2)
+    stopping = np.isin(state, (2, 4))
+    starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
+    dwell = max(1, int(round(REST_DWELL / float(t[1] - t[0]))))
+    out = []
+    for i in starts:
+        # first index from which `dwell` consecutive samples are slow
+        run = np.convolve((speed[i:] < REST_SPEED).astype(int), np.ones(dwell, dtype=int), mode="valid")
+        at = np.flatnonzero(run == dwell)
+        out.append({"t": float(t[i]), "reason": reasons[int(log["stop_reason"][i])],
+                    "rest": float(t[i + at[0]] - t[i]) if len(at) else math.inf})
+    return out
