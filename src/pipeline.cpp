@@ -34,14 +34,16 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params, double dt)
       estimator_(model.n(), params_.estimator),
       frame_(params_.frame),
       // |F_hat| lags the contact force by the residual's filter; the stiffness fit lags y_f' alike
-      controller_(model.n(), params_.control, dt, params_.observer.gain.minCoeff(), !params_.robot_compensates_gravity),
+      controller_(model.n(), params_.control, dt, params_.observer.gain.minCoeff(), !params_.robot_compensates_gravity,
+                  model.positionLower(), model.positionUpper()),
       supervisor_(params_.supervisor, dt),
       obs_state_(observer_.makeState()) {
   if (params_.localization.source != ContactSource::kCamera)
     localizer_.emplace(model, params_.localization.proprioceptive);
   const int n = model.n();
   out_.tau = Eigen::VectorXd::Zero(n);
-  tau_in_ = beta_ = g_used_ = q_hold_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
+  tau_in_ = beta_ = g_used_ = q_hold_ = q_brake_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
+  brake_lead_ = ((params_.hold.damping.array() - params_.hold.brake_gain) / params_.hold.stiffness.array()).max(0.0).matrix();
   fix_mean_ = Eigen::Matrix3Xd::Zero(3, n);
   fix_count_ = Eigen::VectorXd::Zero(n);
   controller_.reset(ctrl_state_, Eigen::VectorXd::Zero(n));  // sizes the state once
@@ -53,6 +55,7 @@ void Pipeline::reset() noexcept {
   supervisor_.reset(sup_state_);
   frame_state_ = TaskFrameState{};
   has_hold_ = false;
+  has_brake_ = false;
   saturated_prev_ = false;
   contact_age_ = 0.0;
   tau_applied_prev_.setZero();
@@ -288,12 +291,18 @@ Mode Pipeline::supervise(const Measurements& meas, const ControlReference& ref) 
   out_.engage_blocker = sup_state_.engage_blocker;
   if (sup_state_.entered) {
     out_.mode_changed = true;
+    const bool braked = has_brake_;
+    has_brake_ = false;  // a stop entered now sets its own target
     if (mode == Mode::kEngaged) {
       latched_ = out_.contact;
       controller_.reset(ctrl_state_, q);  // posture reference: q at engagement
       saturated_prev_ = false;  // the hold torque's clipping is not the law's: its integrals start now
     }
     if (mode == Mode::kIdle || mode == Mode::kHold) has_hold_ = false;
+    if (mode == Mode::kHold && braked) {  // the hold keeps the brake's spring: recapturing q would
+      q_hold_ = q_brake_;                 // drop its deflection, and an unmodelled load sag anew
+      has_hold_ = true;
+    }
     if (mode == Mode::kHold || mode == Mode::kFault) clearContactMean();  // the touch is over
   }
   if (!has_hold_) {
@@ -312,8 +321,18 @@ void Pipeline::holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eige
   if (!params_.robot_compensates_gravity) out_.tau += data_.g;
 }
 
-void Pipeline::brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& dq) {
-  acc_ = -params_.hold.brake_gain * dq;
+// The brake is the hold's spring and damper toward the point where the stop will come to rest,
+// q + lead dq at the stop (lead = (damping - brake_gain) / stiffness, kept inside the limits):
+// at the stop ddq = -brake_gain dq, as a pure damper, but a load the model does not know
+// (a payload, the person's push) deflects it by load / stiffness instead of making it drift at
+// load / brake_gain (docs/safety.md#brake).
+void Pipeline::brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq) {
+  if (!has_brake_) {
+    q_brake_ = q + brake_lead_.cwiseProduct(dq);
+    q_brake_ = q_brake_.cwiseMax(model_.positionLower()).cwiseMin(model_.positionUpper());
+    has_brake_ = true;
+  }
+  acc_ = -params_.hold.stiffness.cwiseProduct(q - q_brake_) - params_.hold.damping.cwiseProduct(dq);
   out_.tau.noalias() = data_.M * acc_;
   out_.tau += data_.Cdq;
   if (!params_.robot_compensates_gravity) out_.tau += data_.g;
@@ -328,14 +347,14 @@ void Pipeline::commandTorque(Mode mode, const Measurements& meas) noexcept {
       if (!ok) {  // singular contact or lost frame: stop now, and brake
         supervisor_.stop(sup_state_, StopReason::kLawUnusable);
         out_.mode_changed = true;
-        brakeTorque(meas.dq);
+        brakeTorque(meas.q, meas.dq);
       } else if (params_.compensate_friction) {
         observer_.addFriction(meas.dq, out_.tau);
       }
       break;
     }
     case Mode::kStopping:
-      brakeTorque(meas.dq);
+      brakeTorque(meas.q, meas.dq);
       break;
     case Mode::kIdle:
     case Mode::kHold:

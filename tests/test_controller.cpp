@@ -204,6 +204,71 @@ TEST_F(ControllerTest, PostureTermActsOnlyInTheNullSpaceTowardThePosture) {
   RecordProperty("worst_task_leak_relative", std::to_string(worst_task));
 }
 
+// The joint-limit term lives in the null space too: it changes no task acceleration, it is zero
+// while every joint is farther than joint_limit_zone from its limits, and near a limit it moves
+// the joints away from it in the metric of M (phi^T M dddq = K_JL phi^T M P_c phi >= 0).
+TEST_F(ControllerTest, JointLimitTermActsOnlyInTheNullSpaceAwayFromTheLimits) {
+  HybridControllerParams p0 = params(), p1 = params();
+  p1.K_JL = 50.0;
+  p1.joint_limit_zone = 0.3;
+  const Eigen::VectorXd &lo = model.positionLower(), &hi = model.positionUpper();
+  HybridController c0 = make(p0), c1(7, p1, 1e-3, 50.0, gravity_, lo, hi);
+  double worst_task = 0.0;
+  int near = 0, far = 0;
+  for (int trial = 0; trial < 60; ++trial) {
+    Eigen::VectorXd q = randomQ();
+    if (trial % 3 != 0) {  // two of three postures: a few joints 0-0.25 rad from a limit
+      std::uniform_real_distribution<double> d(0.0, 0.25);
+      for (int i = trial % 2; i < 7; i += 3) q[i] = (trial + i) % 2 ? hi[i] - d(rng) : lo[i] + d(rng);
+    }
+    const Eigen::VectorXd dq = randomV();
+    Eigen::VectorXd phi(7);
+    for (int i = 0; i < 7; ++i) phi[i] = std::max(0.0, 0.3 - (q[i] - lo[i])) - std::max(0.0, 0.3 - (hi[i] - q[i]));
+    computeDynamics(model, data, q, dq);
+    computeContactKinematics(model, data, randomContact(4 + trial % 4));
+    const Eigen::Vector3d F(3.0, 12.0, -2.0);
+    Eigen::Matrix3d R;
+    TaskFrameState fs;
+    frame.update(fs, F, R);
+    HybridControllerState s0, s1;
+    c0.reset(s0, q);
+    c1.reset(s1, q);
+    HybridControllerDiagnostics d0, d1;
+    Eigen::VectorXd tau0(7), tau1(7);
+    ControlReference ref;
+    if (!c0.compute(data, q, dq, R, F, ref, false, s0, tau0, d0)) continue;
+    ASSERT_TRUE(c1.compute(data, q, dq, R, F, ref, false, s1, tau1, d1));
+    const Eigen::VectorXd dddq = data.M_llt.solve(Eigen::VectorXd(tau1 - tau0));
+    if (phi.isZero()) {
+      EXPECT_EQ(tau1, tau0) << "no joint within the zone: the law is unchanged";
+      ++far;
+      continue;
+    }
+    ++near;
+    worst_task = std::max(worst_task, (data.J_c * dddq).norm() / dddq.norm());
+    EXPECT_GE(phi.dot(data.M * dddq), -1e-9 * phi.norm() * (data.M * dddq).norm());
+    EXPECT_GT(dddq.norm(), 1e-3);
+  }
+  EXPECT_GT(near, 30);
+  EXPECT_GT(far, 5);
+  EXPECT_LT(worst_task, 1e-9);
+  RecordProperty("worst_task_leak_relative", std::to_string(worst_task));
+}
+
+TEST_F(ControllerTest, JointLimitGainNeedsTheLimits) {
+  HybridControllerParams p = params();
+  p.K_JL = 10.0;
+  try {
+    HybridController c(7, p, 1e-3, 50.0, true);
+    FAIL() << "K_JL > 0 without limits was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("control.K_JL"), std::string::npos) << e.what();
+  }
+  const Eigen::VectorXd lo = Eigen::VectorXd::Constant(7, 1.0), hi = Eigen::VectorXd::Constant(7, -1.0);
+  EXPECT_THROW(HybridController(7, p, 1e-3, 50.0, true, lo, hi), ConfigError);  // lower > upper
+  EXPECT_THROW(HybridController(7, p, 1e-3, 50.0, true, lo.head(6), hi.head(6)), ConfigError);
+}
+
 TEST_F(ControllerTest, RefusesASingularContact) {
   HybridController ctrl = make(params());
   computeDynamics(model, data, Eigen::VectorXd::Zero(7), Eigen::VectorXd::Zero(7));

@@ -411,3 +411,56 @@ TEST(Pipeline, TheLawsIntegralsStartAtEngagementWhateverTheHoldDidBefore) {
   }
   FAIL() << "never engaged";
 }
+
+// The brake holds against a load the model does not know (docs/safety.md#brake). The person lets
+// go, and from that moment a constant joint torque acts that the robot's gravity model does not
+// have (about a 1 kg payload at the wrist). A pure damper (ddq = -brake_gain dq) would let the
+// arm drift at load / brake_gain; the brake's spring stops it within load / stiffness. Measured
+// through the rig's ideal plant: the contact point is at rest (< 5 mm/s) within 0.25 s of the
+// stop and stays there, and it moves less than 1 cm from the stop to the end.
+TEST(Pipeline, BrakeStopsTheArmAgainstAnUnmodelledLoad) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  test::Rig rig(model, PipelineParams::defaults(7), kQ0);
+  const Eigen::Vector3d n = Eigen::Vector3d(0.0, 1.0, 0.0);
+  Eigen::Vector3d x0, v0;
+  rig.plant.pointState(kQ0, Eigen::VectorXd::Zero(7), kContact, x0, v0);
+  rig.plant.contact = kContact;
+  rig.meas.contact = kContact;
+  ControlReference ref;
+  ref.F_d = 15.0;
+  ref.nu_d << 0.015, 0.03;
+  // the unmodelled payload's torque, 1 kg at 0.5 m from joint 2 and 0.3 m from joints 4 and 6
+  const Eigen::VectorXd load = (Eigen::VectorXd(7) << 0.0, -4.9, 0.0, 2.9, 0.0, -1.0, 0.0).finished();
+  double t_stop = -1, worst_late = 0.0;
+  Eigen::Vector3d x_stop = Eigen::Vector3d::Zero();
+  bool released = false;
+  for (int k = 0; k < 3000; ++k) {
+    if (k == 300) {
+      rig.plant.force_law = test::CompliantWall{n, x0 + 0.02 * n, 500.0, 10.0};
+      rig.meas.contact_valid = true;
+    }
+    if (k == 1500) {
+      rig.plant.force_law = nullptr;
+      released = true;
+    }
+    rig.meas.q = rig.plant.q;
+    rig.meas.dq = rig.plant.dq;
+    rig.meas.tau_msr = rig.tau_applied;
+    rig.meas.g_robot = rig.plant.gravity(rig.plant.q);
+    const PipelineOutput& out = rig.pipe.update(rig.meas, ref);
+    rig.tau_applied = out.tau + rig.meas.g_robot;
+    rig.plant.step(released ? Eigen::VectorXd(rig.tau_applied + load) : rig.tau_applied, rig.pipe.dt(), rig.substeps);
+    rig.t += rig.pipe.dt();
+    if (released && t_stop < 0 && out.mode == Mode::kStopping) {
+      t_stop = rig.t;
+      x_stop = out.x_c;
+    }
+    if (t_stop > 0 && rig.t > t_stop + 0.25) worst_late = std::max(worst_late, out.xdot_c.norm());
+    if (k < 1500 && k > 400) ASSERT_EQ(out.mode, Mode::kEngaged) << "t = " << rig.t;
+  }
+  ASSERT_GT(t_stop, 0);
+  EXPECT_LT(worst_late, 5e-3) << "contact speed [m/s] later than 0.25 s after the stop";
+  EXPECT_LT((rig.pipe.output().x_c - x_stop).norm(), 0.01) << "travel from the stop [m]";
+  RecordProperty("worst_speed_after_0_25_s_mps", std::to_string(worst_late));
+  RecordProperty("travel_m", std::to_string((rig.pipe.output().x_c - x_stop).norm()));
+}

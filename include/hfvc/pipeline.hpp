@@ -40,7 +40,7 @@ struct HoldParams {
     using P = HoldParams;
     v(&P::stiffness, {"stiffness", "1/s^2", above(0, 1e5), "posture hold stiffness (idle, hold, fault): ddq = -stiffness (q - q_hold) - damping dq", 2500.0});
     v(&P::damping, {"damping", "1/s", above(0, 1e4), "posture hold damping (idle, hold, fault)", 100.0});
-    v(&P::brake_gain, {"brake_gain", "1/s", above(0, 1e4), "braking while stopping: ddq = -brake_gain dq"});
+    v(&P::brake_gain, {"brake_gain", "1/s", above(0, 1e4), "braking while stopping: ddq = -brake_gain dq at the stop, then the hold's spring toward the point where it comes to rest, q + (damping - brake_gain)/stiffness dq"});
   }
   void validate(int n) const { validateParams(*this, "hold.", n); }
 };
@@ -225,7 +225,7 @@ class Pipeline {
   const PipelineOutput& fault(StopReason why) noexcept;      ///< zero torque, kFault
 
   void holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq);
-  void brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& dq);
+  void brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq);
   void addContactFix(const ContactPoint& c) noexcept;
   bool locateProprioceptive(const Measurements& meas) noexcept;  ///< true: a fix to use this cycle
   void clearContactMean() noexcept;
@@ -251,6 +251,9 @@ class Pipeline {
   PipelineOutput out_;
   ControlReference ref_;  ///< the reference after the F_d cap
   Eigen::VectorXd tau_in_, beta_, g_used_, q_hold_, acc_, tau_applied_prev_;
+  Eigen::VectorXd q_brake_;     ///< the brake's target: where the stop came to rest [rad]
+  Eigen::VectorXd brake_lead_;  ///< (damping - brake_gain) / stiffness, >= 0 per joint [s]
+  bool has_brake_ = false;      ///< q_brake_ is set for the current stop
   bool saturated_prev_ = false;  ///< the last torque was clipped: the law's anti-windup input
   double contact_age_ = 0.0;  ///< [s] age of the camera fix (see Measurements::contact_age)
   ContactPoint latched_;

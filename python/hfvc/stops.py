@@ -8,7 +8,9 @@ import numpy as np
 REST_SPEED = 0.005     # m/s: "at rest", as the rest_time_after_release metric
 REST_LIMIT = 0.5       # s: every stop brings the contact point to rest within this
 REST_DWELL = 0.1       # s: "at rest" = below REST_SPEED for this long (later motion a push causes
-                       # on the holding arm is the person's, and is not counted)
+                       # on the holding arm is the person's, and is not counted); the speed is
+                       # the contact velocity averaged over the last REST_DWELL, so that the
+                       # person's tremor (9 Hz, 0.3 mm) shaking the held arm is not motion
 FORCE_MARGIN = 1.10    # the force cap (supervisor.max_force) + 10 %
 YIELD_LIMIT = 0.050    # s: beyond the cap, the robot leaves engagement within this
 
@@ -20,15 +22,29 @@ def names():
     return hfvc.enum_names()
 
 
+def mean_speed(log, window):
+    """|the contact velocity averaged over the last `window` samples| [m/s] (fewer at the start):
+    its displacement over the window, divided by the window. A drift keeps its speed; a
+    vibration about a point (a 9 Hz tremor over 100 ms: about 0.1 of its peak) does not."""
+    out = np.zeros(len(log["t"]))
+    for axis in ("xc_dot_x", "xc_dot_y", "xc_dot_z"):
+        c = np.concatenate(([0.0], np.cumsum(np.asarray(log[axis], dtype=float))))
+        i = np.arange(1, len(c))
+        lo = np.maximum(0, i - window)
+        out += ((c[i] - c[lo]) / (i - lo)) ** 2
+    return np.sqrt(out)
+
+
 def stops(log):
     """Every entry into stopping or fault: {t, reason, rest}, rest being the time [s] until the
-    contact point stays below REST_SPEED for REST_DWELL (inf: never, within the log)."""
+    contact point's mean speed over REST_DWELL stays below REST_SPEED for REST_DWELL (inf:
+    never, within the log)."""
     reasons = names()["stop_reason"]
     t, state = log["t"], log["state"].astype(int)
-    speed = np.sqrt(log["xc_dot_x"] ** 2 + log["xc_dot_y"] ** 2 + log["xc_dot_z"] ** 2)
+    dwell = max(1, int(round(REST_DWELL / float(t[1] - t[0]))))
+    speed = mean_speed(log, dwell)
     stopping = np.isin(state, (2, 4))
     starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
-    dwell = max(1, int(round(REST_DWELL / float(t[1] - t[0]))))
     out = []
     for i in starts:
         # first index from which `dwell` consecutive samples are slow

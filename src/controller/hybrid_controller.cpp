@@ -10,12 +10,27 @@
 namespace hfvc {
 
 HybridController::HybridController(int n, HybridControllerParams params, double dt, double observer_rate,
-                                   bool include_gravity)
+                                   bool include_gravity, const Eigen::VectorXd& q_lower,
+                                   const Eigen::VectorXd& q_upper)
     : n_(n), dt_(dt), include_gravity_(include_gravity), params_(std::move(params)), X_(n, 3), Jpinv_(n, 3), q0_(n),
       a_(n), tau_(n) {
   if (n < 1) throw ConfigError("control: n must be >= 1 (got " + std::to_string(n) + ")");
   requireRange("dt", dt, 1e-5, 0.1, false, "s");
   params_.validate(n);
+  if (q_lower.size() != 0 || q_upper.size() != 0) {
+    if (q_lower.size() != n || q_upper.size() != n)
+      throw ConfigError("control: the joint limits must have " + std::to_string(n) + " entries each (got " +
+                        std::to_string(q_lower.size()) + " and " + std::to_string(q_upper.size()) + ")");
+    for (int i = 0; i < n; ++i)
+      if (!(q_lower[i] < q_upper[i]))  // an infinite limit is allowed: K_JL never acts on it
+        throw ConfigError("control: joint " + std::to_string(i + 1) + "'s limits must have lower < upper (got [" +
+                          std::to_string(q_lower[i]) + ", " + std::to_string(q_upper[i]) + "] rad)");
+    q_lower_ = q_lower;
+    q_upper_ = q_upper;
+  } else if (params_.K_JL > 0.0) {
+    throw ConfigError("control.K_JL: a joint-limit gain > 0 needs the joint limits (got K_JL = " +
+                      std::to_string(params_.K_JL) + " 1/s^2 and no limits)");
+  }
   stiffness_filter_ = ContactStiffnessFilter::make(params_.stiffness, dt, observer_rate);
 }
 
@@ -113,8 +128,15 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   const auto& J = data.J_c;
   const Eigen::Vector3d x_acc = R * diag.a_c - data.dJc_dq;
 
-  // a = J^# (x_acc - J q0) + q0,  q0 = -K_N dq + K_PN (q_N - q)   (= J^# x_acc + P_c q0).
+  // a = J^# (x_acc - J q0) + q0,  q0 = -K_N dq + K_PN (q_N - q) + K_JL phi   (= J^# x_acc + P_c q0).
   q0_ = params_.K_PN.cwiseProduct(s.q_N - q) - params_.K_N.cwiseProduct(dq);
+  if (params_.K_JL > 0.0) {  // a spring off each limit a joint is within joint_limit_zone of
+    const double z = params_.joint_limit_zone;
+    for (int i = 0; i < n_; ++i) {
+      const double push = std::max(0.0, z - (q[i] - q_lower_[i])) - std::max(0.0, z - (q_upper_[i] - q[i]));
+      q0_[i] += params_.K_JL * push;
+    }
+  }
   a_.noalias() = Jpinv_ * (x_acc - J * q0_);
   a_ += q0_;
 

@@ -3,7 +3,8 @@
 //
 //   tau = M a + C dq [+ g] - J_c^T F_hat
 //   a   = J_c^# ( R_t a_c + Rdot_t tx_c' - J_c' dq ) + P_c q0'',
-//   q0'' = -K_N dq + K_PN (q_N - q)        (K_PN = 0: the paper's pure null-space damping)
+//   q0'' = -K_N dq + K_PN (q_N - q) + K_JL phi(q)   (K_PN = K_JL = 0: the paper's null-space damping)
+//   phi_i = (z - (q_i - q_lo,i))+ - (z - (q_hi,i - q_i))+   (z: joint_limit_zone; a spring off the limits)
 //   J_c^# = M^-1 J_c^T M_d,  M_d = (J_c M^-1 J_c^T)^-1,  P_c = I - J_c^# J_c
 //
 // In the ideal closed loop (exact model and force) this gives tx_c'' = a_c: three decoupled
@@ -28,6 +29,9 @@
 // The posture term K_PN is an extension (docs/method.md#null-space-posture): with damping alone
 // the redundancy drifts over a cyclic task (the inertia-weighted pseudo-inverse is not
 // integrable), and on experiment 2 it carried joint 6 through its limit in 40 s.
+// The joint-limit term K_JL is an extension too (docs/method.md#null-space-joint-limits): a
+// spring that pushes each joint within joint_limit_zone of a limit back inside, through P_c
+// only, so that the redundancy keeps the arm off its limits without touching the task.
 // With y_f measured along +w, as the printed text reads, the loop is unstable against a
 // compliant hand (docs/method.md#force-loop-sign); the sign above is the stable one.
 #pragma once
@@ -49,6 +53,8 @@ struct HybridControllerParams {
   Eigen::Vector2d K_nu_i = Eigen::Vector2d(135, 135);  ///< [1/s^2]
   Eigen::VectorXd K_N;                               ///< n [1/s]
   Eigen::VectorXd K_PN;                              ///< n [1/s^2]
+  double K_JL = 0.0;                                 ///< [1/s^2]
+  double joint_limit_zone = 0.3;                     ///< [rad]
   double max_force_speed = 0.1;                      ///< [m/s]
   double integral_limit = 0.05;                      ///< [m]
   /// Integral gain of the force loop (an extension; 0: the paper's (19)). Scaled with k_f by the
@@ -73,6 +79,8 @@ struct HybridControllerParams {
     v(&P::K_nu_i, {"K_nu_i", "1/s^2", above(0, 1e6), "velocity integral gains K_i of eq. (20)"});
     v(&P::K_N, {"K_N", "1/s", above(0, 1e4), "null-space damping, q0'' = -K_N dq", 15.0});
     v(&P::K_PN, {"K_PN", "1/s^2", within(0, 1e4), "null-space posture gains toward q at engagement, q0'' += K_PN (q_N - q) (extension; 0: the paper's law)", 0.0});
+    v(&P::K_JL, {"K_JL", "1/s^2", within(0, 1e4), "null-space joint-limit gain: q0'' += K_JL (z - d) away from a limit a joint is within d < z of (extension; 0: the paper's law)"});
+    v(&P::joint_limit_zone, {"joint_limit_zone", "rad", above(0, 10), "the distance z from a joint limit within which K_JL pushes the joint back"});
     v(&P::max_force_speed, {"max_force_speed", "m/s", above(0, 10), "bound on the force loop's speed target |k_f e_f / k_df| along the force"});
     v(&P::integral_limit, {"integral_limit", "m", above(0, 10), "anti-windup clamp of each entry of int(nu_d - nu)"});
     v(&P::k_if, {"k_if", "m/(s^3 N)", within(0, 1e4), "integral gain of the force loop (extension; 0: the paper's (19)), scaled with k_f by the stiffness schedule"});
@@ -115,7 +123,10 @@ class HybridController {
   /// [1/s]: the rate at which |F_hat| lags the contact force, the residual observer's gain K_I
   /// (its smallest); the stiffness fit lags y_f' alike. include_gravity: add g(q) to tau (false:
   /// the robot compensates gravity itself, as the LWR4 and the Franka arms do).
-  HybridController(int n, HybridControllerParams params, double dt, double observer_rate, bool include_gravity = false);
+  /// q_lower, q_upper [rad] (size n, lower < upper): the joint limits K_JL keeps off; required
+  /// when K_JL > 0, else they may be empty.
+  HybridController(int n, HybridControllerParams params, double dt, double observer_rate, bool include_gravity = false,
+                   const Eigen::VectorXd& q_lower = {}, const Eigen::VectorXd& q_upper = {});
   int n() const { return n_; }
   double dt() const { return dt_; }
   bool includesGravity() const { return include_gravity_; }
@@ -159,6 +170,7 @@ class HybridController {
   ContactStiffnessFilter stiffness_filter_;
   Eigen::Matrix<double, Eigen::Dynamic, 3> X_;      ///< M^-1 J_c^T
   Eigen::Matrix<double, Eigen::Dynamic, 3> Jpinv_;  ///< J_c^# (inertia-weighted)
+  Eigen::VectorXd q_lower_, q_upper_;               ///< the joint limits K_JL keeps off [rad]
   Eigen::VectorXd q0_, a_, tau_;
   Eigen::LLT<Eigen::Matrix3d> lambda_llt_;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_;
