@@ -85,12 +85,13 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
 
 // Links 1-3 (k < 5 joints for 5 unknowns): a push there leaves joints 4-7 at zero torque, which
 // a link-5 push (no spare equation) or a link-6 push through the wrist centre can also give.
-// Measured with 0.02 N m noise: 40 of 450 (8.9 %) are taken for such a push
-// (docs/method.md#proprioceptive-limits); the floor keeps that from growing.
-TEST_F(Localize, PushOnLinks1To3IsRarelyLocated) {
+// Before links 1-3 were an alternative (|r_4..7| is their fit), 40 of 450 (8.9 %) were taken for
+// such a push, with 0.02 N m noise; now the residual is ambiguous and none may be located
+// (docs/method.md#proprioceptive-limits).
+TEST_F(Localize, PushOnLinks1To3IsNeverLocated) {
   ProprioceptiveLocalizer loc(model, {});
   std::normal_distribution<double> noise(0.0, 0.02);
-  int n = 0, located = 0, on_its_link = 0;
+  int n = 0, located = 0;
   for (int k = 1; k <= 3; ++k)
     for (int i = 0; i < 150;) {
       sim::ContactSample c;
@@ -100,11 +101,10 @@ TEST_F(Localize, PushOnLinks1To3IsRarelyLocated) {
       for (int j = 0; j < 7; ++j) r[j] += noise(rng);
       const ProprioceptiveFix fix = locate(loc, r);
       located += fix.valid();
-      on_its_link += fix.valid() && fix.contact.link == k;
+      if (fix.valid()) ADD_FAILURE() << "link " << k << ": taken for a push on link " << fix.contact.link;
     }
   std::printf("links 1-3: %d of %d taken for a push on links 5-7\n", located, n);
-  EXPECT_EQ(on_its_link, 0);           // never on the link itself (it is not a candidate)
-  EXPECT_LE(located, 0.15 * n);
+  EXPECT_EQ(located, 0);
 }
 
 // Two pushes at once (15 N each, >= 5 cm apart): refused when no single push explains r. The

@@ -73,7 +73,10 @@ void runCountedLoop(const PipelineParams& p, long& allocations_in_update, int (&
   for (int& k : cycles) k = 0;
   for (int k = 0; k < 10000; ++k) {
     if (k == 300) {
-      rig.plant.force_law = test::CompliantWall{Eigen::Vector3d::UnitY(), x0 + 0.02 * Eigen::Vector3d::UnitY(), 500, 10};
+      // Tilted off +y: at this planar posture a push along +y leaves joints 4-7 at zero torque,
+      // which a push on links 1-3 explains too, so the proprioceptive localizer rightly refuses it.
+      const Eigen::Vector3d n = Eigen::Vector3d(0.2, 1.0, 0.3).normalized();
+      rig.plant.force_law = test::CompliantWall{n, x0 + 0.02 * n, 500, 10};
       rig.meas.contact_valid = true;
     }
     if (k == 2800) rig.plant.force_law = nullptr;  // release -> stopping -> hold
