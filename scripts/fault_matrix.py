@@ -228,6 +228,13 @@ payload sagged at 126 mm/s, and an over-force stop left 58 mm/s. The spring defl
 load / K instead. `Pipeline.BrakeStopsTheArmAgainstAnUnmodelledLoad` applies an unmodelled load
 of 1 kg at the wrist from the release on, and requires the contact point at rest within 0.25 s of
 the stop and less than 1 cm of travel.
+
+What it changed in the fault matrix (2026-12-18 against 2026-12-14): the time to rest after a
+stop fell from 0.31–0.37 s to 0.14–0.22 s in every row. The price is that a person who keeps
+pushing meets a stopped arm instead of a yielding one. The largest true force rose in four rows:
+camera dropout 5 s from 20.1 to 32.2 N, the friction-biased withdrawal from 15.5 to 28.9 N,
+contact on link 4 from 30.8 to 34.2 N, and the push beyond the threshold from 95.8 to 100.8 N
+(the person's own push, out of engagement within 19 ms). All stay within the checks below.
 The log's `stop_reason` and `engage_blocker` columns carry the codes (`docs/simulation.md`).
 
 ## The fault matrix
