@@ -429,7 +429,7 @@ TEST(Pipeline, BrakeStopsTheArmAgainstAnUnmodelledLoad) {
   ControlReference ref;
   ref.F_d = 15.0;
   ref.nu_d << 0.015, 0.03;
-  // the unmodelled payload's torque, 1 kg at 0.5 m from joint 2 and 0.3 m from joints 4 and 6
+  // the unmodelled payload's torque, 1 kg at about 0.5 m from joint 2, 0.3 m from joint 4, 0.1 m from joint 6
   const Eigen::VectorXd load = (Eigen::VectorXd(7) << 0.0, -4.9, 0.0, 2.9, 0.0, -1.0, 0.0).finished();
   double t_stop = -1, worst_late = 0.0;
   Eigen::Vector3d x_stop = Eigen::Vector3d::Zero();

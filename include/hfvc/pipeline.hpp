@@ -38,9 +38,16 @@ struct HoldParams {
   template <class V>
   static void describe(V& v) {
     using P = HoldParams;
-    v(&P::stiffness, {"stiffness", "1/s^2", above(0, 1e5), "posture hold stiffness (idle, hold, fault): ddq = -stiffness (q - q_hold) - damping dq", 2500.0});
-    v(&P::damping, {"damping", "1/s", above(0, 1e4), "posture hold damping (idle, hold, fault)", 100.0});
-    v(&P::brake_gain, {"brake_gain", "1/s", above(0, 1e4), "braking while stopping: ddq = -brake_gain dq at the stop, then the hold's spring toward the point where it comes to rest, q + (damping - brake_gain)/stiffness dq"});
+    v(&P::stiffness, {"stiffness", "1/s^2", above(0, 1e5), "posture hold stiffness (idle, hold, fault, and the brake's spring): ddq = -stiffness (q - q_hold) - damping dq", 2500.0});
+    v(&P::damping, {"damping", "1/s", above(0, 1e4), "posture hold damping (idle, hold, fault, and the brake's)", 100.0});
+    v(&P::brake_gain, {"brake_gain", "1/s", above(0, 1e4), "braking while stopping: ddq = -brake_gain dq at the stop, then the hold's spring toward the point where it comes to rest, q + (damping - brake_gain)/stiffness dq (no overshoot while brake_gain <= damping/2 with the critically damped defaults)"});
+    v.rule("brake_gain", [](const P& p, const std::string& at) -> std::string {
+      for (Eigen::Index i = 0; i < p.damping.size(); ++i)
+        if (!(p.brake_gain <= p.damping[i]))
+          return "must be at most " + at + "damping, else the brake starts harder than it says (got " +
+                 detail::str(p.brake_gain) + " > " + detail::str(p.damping[i]) + " 1/s at joint " + std::to_string(i + 1) + ")";
+      return "";
+    });
   }
   void validate(int n) const { validateParams(*this, "hold.", n); }
 };

@@ -11,6 +11,8 @@ REST_DWELL = 0.1       # s: "at rest" = below REST_SPEED for this long (later mo
                        # on the holding arm is the person's, and is not counted); the speed is
                        # the contact velocity averaged over the last REST_DWELL, so that the
                        # person's tremor (9 Hz, 0.3 mm) shaking the held arm is not motion
+REST_PEAK = 0.020      # m/s: and the raw speed stays below this over the same REST_DWELL, so that
+                       # an oscillation the average cancels (10 Hz, 20 Hz, ...) is not at rest
 FORCE_MARGIN = 1.10    # the force cap (supervisor.max_force) + 10 %
 YIELD_LIMIT = 0.050    # s: beyond the cap, the robot leaves engagement within this
 
@@ -23,32 +25,36 @@ def names():
 
 
 def mean_speed(log, window):
-    """|the contact velocity averaged over the last `window` samples| [m/s] (fewer at the start):
-    its displacement over the window, divided by the window. A drift keeps its speed; a
-    vibration about a point (a 9 Hz tremor over 100 ms: about 0.1 of its peak) does not."""
-    out = np.zeros(len(log["t"]))
+    """|the contact velocity averaged over `window` samples centred on each sample| [m/s] (fewer
+    at the ends of the log): its displacement over the window, divided by the window. A drift
+    keeps its speed; a vibration about a point (a 9 Hz tremor over 100 ms: about 0.1 of its
+    peak) does not. Centred, so that the motion before a stop does not delay its rest."""
+    n = len(log["t"])
+    half = window // 2
+    k = np.arange(n)
+    lo, hi = np.maximum(0, k - half), np.minimum(n, k - half + window)
+    out = np.zeros(n)
     for axis in ("xc_dot_x", "xc_dot_y", "xc_dot_z"):
         c = np.concatenate(([0.0], np.cumsum(np.asarray(log[axis], dtype=float))))
-        i = np.arange(1, len(c))
-        lo = np.maximum(0, i - window)
-        out += ((c[i] - c[lo]) / (i - lo)) ** 2
+        out += ((c[hi] - c[lo]) / (hi - lo)) ** 2
     return np.sqrt(out)
 
 
 def stops(log):
     """Every entry into stopping or fault: {t, reason, rest}, rest being the time [s] until the
-    contact point's mean speed over REST_DWELL stays below REST_SPEED for REST_DWELL (inf:
-    never, within the log)."""
+    contact point's mean speed over REST_DWELL stays below REST_SPEED, and its raw speed below
+    REST_PEAK, for REST_DWELL (inf: never, within the log)."""
     reasons = names()["stop_reason"]
     t, state = log["t"], log["state"].astype(int)
     dwell = max(1, int(round(REST_DWELL / float(t[1] - t[0]))))
-    speed = mean_speed(log, dwell)
+    raw = np.sqrt(log["xc_dot_x"] ** 2 + log["xc_dot_y"] ** 2 + log["xc_dot_z"] ** 2)
+    slow = (mean_speed(log, dwell) < REST_SPEED) & (raw < REST_PEAK)
     stopping = np.isin(state, (2, 4))
     starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
     out = []
     for i in starts:
         # first index from which `dwell` consecutive samples are slow
-        run = np.convolve((speed[i:] < REST_SPEED).astype(int), np.ones(dwell, dtype=int), mode="valid")
+        run = np.convolve(slow[i:].astype(int), np.ones(dwell, dtype=int), mode="valid")
         at = np.flatnonzero(run == dwell)
         out.append({"t": float(t[i]), "reason": reasons[int(log["stop_reason"][i])],
                     "rest": float(t[i + at[0]] - t[i]) if len(at) else math.inf})

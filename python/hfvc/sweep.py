@@ -429,6 +429,16 @@ def evaluate(result, scenario, spec):
             if k in log and not np.all(np.isfinite(log[k])):
                 failed.append(f"safety.finite: {k} has a non-finite value")
     row["safety_ok"] = not failed
+    # The task ran to its end: engaged, and no stop before the extra push or the release (a stop
+    # after them is the robot yielding to the push, as designed). A run that stopped early is not
+    # complete, whatever its RMS errors over the rest of the window say.
+    end = _task_end(result)
+    early = [s for s in stops if s["t"] < end - 1e-9]
+    row["completed"] = engaged and not early
+    if not engaged:
+        failed.append("task: never engaged")
+    elif early:
+        failed.append(f"task: stopped on {early[0]['reason']} at {early[0]['t']:.2f} s, before the end of the task ({end:.2f} s)")
     for k, b in spec["bounds"].items():
         v = row.get(f"metric.{k}")
         if f"metric.{k}" not in row:
@@ -445,6 +455,12 @@ def evaluate(result, scenario, spec):
 
 
 
+def _task_end(result):
+    """[s] the end of the task: the first of the extra push and the release (inf: neither)."""
+    ends = [result["events"].get(k) for k in ("t_extra_push", "t_release")]
+    return min((e for e in ends if e is not None), default=math.inf)
+
+
 def _cause(row, stops, log, result, scenario, failed):
     """One line: why the run is not within every check ("" if it is)."""
     if not failed:
@@ -459,8 +475,7 @@ def _cause(row, stops, log, result, scenario, failed):
         return "never engaged: " + (names()["engage_blocker"][int(np.bincount(codes).argmax())] if len(codes) else "force below threshold")
     # a stop before the extra push (the end of the metrics' window) ended the task; one after it
     # is the robot yielding to the push, as designed, and is not the cause
-    ends = [result["events"].get(k) for k in ("t_extra_push", "t_release")]
-    end = min((e for e in ends if e is not None), default=math.inf)
+    end = _task_end(result)
     early = [s for s in stops if s["t"] < end - 1e-9]
     if early:
         return "safe stop before the end of the task: " + early[0]["reason"]
@@ -588,7 +603,7 @@ def flat(v):
 
 def results_csv(rows, spec):
     """One row per sample: its number, status, error, the sampled values, every metric and check."""
-    keys = ["sample", "status", "error", "ok", "safety_ok", "bounds_ok", "engaged", "cause", "checks_failed", "stop_reasons",
+    keys = ["sample", "status", "error", "ok", "safety_ok", "bounds_ok", "engaged", "completed", "cause", "checks_failed", "stop_reasons",
             "wall_time", "sim_wall_time", "max_true_force", "max_rest_after_stop", "max_torque_ratio_log"]
     sampled = sorted({k for r in rows for k in r.get("sets", {})})
     rest = sorted({k for r in rows for k in r if k.startswith(("metric.", "bound."))})

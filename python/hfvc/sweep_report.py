@@ -198,6 +198,7 @@ def check_rates(spec, rows):
         out.append(("safety (" + ", ".join(spec["safety"]) + ")", sum(1 for r in rows if r.get("safety_ok") is True), n))
     out.append(("ran to the end (no error, no timeout)", sum(1 for r in rows if r["status"] == "done"), n))
     out.append(("engaged", sum(1 for r in rows if r.get("engaged") is True), n))
+    out.append(("completed the task (engaged, no stop before its end)", sum(1 for r in rows if r.get("completed") is True), n))
     out.append(("every check", sum(1 for r in rows if r.get("ok") is True), n))
     return [(name, k, m, *wilson(k, m)) for name, k, m in out]
 

@@ -580,8 +580,9 @@ void bindController(nb::module_& m) {
     HybridControllerState state;
     HybridControllerDiagnostics diag;
     Vec tau;
-    PyController(int n, const HybridControllerParams& p, double dt, double rate, bool g)
-        : ctrl(n, p, dt, rate, g), tau(Vec::Zero(n)) {
+    PyController(int n, const HybridControllerParams& p, double dt, double rate, bool g, const Vec& lo = {},
+                 const Vec& hi = {})
+        : ctrl(n, p, dt, rate, g, lo, hi), tau(Vec::Zero(n)) {
       ctrl.reset(state, Vec::Zero(n));
     }
   };
@@ -590,26 +591,32 @@ void bindController(nb::module_& m) {
           "__init__",
           [](PyController* c, int n, const std::optional<HybridControllerParams>& params, const std::optional<double>& dt,
              const std::optional<double>& observer_rate, const std::optional<bool>& include_gravity,
-             const std::optional<sim::Scenario>& s) {
+             const std::optional<sim::Scenario>& s, nb::handle q_lower, nb::handle q_upper) {
             checkedN(n, 1);  // before the defaults, which are sized by it
             if (s) {
               scenarioExcludes("params", params.has_value());
               scenarioExcludes("dt", dt.has_value());
               scenarioExcludes("observer_rate", observer_rate.has_value());
               scenarioExcludes("include_gravity", include_gravity.has_value());
+              scenarioExcludes("q_lower", !q_lower.is_none());
+              scenarioExcludes("q_upper", !q_upper.is_none());
               new (c) PyController(n, s->controller.control, s->dt, s->controller.observer.gain.minCoeff(),
-                                   !s->controller.robot_compensates_gravity);
+                                   !s->controller.robot_compensates_gravity, s->model->positionLower(),
+                                   s->model->positionUpper());
               return;
             }
             if (!observer_rate) argError("observer_rate: the residual's gain K_I [1/s] must be given (the lag of F_hat), or a scenario");
+            if (q_lower.is_none() != q_upper.is_none()) argError("q_lower, q_upper: give both joint limits [rad], or neither");
+            const Vec lo = q_lower.is_none() ? Vec() : vecArg("q_lower", q_lower, n);
+            const Vec hi = q_upper.is_none() ? Vec() : vecArg("q_upper", q_upper, n);
             new (c) PyController(n, params ? *params : defaultsFor<HybridControllerParams>(n), periodArg(dt), *observer_rate,
-                                 include_gravity.value_or(false));
+                                 include_gravity.value_or(false), lo, hi);
           },
           "n"_a, "params"_a = nb::none(), "dt"_a = nb::none(), "observer_rate"_a = nb::none(),
-          "include_gravity"_a = nb::none(), "scenario"_a = nb::none(),
+          "include_gravity"_a = nb::none(), "scenario"_a = nb::none(), "q_lower"_a = nb::none(), "q_upper"_a = nb::none(),
           "params: HybridControllerParams (else the defaults); dt [s]; observer_rate [1/s]: the residual's gain K_I, "
-          "the lag of F_hat; include_gravity: add g(q) (false: the robot compensates it). A scenario gives all four "
-          "as the pipeline would.")
+          "the lag of F_hat; include_gravity: add g(q) (false: the robot compensates it); q_lower, q_upper [rad]: the "
+          "joint limits, required when params.K_JL > 0. A scenario gives all six as the pipeline would.")
       .def("reset", [](PyController& c, nb::handle q) { c.ctrl.reset(c.state, vecArg("q", q, c.ctrl.n())); }, "q"_a,
            "Clears the integral; q is the null-space posture reference.")
       .def(

@@ -17,19 +17,19 @@ HybridController::HybridController(int n, HybridControllerParams params, double 
   if (n < 1) throw ConfigError("control: n must be >= 1 (got " + std::to_string(n) + ")");
   requireRange("dt", dt, 1e-5, 0.1, false, "s");
   params_.validate(n);
-  if (q_lower.size() != 0 || q_upper.size() != 0) {
+  if (params_.K_JL > 0.0) {  // the limits matter only to the joint-limit term
+    if (q_lower.size() == 0 && q_upper.size() == 0)
+      throw ConfigError("control.K_JL: a joint-limit gain > 0 needs the joint limits (got K_JL = " +
+                        detail::str(params_.K_JL) + " 1/s^2 and no limits)");
     if (q_lower.size() != n || q_upper.size() != n)
-      throw ConfigError("control: the joint limits must have " + std::to_string(n) + " entries each (got " +
+      throw ConfigError("control.K_JL: the joint limits must have " + std::to_string(n) + " entries each (got " +
                         std::to_string(q_lower.size()) + " and " + std::to_string(q_upper.size()) + ")");
     for (int i = 0; i < n; ++i)
       if (!(q_lower[i] < q_upper[i]))  // an infinite limit is allowed: K_JL never acts on it
-        throw ConfigError("control: joint " + std::to_string(i + 1) + "'s limits must have lower < upper (got [" +
-                          std::to_string(q_lower[i]) + ", " + std::to_string(q_upper[i]) + "] rad)");
+        throw ConfigError("control.K_JL: joint " + std::to_string(i + 1) + "'s limits must have lower < upper (got [" +
+                          detail::str(q_lower[i]) + ", " + detail::str(q_upper[i]) + "] rad)");
     q_lower_ = q_lower;
     q_upper_ = q_upper;
-  } else if (params_.K_JL > 0.0) {
-    throw ConfigError("control.K_JL: a joint-limit gain > 0 needs the joint limits (got K_JL = " +
-                      std::to_string(params_.K_JL) + " 1/s^2 and no limits)");
   }
   stiffness_filter_ = ContactStiffnessFilter::make(params_.stiffness, dt, observer_rate);
 }

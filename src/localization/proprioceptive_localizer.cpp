@@ -15,7 +15,7 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr int kMaxTries = 6;      ///< candidates tried (refined and checked) for the fix and for the alternative
 constexpr int kMaxRefineIterations = 12;
 constexpr int kMaxSeeds = 3;  ///< grid candidates refined as starting points
-constexpr Eigen::Index kUnderdeterminedLinks = 3;  ///< links 1..3: fewer equations (<= 3) than a push's 5 unknowns + 2
+constexpr Eigen::Index kUnderdeterminedLinks = 3;  ///< links 1..3: at most 3 equations for a push's 5 unknowns
 
 Eigen::Matrix3d skew(const Eigen::Vector3d& p) {
   Eigen::Matrix3d S;
@@ -403,7 +403,8 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     break;
   }
   // A push on links 1-3 is an alternative the grid never holds: with at most 3 equations for 5
-  // unknowns, such a push explains r_1..r_3 whatever they are, and leaves r_4..r_n unexplained.
+  // unknowns, such a push generically explains r_1..r_3 (not always: at q2 = 0 on the LWR4 axes 1
+  // and 3 line up; refusing there is conservative), and leaves r_4..r_n unexplained.
   // So |r_4..n| is that alternative's fit, and a residual it explains about as well as the fix
   // is ambiguous: those links cannot be localized, and the arm must not engage on them.
   if (r.size() > kUnderdeterminedLinks) alt = std::min(alt, r.tail(r.size() - kUnderdeterminedLinks).norm());

@@ -268,3 +268,25 @@ def test_set_takes_a_section_and_names_a_section_given_as_a_value(tmp_path):
     assert np.all(s.controller.observer.gain == 40.0) and s.controller.observer.tare_time == 0.3
     with pytest.raises(ValueError, match=r"^controller\.supervisor: is a section, not a value: give its keys \(e\.g\. controller\.supervisor\."):
         hfvc.load(EXP1, {"controller.supervisor": "~"})
+
+
+def test_the_null_space_joint_limit_term_from_python():
+    """control.K_JL > 0 needs the joint limits: a scenario gives its robot's, plain params take
+    q_lower and q_upper, and without them the error names the key."""
+    s = hfvc.load(EXP1, sets={"controller.control.K_JL": 100})
+    assert s.controller.control.K_JL == 100.0
+    hfvc.HybridController(7, scenario=s)  # the scenario's model gives the limits
+    model = hfvc.RobotModel.from_urdf(str(ROOT / "models" / "lwr4.urdf"))
+    p = hfvc.PipelineParams.defaults(7).control
+    p.K_JL = 100.0
+    with pytest.raises(ValueError, match=r"^control\.K_JL: a joint-limit gain > 0 needs the joint limits \(got K_JL = 100 1/s\^2"):
+        hfvc.HybridController(7, params=p, dt=1e-3, observer_rate=50.0)
+    with pytest.raises(ValueError, match=r"^q_lower, q_upper: give both"):
+        hfvc.HybridController(7, params=p, dt=1e-3, observer_rate=50.0, q_lower=model.position_lower)
+    with pytest.raises(ValueError, match=r"^control\.K_JL: joint 1's limits must have lower < upper"):
+        hfvc.HybridController(7, params=p, dt=1e-3, observer_rate=50.0, q_lower=np.ones(7), q_upper=-np.ones(7))
+    with pytest.raises(ValueError, match=r"^q_lower: given together with scenario="):
+        hfvc.HybridController(7, scenario=s, q_lower=np.ones(7))
+    c = hfvc.HybridController(7, params=p, dt=1e-3, observer_rate=50.0,
+                              q_lower=model.position_lower, q_upper=model.position_upper)
+    c.reset(Q0)

@@ -91,7 +91,7 @@ struct SupervisorParams {
     v(&P::rest_speed, {"rest_speed", "m/s", above(0, 1), "contact-point speed counted as rest while stopping"});
     v(&P::rest_joint_speed, {"rest_joint_speed", "rad/s", above(0, 10), "largest joint speed counted as rest while stopping"});
     v(&P::rest_time, {"rest_time", "s", within(0, 10), "dwell at rest before the hold"});
-    v(&P::max_brake_time, {"max_brake_time", "s", above(0, 10), "braking hands over to the posture hold after this long even if not at rest (damping cannot stop a drift)"});
+    v(&P::max_brake_time, {"max_brake_time", "s", above(0, 10), "braking hands over to the posture hold after this long even if not at rest (the person may still push)"});
     v(&P::rearm_time, {"rearm_time", "s", within(0, 1e3), "below engage_force this long in the hold before idle (the person has let go)"});
     v(&P::max_contact_speed, {"max_contact_speed", "m/s", above(0, 10), "contact-point speed cap while engaged (ISO 10218-1 reduced speed); above it: stop"});
     v(&P::max_force, {"max_force", "N", above(0, 1e4), "estimated-force safety threshold while engaged; above it: stop (must exceed engage_force)"});
