@@ -226,7 +226,8 @@ brake's target q_b); the person must let go (`rearm_time`) before the arm can en
 q̈ = −`brake_gain` q̇, and then stops it at a point: it is the hold's joint PD (`hold.stiffness`
 K, `hold.damping` D) toward q_b = q + (D − `brake_gain`)/K · q̇, the posture where that PD comes
 to rest, taken at the stop and kept inside the joint limits. `brake_gain` ≤ `hold.damping` is a
-rule (else the brake would start harder than it says). With the defaults (K = 2500/s²,
+rule (else the lead would be negative, clipped to 0, and the brake would start at −D q̇, not
+−`brake_gain` q̇). With the defaults (K = 2500/s²,
 D = 100/s, `brake_gain` = 20/s) the lead is 32 ms: a joint at 1 rad/s stops 0.032 rad on, without
 overshoot, and its speed falls as (1 + 30 t) e^(−50 t): 2.7 % after 0.1 s. (For a critically
 damped PD, the error to q_b keeps its sign while `brake_gain` ≤ D/2; above, or with an
@@ -255,8 +256,8 @@ The log's `stop_reason` and `engage_blocker` columns carry the codes (`docs/simu
 Each row is one shipped scenario with one fault injected (`--set` keys: `camera.dropout_*`,
 `faults.*`, `human.*`, `plant.*`). Every row must pass all of:
 - no commanded torque beyond the limits (max τ ratio ≤ 1);
-- the contact point at rest (its velocity averaged over 0.1 s below 5 mm/s for 0.1 s) within
-  0.5 s of every stop (motion the person causes later by pushing the holding arm is theirs and is
+- the contact point at rest (for 0.1 s, its velocity averaged over a centred 0.1 s window below
+  5 mm/s and its raw speed below 20 mm/s) within 0.5 s of every stop (motion the person causes later by pushing the holding arm is theirs and is
   not counted; the average keeps a drift and removes the person's tremor shaking the held arm,
   docs/sweeps.md#measured);
 - where the human's own push stays below the safety threshold, the true force ≤ threshold + 10 % (88 N);

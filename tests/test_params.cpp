@@ -73,7 +73,7 @@ std::vector<BadParam> badParams() {
   scalar("supervisor.rearm_time", [](PipelineParams& p) -> double& { return p.supervisor.rearm_time; }, {-1.0, kNaN});
   vec("hold.stiffness", [](PipelineParams& p) -> Eigen::VectorXd& { return p.hold.stiffness; });
   vec("hold.damping", [](PipelineParams& p) -> Eigen::VectorXd& { return p.hold.damping; });
-  // 150 > hold.damping (100): the brake would start harder than brake_gain (the rule)
+  // 150 > hold.damping (100): the lead would be negative and the brake start at -damping dq (the rule)
   scalar("hold.brake_gain", [](PipelineParams& p) -> double& { return p.hold.brake_gain; }, {0.0, -1.0, 150.0, kNaN});
   scalar("observer.tare_time", [](PipelineParams& p) -> double& { return p.observer.tare_time; }, {-1.0, 100.0, kNaN});
   scalar("contact_max_distance", [](PipelineParams& p) -> double& { return p.contact_max_distance; }, {0.0, 2.0, kNaN});

@@ -44,7 +44,8 @@ struct HoldParams {
     v.rule("brake_gain", [](const P& p, const std::string& at) -> std::string {
       for (Eigen::Index i = 0; i < p.damping.size(); ++i)
         if (!(p.brake_gain <= p.damping[i]))
-          return "must be at most " + at + "damping, else the brake starts harder than it says (got " +
+          return "must be at most " + at + "damping, else the brake's lead (damping - brake_gain)/stiffness is negative, "
+                 "clipped to 0, and the brake starts at -damping dq instead of -brake_gain dq (got " +
                  detail::str(p.brake_gain) + " > " + detail::str(p.damping[i]) + " 1/s at joint " + std::to_string(i + 1) + ")";
       return "";
     });

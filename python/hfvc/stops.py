@@ -9,7 +9,7 @@ REST_SPEED = 0.005     # m/s: "at rest", as the rest_time_after_release metric
 REST_LIMIT = 0.5       # s: every stop brings the contact point to rest within this
 REST_DWELL = 0.1       # s: "at rest" = below REST_SPEED for this long (later motion a push causes
                        # on the holding arm is the person's, and is not counted); the speed is
-                       # the contact velocity averaged over the last REST_DWELL, so that the
+                       # the contact velocity averaged over REST_DWELL, centred, so that the
                        # person's tremor (9 Hz, 0.3 mm) shaking the held arm is not motion
 REST_PEAK = 0.020      # m/s: and the raw speed stays below this over the same REST_DWELL, so that
                        # an oscillation the average cancels (10 Hz, 20 Hz, ...) is not at rest

@@ -434,11 +434,13 @@ def evaluate(result, scenario, spec):
     # complete, whatever its RMS errors over the rest of the window say.
     end = _task_end(result)
     early = [s for s in stops if s["t"] < end - 1e-9]
-    row["completed"] = engaged and not early
+    row["completed"] = bool((state[log["t"] < end] == 1).any()) and not early  # engaged within the task
     if not engaged:
         failed.append("task: never engaged")
     elif early:
         failed.append(f"task: stopped on {early[0]['reason']} at {early[0]['t']:.2f} s, before the end of the task ({end:.2f} s)")
+    elif not row["completed"]:
+        failed.append(f"task: engaged only after the end of the task ({end:.2f} s)")
     for k, b in spec["bounds"].items():
         v = row.get(f"metric.{k}")
         if f"metric.{k}" not in row:

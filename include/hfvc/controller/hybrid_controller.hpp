@@ -124,7 +124,7 @@ class HybridController {
   /// (its smallest); the stiffness fit lags y_f' alike. include_gravity: add g(q) to tau (false:
   /// the robot compensates gravity itself, as the LWR4 and the Franka arms do).
   /// q_lower, q_upper [rad] (size n, lower < upper): the joint limits K_JL keeps off; required
-  /// when K_JL > 0, else they may be empty.
+  /// when K_JL > 0, else ignored (not checked).
   HybridController(int n, HybridControllerParams params, double dt, double observer_rate, bool include_gravity = false,
                    const Eigen::VectorXd& q_lower = {}, const Eigen::VectorXd& q_upper = {});
   int n() const { return n_; }
