@@ -43,7 +43,8 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params, double dt)
   const int n = model.n();
   out_.tau = Eigen::VectorXd::Zero(n);
   tau_in_ = beta_ = g_used_ = q_hold_ = q_brake_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
-  brake_lead_ = ((params_.hold.damping.array() - params_.hold.brake_gain) / params_.hold.stiffness.array()).max(0.0).matrix();
+  // >= 0: the rule hold.brake_gain <= hold.damping (validated above)
+  brake_lead_ = ((params_.hold.damping.array() - params_.hold.brake_gain) / params_.hold.stiffness.array()).matrix();
   fix_mean_ = Eigen::Matrix3Xd::Zero(3, n);
   fix_count_ = Eigen::VectorXd::Zero(n);
   controller_.reset(ctrl_state_, Eigen::VectorXd::Zero(n));  // sizes the state once
@@ -314,8 +315,10 @@ Mode Pipeline::supervise(const Measurements& meas, const ControlReference& ref) 
 
 // ---------------------------------------------------------------- torque
 
-void Pipeline::holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq) {
-  acc_ = -params_.hold.stiffness.cwiseProduct(q - q_hold_) - params_.hold.damping.cwiseProduct(dq);
+// The joint PD of the hold, the fault and the brake, toward `target`.
+void Pipeline::holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq,
+                          const Eigen::VectorXd& target) {
+  acc_ = -params_.hold.stiffness.cwiseProduct(q - target) - params_.hold.damping.cwiseProduct(dq);
   out_.tau.noalias() = data_.M * acc_;
   out_.tau += data_.Cdq;
   if (!params_.robot_compensates_gravity) out_.tau += data_.g;
@@ -332,10 +335,7 @@ void Pipeline::brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eig
     q_brake_ = q_brake_.cwiseMax(model_.positionLower()).cwiseMin(model_.positionUpper());
     has_brake_ = true;
   }
-  acc_ = -params_.hold.stiffness.cwiseProduct(q - q_brake_) - params_.hold.damping.cwiseProduct(dq);
-  out_.tau.noalias() = data_.M * acc_;
-  out_.tau += data_.Cdq;
-  if (!params_.robot_compensates_gravity) out_.tau += data_.g;
+  holdTorque(q, dq, q_brake_);
 }
 
 void Pipeline::commandTorque(Mode mode, const Measurements& meas) noexcept {
@@ -359,7 +359,7 @@ void Pipeline::commandTorque(Mode mode, const Measurements& meas) noexcept {
     case Mode::kIdle:
     case Mode::kHold:
     case Mode::kFault:  // inputs are valid again: hold the posture found (captured in supervise)
-      holdTorque(meas.q, meas.dq);
+      holdTorque(meas.q, meas.dq, q_hold_);
       break;
   }
   out_.mode = sup_state_.mode;

@@ -232,7 +232,8 @@ class Pipeline {
   void limitTorque() noexcept;                               ///< torque limits, applied torque
   const PipelineOutput& fault(StopReason why) noexcept;      ///< zero torque, kFault
 
-  void holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq);
+  void holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq,
+                  const Eigen::VectorXd& target);
   void brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq);
   void addContactFix(const ContactPoint& c) noexcept;
   bool locateProprioceptive(const Measurements& meas) noexcept;  ///< true: a fix to use this cycle
@@ -260,7 +261,7 @@ class Pipeline {
   ControlReference ref_;  ///< the reference after the F_d cap
   Eigen::VectorXd tau_in_, beta_, g_used_, q_hold_, acc_, tau_applied_prev_;
   Eigen::VectorXd q_brake_;     ///< the brake's target: where the stop came to rest [rad]
-  Eigen::VectorXd brake_lead_;  ///< (damping - brake_gain) / stiffness, >= 0 per joint [s]
+  Eigen::VectorXd brake_lead_;  ///< (damping - brake_gain) / stiffness per joint, >= 0 by the rule [s]
   bool has_brake_ = false;      ///< q_brake_ is set for the current stop
   bool saturated_prev_ = false;  ///< the last torque was clipped: the law's anti-windup input
   double contact_age_ = 0.0;  ///< [s] age of the camera fix (see Measurements::contact_age)
