@@ -6,7 +6,7 @@
 //       and DIR/*.png; with --video also DIR/run.mp4 and DIR/video.json (scripts/render_video.py)
 //   hfvc render DIR [--views 1|2]
 //       renders DIR/run.mp4 for an earlier result (replacing its video, if any; nothing else changes)
-//   hfvc sweep SWEEP.yaml --out DIR [--address ADDR] [--workers N] [--no-report]
+//   hfvc sweep SWEEP.yaml --out DIR [--address ADDR] [--workers N] [--set key=value ...] [--no-report]
 //       a Monte Carlo campaign on Ray (python/hfvc/sweep.py, docs/sweeps.md); resumable
 //   hfvc validate SCENARIO.yaml [--set key=value ...]
 //       checks every parameter without running
@@ -52,7 +52,7 @@ int usage() {
   std::cerr << "usage: hfvc run SCENARIO.yaml --out DIR [--set key=value ...] [--log npy|csv|both] [--no-plots]\n"
                "                [--video [--views 1|2]]\n"
                "       hfvc render DIR [--views 1|2]\n"
-               "       hfvc sweep SWEEP.yaml --out DIR [--address ADDR] [--workers N] [--no-report]\n"
+               "       hfvc sweep SWEEP.yaml --out DIR [--address ADDR] [--workers N] [--set key=value ...] [--no-report]\n"
                "       hfvc validate SCENARIO.yaml [--set key=value ...]\n"
                "       hfvc params\n";
   return 2;

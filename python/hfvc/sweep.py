@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .feasibility import task_feasibility
 from .stops import FORCE_MARGIN, REST_DWELL, REST_LIMIT, YIELD_LIMIT, names, stops as find_stops
 
 MARKER = ".hfvc-sweep"
@@ -151,9 +152,25 @@ def _derived(where, d):
     return {"kind": kind, "keys": keys, "factor": _dist(f"{where}.factor", d["factor"])}
 
 
-def load_spec(path):
+def parse_sets(items):
+    """`--set KEY=VALUE` strings -> {key: value}, each value read as YAML (as hfvc run reads them)."""
+    out = {}
+    for item in items or ():
+        key, eq, text = str(item).partition("=")
+        if not eq or not key.strip():
+            raise SweepError(f"--set: expected KEY=VALUE, e.g. controller.control.K_PN=5 (got {item!r})")
+        try:
+            out[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            raise SweepError(f"--set {key.strip()}: the value {text!r} is not valid YAML: {e}") from None
+    return out
+
+
+def load_spec(path, overrides=None):
     """Reads and checks SWEEP.yaml (every key and value; the scenario keys are checked by
-    validate_samples). Returns the normalised spec, with the base scenario's absolute path."""
+    validate_samples). Returns the normalised spec, with the base scenario's absolute path.
+    `overrides` ({key: value}, from `hfvc sweep --set`) are added to the file's `set:` and are part
+    of the spec: a folder begun with other values is not resumed."""
     path = Path(path)
     try:
         raw = yaml.safe_load(path.read_text())
@@ -229,6 +246,11 @@ def load_spec(path):
             if k.split("[")[0] not in sampled and k != "|reference.nu_d|":
                 raise SweepError(f"maps: '{k}' is not a sampled key; the sampled keys are: {', '.join(sorted(sampled))}")
     spec["maps"] = maps
+    for k, v in (overrides or {}).items():
+        if k in sampled or k.split("[")[0] in sampled:
+            raise SweepError(f"--set {k}: the sweep samples this key, so a fixed value would be overwritten; "
+                             f"the sampled keys are: {', '.join(sorted(sampled))}")
+        spec["set"][k] = v
     return spec
 
 
@@ -452,7 +474,7 @@ def evaluate(result, scenario, spec):
     row["bounds_ok"] = all(row.get(f"bound.{k}", True) for k in spec["bounds"])
     row["checks_failed"] = "; ".join(failed)
     row["ok"] = not failed
-    row["cause"] = _cause(row, stops, log, result, scenario, failed)
+    row["cause"] = _cause(row, early, log, scenario, failed)
     return row
 
 
@@ -463,7 +485,7 @@ def _task_end(result):
     return min((e for e in ends if e is not None), default=math.inf)
 
 
-def _cause(row, stops, log, result, scenario, failed):
+def _cause(row, early, log, scenario, failed):
     """One line: why the run is not within every check ("" if it is)."""
     if not failed:
         return ""
@@ -475,10 +497,8 @@ def _cause(row, stops, log, result, scenario, failed):
         pushing = (log["Fhat_norm"] > scenario.controller.supervisor.engage_force) & (blockers > 0)
         codes = blockers[pushing] if pushing.any() else blockers[blockers > 0]
         return "never engaged: " + (names()["engage_blocker"][int(np.bincount(codes).argmax())] if len(codes) else "force below threshold")
-    # a stop before the extra push (the end of the metrics' window) ended the task; one after it
-    # is the robot yielding to the push, as designed, and is not the cause
-    end = _task_end(result)
-    early = [s for s in stops if s["t"] < end - 1e-9]
+    # a stop before the end of the task (early, from evaluate) ended it; one after it is the robot
+    # yielding to the push, as designed, and is not the cause
     if early:
         return "safe stop before the end of the task: " + early[0]["reason"]
     if not row.get("metric.window_samples"):
@@ -494,6 +514,10 @@ def run_sample(base, sets, spec):
     scenario = hfvc.load(base, sets)
     result = hfvc.run_scenario(scenario)
     row = evaluate(result, scenario, spec)
+    # the drawn task's kinematic feasibility (ground truth, for the report only: hfvc.feasibility)
+    task = task_feasibility(scenario)
+    row["feasible"] = task.pop("feasible")
+    row.update({f"task.{k}": v for k, v in task.items()})
     row["sim_wall_time"] = float(result["wall_time"])
     row["wall_time"] = time.perf_counter() - t0
     return row
@@ -605,10 +629,11 @@ def flat(v):
 
 def results_csv(rows, spec):
     """One row per sample: its number, status, error, the sampled values, every metric and check."""
-    keys = ["sample", "status", "error", "ok", "safety_ok", "bounds_ok", "engaged", "completed", "cause", "checks_failed", "stop_reasons",
+    keys = ["sample", "status", "error", "ok", "safety_ok", "bounds_ok", "engaged", "completed", "feasible", "cause",
+            "checks_failed", "stop_reasons",
             "wall_time", "sim_wall_time", "max_true_force", "max_rest_after_stop", "max_torque_ratio_log"]
     sampled = sorted({k for r in rows for k in r.get("sets", {})})
-    rest = sorted({k for r in rows for k in r if k.startswith(("metric.", "bound."))})
+    rest = sorted({k for r in rows for k in r if k.startswith(("metric.", "bound.", "task."))})
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(keys + [f"set.{k}" for k in sampled] + rest)
@@ -657,9 +682,10 @@ def scenario_sets(sets, spec):
     return {k: v for k, v in sets.items() if not (k.endswith(".factor") and k.split(".")[0] in spec["derived"])}
 
 
-def run_sweep(spec_path, out, address=None, workers=None, quiet=False, task=None):
-    """Runs (or resumes) the sweep. Returns (rows, interrupted). `task` replaces run_sample (tests)."""
-    spec = load_spec(spec_path)
+def run_sweep(spec_path, out, address=None, workers=None, quiet=False, task=None, overrides=None):
+    """Runs (or resumes) the sweep. Returns (rows, interrupted). `task` replaces run_sample (tests);
+    `overrides` are fixed scenario values ({key: value}: `hfvc sweep --set`)."""
+    spec = load_spec(spec_path, overrides)
     samples = draw_samples(spec)
     validate_samples(spec, [scenario_sets(s, spec) for s in samples])
     d = SweepDir(out, spec)
@@ -748,12 +774,15 @@ def main(argv=None):
     p.add_argument("--address", help="a Ray cluster's address (default: a local Ray with --workers CPUs)")
     p.add_argument("--workers", type=int, help="parallel runs (default: the CPUs of this machine or the cluster)")
     p.add_argument("--no-report", action="store_true", help="skip report.html")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a fixed scenario value for every sample, added to the file's set: (repeatable), "
+                        "e.g. --set controller.control.K_PN=50 to compare a variant")
     a = p.parse_args(argv)
     if a.workers is not None and not 1 <= a.workers <= 4096:
         print(f"hfvc sweep: --workers must be in [1, 4096] (got {a.workers})", file=sys.stderr)
         return 2
     try:
-        d, spec, rows, interrupted = run_sweep(a.sweep, a.out, a.address, a.workers)
+        d, spec, rows, interrupted = run_sweep(a.sweep, a.out, a.address, a.workers, overrides=parse_sets(a.set))
     except SweepError as e:
         print(f"hfvc sweep: {e}", file=sys.stderr)
         return 2

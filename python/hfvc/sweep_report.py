@@ -200,7 +200,23 @@ def check_rates(spec, rows):
     out.append(("engaged", sum(1 for r in rows if r.get("engaged") is True), n))
     out.append(("completed the task (engaged, no stop before its end)", sum(1 for r in rows if r.get("completed") is True), n))
     out.append(("every check", sum(1 for r in rows if r.get("ok") is True), n))
+    # the drawn task's kinematic feasibility (hfvc.feasibility; rows of older folders lack it)
+    if any("feasible" in r for r in rows):
+        feasible = [r for r in rows if r.get("feasible") is True]
+        out.append(("kinematically feasible task (hfvc.feasibility)", len(feasible), n))
+        out.append(("every check, over the feasible tasks", sum(1 for r in feasible if r.get("ok") is True), len(feasible)))
     return [(name, k, m, *wilson(k, m)) for name, k, m in out]
+
+
+def failure_causes(rows):
+    """(cause, samples, of which the drawn task was kinematically infeasible), most frequent first."""
+    causes = {}
+    for r in rows:
+        if not r.get("ok"):
+            c = causes.setdefault(r.get("cause") or "unknown", [0, 0])
+            c[0] += 1
+            c[1] += r.get("feasible") is False
+    return [(c, k, inf) for c, (k, inf) in sorted(causes.items(), key=lambda x: -x[1][0])]
 
 
 def worst_cases(spec, rows):
@@ -247,6 +263,8 @@ def write_report(d, spec, rows):
         f"<p>{e(spec['description'])}</p>" if spec["description"] else "",
         f"<p>Base scenario <code>{e(spec['base'])}</code>; {len(rows)} of {spec['samples']} samples done; "
         f"master seed {spec['seed']}.</p>",
+        (f"<p>Fixed for every sample (<code>set:</code> and <code>--set</code>): <code>"
+         f"{e(', '.join(f'{k}={v}' for k, v in spec['set'].items()))}</code></p>") if spec["set"] else "",
         "<h2>Success rates (95 % Wilson interval)</h2><table><tr><th>check</th><th>passed</th><th>rate</th>"
         "<th>95 % interval</th></tr>",
     ]
@@ -268,13 +286,12 @@ def write_report(d, spec, rows):
             b64 = base64.b64encode(figs[name]).decode()
             parts.append(f"<h2>{title}</h2><img alt='{name}' src='data:image/png;base64,{b64}'>")
     failing = sorted((r for r in rows if not r.get("ok")), key=lambda r: r["sample"])
-    causes = {}
-    for r in failing:
-        causes[r.get("cause") or "unknown"] = causes.get(r.get("cause") or "unknown", 0) + 1
+    causes = failure_causes(rows)
     if causes:
-        parts.append("<h2>Failures by cause</h2><table><tr><th>cause</th><th>samples</th><th>share</th></tr>")
-        for c, k in sorted(causes.items(), key=lambda x: -x[1]):
-            parts.append(f"<tr><td>{e(c)}</td><td>{k}</td><td>{100 * k / len(rows):.1f} %</td></tr>")
+        parts.append("<h2>Failures by cause</h2><table><tr><th>cause</th><th>samples</th><th>share</th>"
+                     "<th>of which the task was infeasible</th></tr>")
+        for c, k, inf in causes:
+            parts.append(f"<tr><td>{e(c)}</td><td>{k}</td><td>{100 * k / len(rows):.1f} %</td><td>{inf}</td></tr>")
         parts.append("</table>")
     parts.append(f"<h2>Failing samples ({len(failing)})</h2>")
     if failing:
@@ -308,12 +325,9 @@ def text_summary(spec, rows):
         for k, v, smp, missing in worst:
             b = spec["bounds"][k]
             out.append(f"| {k} | {v:.4g} | {b['op']} {b['value']:g} | {smp} | {missing} |")
-    causes = {}
-    for r in rows:
-        if not r.get("ok"):
-            causes[r.get("cause") or "unknown"] = causes.get(r.get("cause") or "unknown", 0) + 1
+    causes = failure_causes(rows)
     if causes:
-        out += ["", "| cause | samples | share |", "|---|---|---|"]
-        for c, k in sorted(causes.items(), key=lambda x: -x[1]):
-            out.append(f"| {c} | {k} | {100 * k / len(rows):.1f} % |")
+        out += ["", "| cause | samples | share | of which the task was infeasible |", "|---|---|---|---|"]
+        for c, k, inf in causes:
+            out.append(f"| {c} | {k} | {100 * k / len(rows):.1f} % | {inf} |")
     return "\n".join(out)

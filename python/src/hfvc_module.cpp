@@ -712,6 +712,8 @@ void bindScenario(nb::module_& m) {
       .def_prop_ro("touch_link", [](const sim::Scenario& s) { return s.touch.link; }, "human.link (the simulated hand's; ground truth)")
       .def_prop_ro("touch_point", [](const sim::Scenario& s) { return Eigen::Vector3d(s.touch.p_link); },
                    "human.point [m, link frame] (ground truth)")
+      .def_prop_ro("touch_direction", [](const sim::Scenario& s) { return Eigen::Vector3d(s.human.direction.normalized()); },
+                   "human.direction, normalized: the push direction [world] before its wander (ground truth)")
       .def_prop_ro("human_times", [](const sim::Scenario& s) {
             const auto& h = s.human;
             return std::map<std::string, double>{{"t_approach", h.t_approach}, {"approach_time", h.approach_time},

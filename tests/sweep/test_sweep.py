@@ -132,6 +132,25 @@ def test_bad_command_lines(tmp_path):
     assert r.returncode == 2 and "--out" in r.stderr
 
 
+def test_set_fixes_a_scenario_value_for_every_sample_and_is_part_of_the_sweep(tmp_path):
+    p = spec_file(tmp_path)
+    plain, fixed = sweep.load_spec(p), sweep.load_spec(p, sweep.parse_sets(["controller.control.K_PN=[5, 5, 5, 5, 50, 50, 50]"]))
+    assert fixed["set"] == {"controller.control.K_PN": [5, 5, 5, 5, 50, 50, 50]}
+    assert sweep.spec_hash(plain) != sweep.spec_hash(fixed)  # a folder begun without it is not resumed
+    s0 = sweep.draw_samples(fixed)[0]
+    assert s0["controller.control.K_PN"] == [5, 5, 5, 5, 50, 50, 50]
+    assert "controller.control.K_PN=[5, 5, 5, 5, 50, 50, 50]" in sweep.replay_command(fixed, sweep.scenario_sets(s0, fixed))
+    for args, message in [(["K_PN"], "--set: expected KEY=VALUE, e.g. controller.control.K_PN=5 (got 'K_PN')"),
+                          (["camera.seed=3"], "--set camera.seed: the sweep samples this key"),
+                          (["controller.control.K_PN=[5"], "--set controller.control.K_PN: the value '[5' is not valid YAML")]:
+        r = cli("sweep", p, "--out", tmp_path / "out", "--set", *args)
+        assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    # a value out of range: the error of hfvc validate, before any run
+    r = cli("sweep", p, "--out", tmp_path / "out", "--set", "controller.control.K_PN=-1")
+    assert r.returncode == 2 and "controller.control.K_PN" in r.stderr and "(got -1" in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()
+
+
 # ------------------------------------------------------------------ sampling
 def test_samples_are_reproducible_and_do_not_depend_on_the_count(tmp_path):
     spec = sweep.load_spec(ROOT / "sweeps" / "robustness_lwr4.yaml")
@@ -356,7 +375,10 @@ def test_a_20_sample_sweep_on_2_workers_and_its_report_in_chromium(tmp_path):
     for t in table:
         assert float(t["metric.rms_force_error"]) <= 1.5 and t["bound.path_slope_error"] in ("True", "False")
         assert json.loads(t["set.camera.seed"]) > 0
+        # experiment 1 varied only by its seeds: the same task, feasible with the minimum-norm speed
+        assert t["feasible"] == "True" and t["task.strategy"] == "min_norm" and t["task.reason"] == ""
     html = (out / "report.html").read_text()
+    assert "every check, over the feasible tasks" in html
     assert "Wilson" in html and "bound rms_force_error" in html and html.count("data:image/png;base64,") == 2
     assert (out / "figures" / "metrics_ecdf.png").stat().st_size > 10_000
     # the same command again finds everything done
