@@ -22,7 +22,8 @@ fail, the task is reported infeasible with the first reason of the one that went
 smarter planner might still find a path (docs/sweeps.md#feasibility).
 
 A diagnostic beside it, `law_inverse_*`: the same path resolved with the hybrid law's own inverse,
-J_c^# = M^-1 J_c^T (J_c M^-1 J_c^T)^-1, null space at rest (true model, no payload). It minimises the
+J_c^# = M^-1 J_c^T (J_c M^-1 J_c^T)^-1, null space at rest (the nominal model: no mass error, no
+payload). It minimises the
 kinetic energy, so the light wrist joints take most of the motion.
 """
 from __future__ import annotations
@@ -62,14 +63,14 @@ def _follow(hfvc, model, data, link, point, q0, path, strategy, margin, speed_ca
         m = float(np.min(np.minimum(q - lo, hi - q)))
         worst["min_margin"] = min(worst["min_margin"], m)
         worst["min_sigma"] = min(worst["min_sigma"], float(sigma))
-        if m < margin:
+        if not m >= margin:  # (NaN fails too)
             j = int(np.argmin(np.minimum(q - lo, hi - q)))
             return False, f"joint {j + 1} within {margin:g} rad of its limit at t = {t:.2f} s", t, worst
-        if err > MAX_PATH_ERROR:
+        if not err <= MAX_PATH_ERROR:
             return False, f"the point is {1e3 * err:.1f} mm off the path at t = {t:.2f} s", t, worst
         if strategy == LAW:
             Minv = np.linalg.inv(np.asarray(data.M))
-            Jp = Minv @ J.T @ np.linalg.inv(J @ Minv @ J.T)
+            Jp = Minv @ J.T @ np.linalg.pinv(J @ Minv @ J.T)  # (pinv: a singular J gives a speed, not a raise)
         else:
             Jp = np.linalg.pinv(J)
         dq = Jp @ (v_star + KP * (p_star - p))
@@ -85,17 +86,25 @@ def _follow(hfvc, model, data, link, point, q0, path, strategy, margin, speed_ca
             dq = dq + (np.eye(model.n) - Jp @ J) @ dq0
         ratio = float(np.max(np.abs(dq) / speed_cap))
         worst["max_speed_ratio"] = max(worst["max_speed_ratio"], ratio)
-        if ratio > 1.0:
+        if not ratio <= 1.0:
             j = int(np.argmax(np.abs(dq) / speed_cap))
             return False, (f"joint {j + 1} would need {abs(dq[j]):.2f} rad/s (cap {speed_cap[j]:.2f}) at t = {t:.2f} s, "
                            f"sigma_min {100 * sigma:.1f} cm"), t, worst
         q = q + STEP * dq
+    # the last step's end
+    m = float(np.min(np.minimum(q - lo, hi - q)))
+    worst["min_margin"] = min(worst["min_margin"], m)
+    if not m >= margin:
+        j = int(np.argmin(np.minimum(q - lo, hi - q)))
+        return False, f"joint {j + 1} within {margin:g} rad of its limit at the end", path[-1][0], worst
     return True, "", path[-1][0] if path else 0.0, worst
 
 
-def task_feasibility(scenario):
-    """{feasible, reason, strategy, min_margin, max_speed_ratio, min_sigma, sigma0} of the
-    scenario's task (see the module's doc); reason is "" when feasible."""
+def task_feasibility(scenario, t_engage=None):
+    """{feasible, reason, strategy, min_margin, max_speed_ratio, min_sigma, sigma0, law_inverse_*}
+    of the scenario's task (see the module's doc); reason is "" when feasible. The path starts at
+    `t_engage` [s] (when the reference starts: the run's engagement, if it engaged), else at the
+    hand's arrival."""
     import hfvc
 
     model = scenario.model
@@ -115,9 +124,13 @@ def task_feasibility(scenario):
                    min_margin=float(np.min(np.minimum(q0 - lo, hi - q0))), max_speed_ratio=0.0, min_sigma=sigma0)
         return out
     ht = scenario.human_times
-    t0 = ht["t_approach"] + ht["approach_time"]
+    t0 = ht["t_approach"] + ht["approach_time"] if t_engage is None else float(t_engage)
     t1 = min(ht["t_extra_push"], ht["t_release"], scenario.duration)
-    _, R = hfvc.TaskFrame().update(np.asarray(scenario.touch_direction) * 10.0)
+    # the controller's own frame on the push direction (its parameters: the fallback axis too)
+    fp = scenario.controller.frame
+    status, R = hfvc.TaskFrame(fp).update(np.asarray(scenario.touch_direction) * max(10.0, 2.0 * fp.min_force))
+    if status == "no_frame":
+        raise ValueError("feasibility: no task frame on the push direction")  # min_force is below the force used
     R = np.asarray(R)
     path, p = [], p0.copy()
     for t in np.arange(t0, t1, STEP):

@@ -170,7 +170,8 @@ def load_spec(path, overrides=None):
     """Reads and checks SWEEP.yaml (every key and value; the scenario keys are checked by
     validate_samples). Returns the normalised spec, with the base scenario's absolute path.
     `overrides` ({key: value}, from `hfvc sweep --set`) are added to the file's `set:` and are part
-    of the spec: a folder begun with other values is not resumed."""
+    of the spec: a folder begun with other values is not resumed. One on a `sample:` key replaces
+    the drawn value after the draws, so every other key keeps its value; a derived key is refused."""
     path = Path(path)
     try:
         raw = yaml.safe_load(path.read_text())
@@ -246,11 +247,21 @@ def load_spec(path, overrides=None):
             if k.split("[")[0] not in sampled and k != "|reference.nu_d|":
                 raise SweepError(f"maps: '{k}' is not a sampled key; the sampled keys are: {', '.join(sorted(sampled))}")
     spec["maps"] = maps
+    derived_out = sampled - set(spec["sample"])
     for k, v in (overrides or {}).items():
-        if k in sampled or k.split("[")[0] in sampled:
-            raise SweepError(f"--set {k}: the sweep samples this key, so a fixed value would be overwritten; "
-                             f"the sampled keys are: {', '.join(sorted(sampled))}")
-        spec["set"][k] = v
+        if k in derived_out or k.split("[")[0] in derived_out:
+            raise SweepError(f"--set {k}={v!r}: a derived key (drawn together with others, so it cannot be fixed "
+                             f"alone); the derived keys are: {', '.join(sorted(derived_out))}")
+        read = {"robot.q0"} if any(d["kind"] == "contact" for d in spec["derived"].values()) else set()
+        read |= {key for d in spec["derived"].values() if d["kind"] == "scale" for key in d["keys"]}
+        if k in spec["sample"] and k in read:
+            raise SweepError(f"--set {k}={v!r}: a derived key is drawn from this sampled key's value, so it cannot be "
+                             "replaced after the draws; set it in the file's set: instead of sampling it")
+        if k in spec["sample"]:
+            # drawn as before (the generator's stream is unchanged), then replaced: the same draws otherwise
+            spec.setdefault("override", {})[k] = v
+        else:
+            spec["set"][k] = v
     return spec
 
 
@@ -339,6 +350,7 @@ def draw_samples(spec):
                 raise SweepError(f"sample.{key}: {e}") from None
         for name, d in spec["derived"].items():
             sets.update(_derive(rng, name, d, sets, base_yaml, scenario))
+        sets.update(spec.get("override", {}))  # --set on a sampled key: after the draws
         samples.append(sets)
     return samples
 
@@ -514,10 +526,17 @@ def run_sample(base, sets, spec):
     scenario = hfvc.load(base, sets)
     result = hfvc.run_scenario(scenario)
     row = evaluate(result, scenario, spec)
-    # the drawn task's kinematic feasibility (ground truth, for the report only: hfvc.feasibility)
-    task = task_feasibility(scenario)
-    row["feasible"] = task.pop("feasible")
-    row.update({f"task.{k}": v for k, v in task.items()})
+    # the drawn task's kinematic feasibility (ground truth, for the report only: hfvc.feasibility):
+    # a property of the draw, so its path starts at the hand's arrival, not at the run's engagement
+    # (0.1-0.2 s later: the check asks up to 8 mm more). An error in it leaves the run's row
+    # intact, with feasibility unknown.
+    try:
+        task = task_feasibility(scenario)
+        row["feasible"] = task.pop("feasible")
+        row.update({f"task.{k}": v for k, v in task.items()})
+    except Exception as e:  # noqa: BLE001 (recorded, never fatal to a finished run)
+        row["feasible"] = None
+        row["task.reason"] = f"error: {type(e).__name__}: {e}"
     row["sim_wall_time"] = float(result["wall_time"])
     row["wall_time"] = time.perf_counter() - t0
     return row
@@ -548,6 +567,16 @@ class SweepDir:
             if m.get("header") != MARKER_HEADER:
                 raise SweepError(f"output folder '{self.path}': its {MARKER} is not an hfvc sweep marker")
             if m.get("spec_sha256") != self.hash:
+                old = m.get("spec") or {}
+                was = {**old.get("set", {}), **old.get("override", {})}
+                now = {**spec.get("set", {}), **spec.get("override", {})}
+                if old and {k: v for k, v in old.items() if k not in ("set", "override")} == \
+                        {k: v for k, v in spec.items() if k not in ("set", "override")}:
+                    diff = sorted(k for k in set(was) | set(now) if was.get(k, "(unset)") != now.get(k, "(unset)"))
+                    raise SweepError(f"output folder '{self.path}': holds this sweep with other fixed values (set: and "
+                                     "--set): " + "; ".join(f"{k}: {was.get(k, '(unset)')!r} there, "
+                                                            f"{now.get(k, '(unset)')!r} now" for k in diff) +
+                                     ". Resume with the same --set, or choose another --out")
                 raise SweepError(f"output folder '{self.path}': holds a sweep of another SWEEP.yaml ({m.get('name')}, "
                                  "or the same file changed since); a sweep resumes only with the same file. "
                                  "Choose another --out")
@@ -686,6 +715,13 @@ def run_sweep(spec_path, out, address=None, workers=None, quiet=False, task=None
     """Runs (or resumes) the sweep. Returns (rows, interrupted). `task` replaces run_sample (tests);
     `overrides` are fixed scenario values ({key: value}: `hfvc sweep --set`)."""
     spec = load_spec(spec_path, overrides)
+    if overrides:
+        import hfvc
+
+        try:  # the --set values alone on the base: their errors named as theirs
+            hfvc.load(spec["base"], dict(overrides))
+        except ValueError as e:
+            raise SweepError(f"--set: {e}") from None
     samples = draw_samples(spec)
     validate_samples(spec, [scenario_sets(s, spec) for s in samples])
     d = SweepDir(out, spec)

@@ -201,9 +201,13 @@ def check_rates(spec, rows):
     out.append(("completed the task (engaged, no stop before its end)", sum(1 for r in rows if r.get("completed") is True), n))
     out.append(("every check", sum(1 for r in rows if r.get("ok") is True), n))
     # the drawn task's kinematic feasibility (hfvc.feasibility; rows of older folders lack it)
-    if any("feasible" in r for r in rows):
-        feasible = [r for r in rows if r.get("feasible") is True]
-        out.append(("kinematically feasible task (hfvc.feasibility)", len(feasible), n))
+    # over the samples whose feasibility is known: a run that did not finish, or a row of an older
+    # folder, has none, and is left out of both (and counted in the first's name)
+    known = [r for r in rows if r.get("feasible") in (True, False)]
+    if known:
+        feasible = [r for r in known if r["feasible"]]
+        unknown = f"; {n - len(known)} unknown, left out" if len(known) < n else ""
+        out.append((f"kinematically feasible task (hfvc.feasibility{unknown})", len(feasible), len(known)))
         out.append(("every check, over the feasible tasks", sum(1 for r in feasible if r.get("ok") is True), len(feasible)))
     return [(name, k, m, *wilson(k, m)) for name, k, m in out]
 
@@ -264,7 +268,8 @@ def write_report(d, spec, rows):
         f"<p>Base scenario <code>{e(spec['base'])}</code>; {len(rows)} of {spec['samples']} samples done; "
         f"master seed {spec['seed']}.</p>",
         (f"<p>Fixed for every sample (<code>set:</code> and <code>--set</code>): <code>"
-         f"{e(', '.join(f'{k}={v}' for k, v in spec['set'].items()))}</code></p>") if spec["set"] else "",
+         f"{e(', '.join(f'{k}={v}' for k, v in {**spec['set'], **spec.get('override', {})}.items()))}</code></p>")
+        if spec["set"] or spec.get("override") else "",
         "<h2>Success rates (95 % Wilson interval)</h2><table><tr><th>check</th><th>passed</th><th>rate</th>"
         "<th>95 % interval</th></tr>",
     ]

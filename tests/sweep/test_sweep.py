@@ -140,15 +140,29 @@ def test_set_fixes_a_scenario_value_for_every_sample_and_is_part_of_the_sweep(tm
     s0 = sweep.draw_samples(fixed)[0]
     assert s0["controller.control.K_PN"] == [5, 5, 5, 5, 50, 50, 50]
     assert "controller.control.K_PN=[5, 5, 5, 5, 50, 50, 50]" in sweep.replay_command(fixed, sweep.scenario_sets(s0, fixed))
+    # on a sampled key: the drawn value replaced after the draws, every other key as drawn
+    spec2 = spec_file(tmp_path, "s2.yaml", sample={"camera.seed": "seed", "plant.seed": "seed",
+                                                   "human.stiffness": {"dist": "uniform", "low": 200, "high": 900}},
+                      derived={"p": {"kind": "posture", "margin": 0.3}})
+    a = sweep.draw_samples(sweep.load_spec(spec2))
+    b = sweep.draw_samples(sweep.load_spec(spec2, {"human.stiffness": 450.0}))
+    assert [x["human.stiffness"] for x in b] == [450.0] * 4 and len({x["human.stiffness"] for x in a}) == 4
+    assert [{k: v for k, v in x.items() if k != "human.stiffness"} for x in a] == \
+        [{k: v for k, v in x.items() if k != "human.stiffness"} for x in b]
     for args, message in [(["K_PN"], "--set: expected KEY=VALUE, e.g. controller.control.K_PN=5 (got 'K_PN')"),
-                          (["camera.seed=3"], "--set camera.seed: the sweep samples this key"),
+                          (["robot.q0=[0, 0, 0, 1, 0, 0, 0]"], "--set robot.q0=[0, 0, 0, 1, 0, 0, 0]: a derived key"),
                           (["controller.control.K_PN=[5"], "--set controller.control.K_PN: the value '[5' is not valid YAML")]:
-        r = cli("sweep", p, "--out", tmp_path / "out", "--set", *args)
+        r = cli("sweep", spec2 if "q0" in args[0] else p, "--out", tmp_path / "out", "--set", *args)
         assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     # a value out of range: the error of hfvc validate, before any run
     r = cli("sweep", p, "--out", tmp_path / "out", "--set", "controller.control.K_PN=-1")
-    assert r.returncode == 2 and "controller.control.K_PN" in r.stderr and "(got -1" in r.stderr, r.stderr
+    assert r.returncode == 2 and "--set: " in r.stderr and "controller.control.K_PN" in r.stderr and "(got -1" in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()
+    # a folder begun with other fixed values names them (the marker is written before any run)
+    d = sweep.SweepDir(tmp_path / "begun", fixed)
+    with pytest.raises(sweep.SweepError, match=r"other fixed values .*controller.control.K_PN: \[5, 5, 5, 5, 50, 50, 50\] "
+                                               r"there, '\(unset\)' now"):
+        sweep.SweepDir(d.path, plain)
 
 
 # ------------------------------------------------------------------ sampling
