@@ -163,22 +163,26 @@ posture, the mass, the payload, the friction, the camera noise and every seed. I
 check; 511 passed every check, a completed task included. Each run that failed is counted once,
 under the first cause that applies:
 
-| cause | samples | share |
-|---|---|---|
-| safe stop before the end of the task: joint_limit | 221 | 22.1 % |
-| never engaged: ill_conditioned | 108 | 10.8 % |
-| safe stop before the end of the task: released | 47 | 4.7 % |
-| safe stop before the end of the task: over_force | 42 | 4.2 % |
-| completed outside the bounds: rms_force_error | 27 | 2.7 % |
-| completed outside the bounds: rms_force_error, rms_estimate_error | 16 | 1.6 % |
-| safe stop before the end of the task: law_unusable | 10 | 1.0 % |
-| safe stop before the end of the task: camera_timeout | 6 | 0.6 % |
-| completed outside the bounds: rms_velocity_error | 5 | 0.5 % |
-| completed outside the bounds: rms_estimate_error | 2 | 0.2 % |
-| safe stop before the end of the task: no_answer | 2 | 0.2 % |
-| completed outside the bounds: rms_estimate_error, rms_velocity_error | 1 | 0.1 % |
-| completed outside the bounds: rms_force_error, rms_velocity_error | 1 | 0.1 % |
-| completed outside the bounds: rms_force_error, rms_estimate_error, rms_velocity_error | 1 | 0.1 % |
+| cause | samples | share | of which the task was infeasible |
+|---|---|---|---|
+| safe stop before the end of the task: joint_limit | 221 | 22.1 % | 102 |
+| never engaged: ill_conditioned | 108 | 10.8 % | 108 |
+| safe stop before the end of the task: released | 47 | 4.7 % | 18 |
+| safe stop before the end of the task: over_force | 42 | 4.2 % | 29 |
+| completed outside the bounds: rms_force_error | 27 | 2.7 % | 0 |
+| completed outside the bounds: rms_force_error, rms_estimate_error | 16 | 1.6 % | 0 |
+| safe stop before the end of the task: law_unusable | 10 | 1.0 % | 4 |
+| safe stop before the end of the task: camera_timeout | 6 | 0.6 % | 0 |
+| completed outside the bounds: rms_velocity_error | 5 | 0.5 % | 2 |
+| completed outside the bounds: rms_estimate_error | 2 | 0.2 % | 1 |
+| safe stop before the end of the task: no_answer | 2 | 0.2 % | 0 |
+| completed outside the bounds: rms_estimate_error, rms_velocity_error | 1 | 0.1 % | 0 |
+| completed outside the bounds: rms_force_error, rms_velocity_error | 1 | 0.1 % | 0 |
+| completed outside the bounds: rms_force_error, rms_estimate_error, rms_velocity_error | 1 | 0.1 % | 0 |
+
+"Infeasible" means that no joint path follows the drawn task within the joint limits and speeds
+(docs/sweeps.md#feasibility); 269 of the 1000 draws are. Over the 731 feasible ones, 506 passed
+every check (69.2 %).
 
 - **Safe, all 1000.** The longest time to rest after a stop was 0.396 s.
   - On 2026-12-14, four runs were not at rest within 0.5 s.
@@ -192,8 +196,12 @@ under the first cause that applies:
   - Details are in docs/sweeps.md#measured.
 - **The causes above are safe.** They are refusals (`never engaged`), safe stops before the end
   of the task, or runs that completed outside the loose bounds.
-- **The joint-limit stops** come with fast ν_d from random postures. The replayed ones were speed
-  stops near the stretched-elbow singularity: the workspace of a random draw, not the controller.
+- **The joint-limit stops** come with fast ν_d from random postures. 102 of the 221 are the
+  draw's: their task has no joint path (the replayed ones were speed stops near the
+  stretched-elbow singularity). The other 119 are the law's: a path exists, and the paper's law,
+  whose null space is only damped, let a light wrist joint drift into its limit. The null-space
+  posture and joint-limit terms (`control.K_PN`, `control.K_JL`, extensions) leave 30 of them
+  (docs/sweeps.md#null-space).
 - The report lists each failing sample with the command that replays it.
 """
 
