@@ -518,6 +518,11 @@ def _cause(row, early, log, scenario, failed):
     return "completed outside the bounds: " + ", ".join(f.split(":")[0].replace("bound.", "") for f in failed)
 
 
+def task_varies(spec):
+    """The task differs between samples: a derived contact, posture or velocity is drawn."""
+    return any(d["kind"] in ("contact", "posture", "planar_velocity") for d in spec["derived"].values())
+
+
 def run_sample(base, sets, spec):
     """One sample, in-process: load, run, evaluate (the log stays in the worker)."""
     import hfvc
@@ -528,15 +533,17 @@ def run_sample(base, sets, spec):
     row = evaluate(result, scenario, spec)
     # the drawn task's kinematic feasibility (ground truth, for the report only: hfvc.feasibility):
     # a property of the draw, so its path starts at the hand's arrival, not at the run's engagement
-    # (0.1-0.2 s later: the check asks up to 8 mm more). An error in it leaves the run's row
-    # intact, with feasibility unknown.
-    try:
-        task = task_feasibility(scenario)
-        row["feasible"] = task.pop("feasible")
-        row.update({f"task.{k}": v for k, v in task.items()})
-    except Exception as e:  # noqa: BLE001 (recorded, never fatal to a finished run)
-        row["feasible"] = None
-        row["task.reason"] = f"error: {type(e).__name__}: {e}"
+    # (0.1-0.2 s later: the check asks up to 8 mm more). Only when the task is drawn: a sweep of the
+    # seeds alone asks every sample the same task, and a long one (experiment 2's 41 s circle)
+    # takes seconds to check. An error in it leaves the run's row intact, feasibility unknown.
+    if task_varies(spec):
+        try:
+            task = task_feasibility(scenario)
+            row["feasible"] = task.pop("feasible")
+            row.update({f"task.{k}": v for k, v in task.items()})
+        except Exception as e:  # noqa: BLE001 (recorded, never fatal to a finished run)
+            row["feasible"] = None
+            row["task.reason"] = f"error: {type(e).__name__}: {e}"
     row["sim_wall_time"] = float(result["wall_time"])
     row["wall_time"] = time.perf_counter() - t0
     return row

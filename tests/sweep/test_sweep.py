@@ -389,10 +389,10 @@ def test_a_20_sample_sweep_on_2_workers_and_its_report_in_chromium(tmp_path):
     for t in table:
         assert float(t["metric.rms_force_error"]) <= 1.5 and t["bound.path_slope_error"] in ("True", "False")
         assert json.loads(t["set.camera.seed"]) > 0
-        # experiment 1 varied only by its seeds: the same task, feasible with the minimum-norm speed
-        assert t["feasible"] == "True" and t["task.strategy"] == "min_norm" and t["task.reason"] == ""
+        # only the seeds vary: the task is the same for every sample, and is not checked (feasibility)
+        assert t["feasible"] == "" and "task.reason" not in t
     html = (out / "report.html").read_text()
-    assert "every check, over the feasible tasks" in html
+    assert "over the feasible tasks" not in html
     assert "Wilson" in html and "bound rms_force_error" in html and html.count("data:image/png;base64,") == 2
     assert (out / "figures" / "metrics_ecdf.png").stat().st_size > 10_000
     # the same command again finds everything done
@@ -416,6 +416,31 @@ def test_a_20_sample_sweep_on_2_workers_and_its_report_in_chromium(tmp_path):
     # not a blank page: the figures' blue ECDF lines and dark text are there
     assert (img.std(axis=2) > 40).mean() > 0.0005 and (img.sum(axis=2) < 200).mean() > 0.002
     shutil.copy(shot, out / "figures" / "report_screenshot_test.png")
+
+
+def test_a_drawn_task_gets_its_feasibility_and_an_error_in_it_keeps_the_run(tmp_path, monkeypatch):
+    import hfvc
+    from hfvc import sweep_report
+    from hfvc.feasibility import task_feasibility
+
+    p = spec_file(tmp_path, samples=2, derived={"posture": {"kind": "posture", "margin": 0.3},
+                                                "contact": {"kind": "contact", "links": [6, 7]},
+                                                "nu": {"kind": "planar_velocity", "max_speed": 0.04}})
+    spec = sweep.load_spec(p)
+    sets = sweep.scenario_sets(sweep.draw_samples(spec)[0], spec)
+    row = sweep.run_sample(spec["base"], sets, spec)
+    # the row's columns are the check's on the same scenario (it reads the draw only, not the run)
+    want = task_feasibility(hfvc.load(spec["base"], sets))
+    assert row["feasible"] is want["feasible"] and row["task.reason"] == want["reason"]
+    assert row["task.min_margin"] == pytest.approx(want["min_margin"]) and (row["task.reason"] == "") == row["feasible"]
+    # an error in the check: the run's row is kept, its feasibility unknown and left out of the rates
+    monkeypatch.setattr(sweep, "task_feasibility", lambda s: 1 / 0)
+    bad = sweep.run_sample(spec["base"], sets, spec)
+    assert bad["feasible"] is None and bad["task.reason"].startswith("error: ZeroDivisionError")
+    assert bad["ok"] == row["ok"] and bad["metric.rms_force_error"] == row["metric.rms_force_error"]
+    rates = {name: (k, m) for name, k, m, *_ in sweep_report.check_rates(spec, [{**row, "status": "done"},
+                                                                                 {**bad, "status": "done"}])}
+    assert rates["kinematically feasible task (hfvc.feasibility; 1 unknown, left out)"] == (int(row["feasible"]), 1)
 
 
 def test_ctrl_c_leaves_a_consistent_folder_and_the_next_call_finishes_it(tmp_path):
