@@ -196,12 +196,12 @@ every check (69.2 %).
   - Details are in docs/sweeps.md#measured.
 - **The causes above are safe.** They are refusals (`never engaged`), safe stops before the end
   of the task, or runs that completed outside the loose bounds.
-- **The joint-limit stops** come with fast ν_d from random postures. 102 of the 221 are the
-  draw's: their task has no joint path (the replayed ones were speed stops near the
-  stretched-elbow singularity). The other 119 are the law's: a path exists, and the paper's law,
-  whose null space is only damped, let a light wrist joint drift into its limit. The null-space
-  posture and joint-limit terms (`control.K_PN`, `control.K_JL`, extensions) leave 30 of them
-  (docs/sweeps.md#null-space).
+- **The joint-limit stops** come with fast ν_d from random postures. 102 of the 221 have a task
+  with no joint path (the replayed ones were speed stops near the stretched-elbow singularity);
+  in 54 of them, though, the run stopped before the point where that path fails. The other 119
+  are the law's: a path exists, and the paper's law, whose null space is only damped, still
+  stopped on a limit. The null-space posture and joint-limit terms (`control.K_PN`,
+  `control.K_JL`, extensions) leave 30 of them (docs/sweeps.md#null-space).
 - The report lists each failing sample with the command that replays it.
 """
 
