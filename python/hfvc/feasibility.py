@@ -23,8 +23,7 @@ smarter planner might still find a path (docs/sweeps.md#feasibility).
 
 A diagnostic beside it, `law_inverse_*`: the same path resolved with the hybrid law's own inverse,
 J_c^# = M^-1 J_c^T (J_c M^-1 J_c^T)^-1, null space at rest (the nominal model: no mass error, no
-payload). It minimises the
-kinetic energy, so the light wrist joints take most of the motion.
+payload). It minimises the kinetic energy, so the light wrist joints take most of the motion.
 """
 from __future__ import annotations
 
@@ -47,6 +46,13 @@ def _kin(hfvc, model, data, link, point, q):
     return np.asarray(data.x_c), np.asarray(data.J_c)
 
 
+def _margin(q, lo, hi):
+    """(the smallest distance of a joint to its limits [rad], that joint's index)."""
+    d = np.minimum(q - lo, hi - q)
+    j = int(np.argmin(d))
+    return float(d[j]), j
+
+
 def _manipulability(J):
     return math.sqrt(max(np.linalg.det(J @ J.T), 0.0))
 
@@ -60,11 +66,10 @@ def _follow(hfvc, model, data, link, point, q0, path, strategy, margin, speed_ca
         p, J = _kin(hfvc, model, data, link, point, q)
         err = np.linalg.norm(p_star - p)
         sigma = np.linalg.svd(J, compute_uv=False)[-1]
-        m = float(np.min(np.minimum(q - lo, hi - q)))
+        m, j = _margin(q, lo, hi)
         worst["min_margin"] = min(worst["min_margin"], m)
         worst["min_sigma"] = min(worst["min_sigma"], float(sigma))
         if not m >= margin:  # (NaN fails too)
-            j = int(np.argmin(np.minimum(q - lo, hi - q)))
             return False, f"joint {j + 1} within {margin:g} rad of its limit at t = {t:.2f} s", t, worst
         if not err <= MAX_PATH_ERROR:
             return False, f"the point is {1e3 * err:.1f} mm off the path at t = {t:.2f} s", t, worst
@@ -92,19 +97,16 @@ def _follow(hfvc, model, data, link, point, q0, path, strategy, margin, speed_ca
                            f"sigma_min {100 * sigma:.1f} cm"), t, worst
         q = q + STEP * dq
     # the last step's end
-    m = float(np.min(np.minimum(q - lo, hi - q)))
+    m, j = _margin(q, lo, hi)
     worst["min_margin"] = min(worst["min_margin"], m)
     if not m >= margin:
-        j = int(np.argmin(np.minimum(q - lo, hi - q)))
         return False, f"joint {j + 1} within {margin:g} rad of its limit at the end", path[-1][0], worst
     return True, "", path[-1][0] if path else 0.0, worst
 
 
-def task_feasibility(scenario, t_engage=None):
+def task_feasibility(scenario):
     """{feasible, reason, strategy, min_margin, max_speed_ratio, min_sigma, sigma0, law_inverse_*}
-    of the scenario's task (see the module's doc); reason is "" when feasible. The path starts at
-    `t_engage` [s] (when the reference starts: the run's engagement, if it engaged), else at the
-    hand's arrival."""
+    of the scenario's task (see the module's doc); reason is "" when feasible."""
     import hfvc
 
     model = scenario.model
@@ -121,10 +123,10 @@ def task_feasibility(scenario, t_engage=None):
     if sigma0 < float(sup.min_engage_sigma):
         out.update(reason=f"sigma_min(J_c(q0)) = {100 * sigma0:.1f} cm < min_engage_sigma "
                           f"{100 * float(sup.min_engage_sigma):.1f} cm: the posture may not engage",
-                   min_margin=float(np.min(np.minimum(q0 - lo, hi - q0))), max_speed_ratio=0.0, min_sigma=sigma0)
+                   min_margin=_margin(q0, lo, hi)[0], max_speed_ratio=0.0, min_sigma=sigma0)
         return out
     ht = scenario.human_times
-    t0 = ht["t_approach"] + ht["approach_time"] if t_engage is None else float(t_engage)
+    t0 = ht["t_approach"] + ht["approach_time"]  # the hand's arrival: a property of the draw alone
     t1 = min(ht["t_extra_push"], ht["t_release"], scenario.duration)
     # the controller's own frame on the push direction (its parameters: the fallback axis too)
     fp = scenario.controller.frame

@@ -248,12 +248,13 @@ def load_spec(path, overrides=None):
                 raise SweepError(f"maps: '{k}' is not a sampled key; the sampled keys are: {', '.join(sorted(sampled))}")
     spec["maps"] = maps
     derived_out = sampled - set(spec["sample"])
+    # sampled keys that a derived draw reads: replacing them after the draws would break the draw
+    read = {"robot.q0"} if any(d["kind"] == "contact" for d in spec["derived"].values()) else set()
+    read |= {key for d in spec["derived"].values() if d["kind"] == "scale" for key in d["keys"]}
     for k, v in (overrides or {}).items():
         if k in derived_out or k.split("[")[0] in derived_out:
             raise SweepError(f"--set {k}={v!r}: a derived key (drawn together with others, so it cannot be fixed "
                              f"alone); the derived keys are: {', '.join(sorted(derived_out))}")
-        read = {"robot.q0"} if any(d["kind"] == "contact" for d in spec["derived"].values()) else set()
-        read |= {key for d in spec["derived"].values() if d["kind"] == "scale" for key in d["keys"]}
         if k in spec["sample"] and k in read:
             raise SweepError(f"--set {k}={v!r}: a derived key is drawn from this sampled key's value, so it cannot be "
                              "replaced after the draws; set it in the file's set: instead of sampling it")

@@ -200,8 +200,7 @@ def check_rates(spec, rows):
     out.append(("engaged", sum(1 for r in rows if r.get("engaged") is True), n))
     out.append(("completed the task (engaged, no stop before its end)", sum(1 for r in rows if r.get("completed") is True), n))
     out.append(("every check", sum(1 for r in rows if r.get("ok") is True), n))
-    # the drawn task's kinematic feasibility (hfvc.feasibility; rows of older folders lack it)
-    # over the samples whose feasibility is known: a run that did not finish, or a row of an older
+    # the drawn task's kinematic feasibility (hfvc.feasibility), over the samples whose feasibility is known: a run that did not finish, or a row of an older
     # folder, has none, and is left out of both (and counted in the first's name)
     known = [r for r in rows if r.get("feasible") in (True, False)]
     if known:
