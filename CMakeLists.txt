@@ -42,6 +42,7 @@ endif()
 add_library(hfvc
   src/model/robot_model.cpp
   src/observer/residual_observer.cpp
+  src/observer/gravity_fit.cpp
   src/estimator/force_estimator.cpp
   src/frame/task_frame.cpp
   src/controller/contact_stiffness.cpp

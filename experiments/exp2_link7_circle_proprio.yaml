@@ -13,7 +13,11 @@ dt: 0.001   # control period [s]: the Pipeline's, the plant's and the localizer'
 controller:
   # The residual takes its momentum from a lag-free central difference of q (one sample late):
   # the filtered encoder velocity lags ~2 ms, which the -J^T F_hat cancellation feeds back.
-  observer: {gain: 50, velocity: central_difference, torque: measured, use_robot_gravity: true, tare_time: 0.2}
+  # gravity_fit (an extension, docs/method.md#gravity-fit): the 5 % mass error's gravity, fitted
+  # to the start-up tare. Without it, the velocity RMS was 3.0-3.2 mm/s at 3 of 20 seed triples
+  # (bound 3 mm/s), once the tare stopped keeping 10 % of the bias (2026-12-18); with it 2.7.
+  observer: {gain: 50, velocity: central_difference, torque: measured, use_robot_gravity: true, tare_time: 0.2,
+             gravity_fit: {load: true, scale: true}}
   # K_PN: null-space posture stiffness toward q at engagement (an extension, docs/method.md):
   # with damping alone the wrist drifts over the 4 laps, and joint 6 crossed its limit.
   control: {k_f: 5.8, k_df: 18.5, K_nu: [42, 42], K_nu_i: [155, 155], K_N: 15, K_PN: 5}

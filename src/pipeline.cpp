@@ -31,18 +31,20 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params, double dt)
                 !params_.observer.use_robot_gravity || !params_.robot_compensates_gravity},
       data_(model),
       observer_(model.n(), params_.observer, dt),
+      gravity_fit_(model.n(), params_.observer.gravity_fit),
       estimator_(model.n(), params_.estimator),
       frame_(params_.frame),
       // |F_hat| lags the contact force by the residual's filter; the stiffness fit lags y_f' alike
       controller_(model.n(), params_.control, dt, params_.observer.gain.minCoeff(), !params_.robot_compensates_gravity,
                   model.positionLower(), model.positionUpper()),
       supervisor_(params_.supervisor, dt),
-      obs_state_(observer_.makeState()) {
+      obs_state_(observer_.makeState()),
+      fit_state_(gravity_fit_.makeState()) {
   if (params_.localization.source != ContactSource::kCamera)
     localizer_.emplace(model, params_.localization.proprioceptive);
   const int n = model.n();
   out_.tau = Eigen::VectorXd::Zero(n);
-  tau_in_ = beta_ = g_used_ = q_hold_ = q_brake_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
+  tau_in_ = beta_ = g_used_ = g_residual_ = q_hold_ = q_brake_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
   // >= 0: the rule hold.brake_gain <= hold.damping (validated above)
   brake_lead_ = ((params_.hold.damping.array() - params_.hold.brake_gain) / params_.hold.stiffness.array()).matrix();
   fix_mean_ = Eigen::Matrix3Xd::Zero(3, n);
@@ -52,6 +54,8 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params, double dt)
 
 void Pipeline::reset() noexcept {
   observer_.clear(obs_state_);  // the tare runs again on the next update()
+  gravity_fit_.clear(fit_state_);  // and the gravity fit after it
+  fit_pending_ = true;
   controller_.reset(ctrl_state_, q_hold_);
   supervisor_.reset(sup_state_);
   frame_state_ = TaskFrameState{};
@@ -155,16 +159,33 @@ void Pipeline::updateResidual(const Measurements& meas) noexcept {
   computeDynamics(model_, data_, q, meas.dq, dynamics_);
 
   g_used_ = params_.observer.use_robot_gravity ? meas.g_robot : data_.g;
+  // the gravity the model lacks, as fitted at the tare pose: its change since then
+  g_residual_ = g_used_;
+  if (fit_state_.fitted) {
+    computeLoadGravityRegressor(model_, data_, q);
+    gravity_fit_.evaluate(fit_state_, g_used_, data_.Y_load);
+    g_residual_ += fit_state_.dg;
+    g_residual_ -= fit_state_.dg0;
+  }
   if (params_.observer.torque == ObserverTorque::kMeasured)
     tau_in_ = meas.tau_msr;  // torque over (t_{k-1}, t_k]
   else
     tau_in_ = tau_applied_prev_;
   if (central) {
-    observer_.updateDelayed(obs_state_, q, data_.M, tau_in_, g_used_, data_.CTdq);
+    observer_.updateDelayed(obs_state_, q, data_.M, tau_in_, g_residual_, data_.CTdq);
   } else {
-    beta_ = data_.CTdq - g_used_;
+    beta_ = data_.CTdq - g_residual_;
     observer_.subtractFriction(meas.dq, beta_);
     observer_.update(obs_state_, data_.p, tau_in_, beta_);
+  }
+  if (!gravity_fit_.enabled()) return;
+  if (!obs_state_.tared) {  // not yet, or the observer forgot its bias (a refused sample)
+    if (!fit_pending_) gravity_fit_.clear(fit_state_);
+    fit_pending_ = true;
+  } else if (fit_pending_) {  // the tare has just completed, at rest: fit to its bias here
+    computeLoadGravityRegressor(model_, data_, q);
+    gravity_fit_.fit(fit_state_, obs_state_.bias, g_used_, data_.Y_load);
+    fit_pending_ = false;
   }
 }
 
@@ -362,6 +383,7 @@ void Pipeline::commandTorque(Mode mode, const Measurements& meas) noexcept {
       holdTorque(meas.q, meas.dq, q_hold_);
       break;
   }
+  if (fit_state_.fitted) out_.tau += fit_state_.dg;  // the gravity the model lacks, as fitted
   out_.mode = sup_state_.mode;
   out_.stop_reason = sup_state_.stop_reason;
 }

@@ -199,3 +199,37 @@ TEST_F(ModelTest, ContactValidationNamesTheProblem) {
 }
 
 }  // namespace
+
+// Y_load [m, m c] is the gravity torque of a point load on the last link: rnea(q, 0, 0) of a
+// Pinocchio copy with the load added, minus the model's g(q). It leaves the state of the last
+// computeDynamics call alone (its own Pinocchio workspace): the contact kinematics after it are
+// bitwise those before it.
+TEST_F(ModelTest, LoadGravityRegressorIsTheGravityOfAPointLoad) {
+  const int n = model.n();
+  pinocchio::Model pm = model.pinocchio();
+  pinocchio::Data pd(pm);
+  const Eigen::VectorXd zero = Eigen::VectorXd::Zero(n);
+  double worst = 0.0;
+  for (int trial = 0; trial < 50; ++trial) {
+    const double m = 0.2 + 0.4 * (trial % 3);
+    const Eigen::Vector3d c = randomPoint() - Eigen::Vector3d(0, 0, 0.1);
+    pinocchio::Model loaded = pm;
+    loaded.inertias[static_cast<std::size_t>(n)] += pinocchio::Inertia(m, c, Eigen::Matrix3d::Zero());
+    pinocchio::Data ld(loaded);
+    const Eigen::VectorXd q = randomQ(), dq = randomV();
+    computeDynamics(model, data, q, dq);
+    const ContactPoint cp{6, randomPoint()};
+    computeContactKinematics(model, data, cp);
+    const Eigen::Vector3d xdot = data.xdot_c, acc = data.dJc_dq;
+    computeLoadGravityRegressor(model, data, q);
+    const Eigen::VectorXd expected = pinocchio::rnea(loaded, ld, q, zero, zero) - data.g;
+    Eigen::Vector4d theta;
+    theta << m, m * c;
+    worst = std::max(worst, (data.Y_load * theta - expected).cwiseAbs().maxCoeff() / expected.cwiseAbs().maxCoeff());
+    computeContactKinematics(model, data, cp);
+    ASSERT_EQ(data.xdot_c, xdot);
+    ASSERT_EQ(data.dJc_dq, acc);
+  }
+  EXPECT_LT(worst, 1e-12);
+  RecordProperty("worst_relative_error", std::to_string(worst));
+}

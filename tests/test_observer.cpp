@@ -178,6 +178,31 @@ TEST_F(ObserverTest, TaringRemovesAConstantBiasMeasuredAtRest) {
   EXPECT_LT(s.r.norm(), 1e-3 * offset.norm());
 }
 
+// The start-up tare: r starts at 0 and reaches a constant bias as 1 - exp(-K_I t). Averaged from
+// the first sample, 0.2 s at 50/s kept 1 - 1/(K_I tare_time) = 90 % of it, and r carried the
+// other 10 % from then on (0.5 N m on the realistic experiment 1's joint 2). It now waits
+// 5 / K_I before averaging: what is left is e^-5 (1 - e^-10) / 10 = 0.07 % of the bias.
+TEST_F(ObserverTest, TheStartUpTareWaitsForTheResidualToSettle) {
+  ResidualObserverParams p = gains(Eigen::VectorXd::Constant(7, 50.0));
+  p.tare_time = 0.2;
+  const ResidualObserver obs(7, p, kDt);
+  EXPECT_EQ(obs.tareSamples(), 100 + 200);
+  auto s = obs.makeState();
+  plant.q = q0;
+  plant.dq.setZero();
+  const Eigen::VectorXd offset = (Eigen::VectorXd(7) << 0.8, -1.1, 0.3, 0.5, -0.2, 0.15, 0.05).finished();
+  computeDynamics(model, data, plant.q, plant.dq);
+  const Eigen::VectorXd tau = data.g;
+  for (int k = 0; k < obs.tareSamples(); ++k) {
+    ASSERT_FALSE(obs.ready(s)) << "sample " << k;
+    observe(obs, s, tau + offset);
+    plant.step(tau, kDt);
+  }
+  ASSERT_TRUE(obs.ready(s));
+  EXPECT_LT((s.bias + offset).norm(), 1e-3 * offset.norm());
+  EXPECT_LT(s.r.norm(), 1e-3 * offset.norm());
+}
+
 // The friction model (docs/method.md#friction): a plant whose joints lose exactly
 // tau_f(dq) = c tanh(dq / s) + b dq leaves that torque in the residual of a torque signal taken
 // before friction, and the model removes it (what is left: the friction's change within a sample,

@@ -2,6 +2,8 @@
 // (500 N/m, 10 N s/m) pressing along a fixed direction at a point of link 6.
 #include "support/rig.hpp"
 
+#include <pinocchio/algorithm/rnea.hpp>
+
 #include <gtest/gtest.h>
 
 #include <random>
@@ -463,4 +465,77 @@ TEST(Pipeline, BrakeStopsTheArmAgainstAnUnmodelledLoad) {
   EXPECT_LT((rig.pipe.output().x_c - x_stop).norm(), 0.01) << "travel from the stop [m]";
   RecordProperty("worst_speed_after_0_25_s_mps", std::to_string(worst_late));
   RecordProperty("travel_m", std::to_string((rig.pipe.output().x_c - x_stop).norm()));
+}
+
+// The gravity fit (docs/method.md#gravity-fit). The plant carries gravity the model lacks: every
+// link 8 % heavier and a 0.8 kg load at (0.02, -0.01, 0.06) m on link 7 (the truth: a Pinocchio
+// copy with that mismatch). The pipeline holds the arm through its tare; then the test's own
+// computed-torque loop (with the truth) moves it by 0.3 rad per joint to a second pose and holds
+// it there, while the pipeline only observes. Without the fit the residual at the second pose
+// carries the change of the missing gravity; with the fit only what one pose cannot identify.
+TEST(Pipeline, TheGravityFitRemovesTheMissingGravityAwayFromTheTarePose) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  pinocchio::Model pm = model.pinocchio();
+  for (std::size_t k = 1; k < pm.inertias.size(); ++k) {
+    const auto& I = pm.inertias[k];
+    pm.inertias[k] = pinocchio::Inertia(I.mass() * 1.08, I.lever(), I.inertia().matrix() * 1.08);
+  }
+  const Eigen::Vector3d com(0.02, -0.01, 0.06);
+  pm.inertias[7] += pinocchio::Inertia(0.8, com, Eigen::Matrix3d::Zero());
+  pinocchio::Data pd(pm);
+  const Eigen::VectorXd zero = Eigen::VectorXd::Zero(7);
+  const Eigen::VectorXd dq1 = (Eigen::VectorXd(7) << 0.3, -0.3, 0.3, 0.3, 0.3, -0.3, 0.3).finished();
+  double r_at_q1[2] = {0, 0}, sag[2] = {0, 0};
+  for (int fit = 0; fit < 2; ++fit) {
+    PipelineParams p = PipelineParams::defaults(7);
+    p.observer.gravity_fit.load = p.observer.gravity_fit.scale = fit == 1;
+    test::Rig rig(model, p, kQ0);
+    RobotData truth_data(model);
+    ControlReference ref;
+    auto missing = [&](const Eigen::VectorXd& q) {  // g_true - g_model
+      return Eigen::VectorXd(pinocchio::rnea(pm, pd, q, zero, zero) - rig.plant.gravity(q));
+    };
+    const int T = 3000;  // cycles of the move (3 s)
+    for (int k = 0; k < 6000; ++k) {
+      rig.meas.q = rig.plant.q;
+      rig.meas.dq = rig.plant.dq;
+      rig.meas.tau_msr = rig.tau_applied;
+      rig.meas.g_robot = rig.plant.gravity(rig.plant.q);
+      const PipelineOutput& out = rig.pipe.update(rig.meas, ref);
+      ASSERT_NE(out.mode, Mode::kEngaged);
+      if (k < 1000) {  // the pipeline holds the arm, and tares (and fits) at rest
+        rig.tau_applied = out.tau + rig.meas.g_robot;
+        if (k == 999) sag[fit] = (rig.plant.q - kQ0).norm();
+      } else {  // the test moves it, knowing the truth, on a smooth path to kQ0 + dq1
+        const double s = ramp((k - 1000) * 1e-3, T * 1e-3), ds = rampRate((k - 1000) * 1e-3, T * 1e-3);
+        const Eigen::VectorXd q_d = kQ0 + s * dq1, dq_d = ds * dq1;
+        computeDynamics(model, truth_data, rig.plant.q, rig.plant.dq);
+        const Eigen::VectorXd acc = 100.0 * (q_d - rig.plant.q) + 20.0 * (dq_d - rig.plant.dq);
+        rig.tau_applied = truth_data.M * acc + truth_data.Cdq + rig.meas.g_robot + missing(rig.plant.q);
+      }
+      rig.plant.step(rig.tau_applied - missing(rig.plant.q), rig.pipe.dt(), rig.substeps);
+    }
+    r_at_q1[fit] = rig.pipe.observerState().r.norm();
+    const GravityFitState& f = rig.pipe.gravityFit();
+    EXPECT_EQ(f.fitted, fit == 1);
+    EXPECT_FALSE(f.rejected);
+    if (fit == 1) {
+      // one pose separates the two (their torque patterns differ): measured 0.0813 and 0.791 kg
+      EXPECT_NEAR(f.scale, 0.08, 0.005);
+      EXPECT_NEAR(f.mass, 0.8, 0.03);
+      RecordProperty("fitted_scale", std::to_string(f.scale));
+      RecordProperty("fitted_mass_kg", std::to_string(f.mass));
+      std::printf("fitted scale %.4f mass %.4f moment %.4f %.4f %.4f (true 0.08, 0.8, %.4f %.4f %.4f)\n", f.scale, f.mass,
+                  f.moment[0], f.moment[1], f.moment[2], 0.8 * com[0], 0.8 * com[1], 0.8 * com[2]);
+    }
+  }
+  std::printf("|r| at the second pose: %.4f without, %.4f with the fit; sag %.2e, %.2e rad\n", r_at_q1[0], r_at_q1[1],
+              sag[0], sag[1]);
+  // measured: 1.66 N m without, 0.16 with (the load's offset along gravity at kQ0 is not seen);
+  // the hold's sag at the tare pose 0.066 rad without, 0.0022 with
+  EXPECT_GT(r_at_q1[0], 1.0);
+  EXPECT_LT(r_at_q1[1], 0.15 * r_at_q1[0]);
+  EXPECT_LT(sag[1], 0.1 * sag[0]);
+  RecordProperty("r_norm_without_fit", std::to_string(r_at_q1[0]));
+  RecordProperty("r_norm_with_fit", std::to_string(r_at_q1[1]));
 }

@@ -127,6 +127,18 @@ TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationInAnyMode) {
   expectEveryMode(allocations, cycles);
 }
 
+// The gravity fit (docs/method.md#gravity-fit): fitted once at the end of the tare, then its
+// regressor and dg in every cycle.
+TEST(RealTimeGravityFit, UpdateMakesNoHeapAllocationInAnyMode) {
+  PipelineParams p = PipelineParams::defaults(7);
+  p.observer.gravity_fit.load = true;
+  p.observer.gravity_fit.scale = true;
+  long allocations = 0;
+  int cycles[5];
+  runCountedLoop(p, allocations, cycles);
+  expectEveryMode(allocations, cycles);
+}
+
 INSTANTIATE_TEST_SUITE_P(EveryResidualInput, RealTime,
                          ::testing::Combine(::testing::Values(ObserverVelocity::kMeasured, ObserverVelocity::kCentralDifference),
                                             ::testing::Values(ObserverTorque::kMeasured, ObserverTorque::kCommanded)),

@@ -216,6 +216,8 @@ class Pipeline {
   const RobotModel& model() const { return model_; }
   const RobotData& data() const { return data_; }
   const ResidualObserverState& observerState() const { return obs_state_; }
+  /// The gravity fit to the start-up tare (observer.gravity_fit; docs/method.md#gravity-fit).
+  const GravityFitState& gravityFit() const { return fit_state_; }
   const HybridController& controller() const { return controller_; }
   const HybridControllerState& controllerState() const { return ctrl_state_; }
   const SupervisorState& supervisorState() const { return sup_state_; }
@@ -245,6 +247,7 @@ class Pipeline {
   DynamicsRequest dynamics_;  ///< the terms this configuration uses (fixed at construction)
   RobotData data_;
   ResidualObserver observer_;
+  GravityFit gravity_fit_;
   ForceEstimator estimator_;
   TaskFrame frame_;
   HybridController controller_;
@@ -253,6 +256,8 @@ class Pipeline {
   ProprioceptiveLocalizerState localizer_state_;
 
   ResidualObserverState obs_state_;
+  GravityFitState fit_state_;
+  bool fit_pending_ = true;  ///< fit when the start-up tare completes
   TaskFrameState frame_state_;
   HybridControllerState ctrl_state_;
   SupervisorState sup_state_;
@@ -260,6 +265,7 @@ class Pipeline {
   PipelineOutput out_;
   ControlReference ref_;  ///< the reference after the F_d cap
   Eigen::VectorXd tau_in_, beta_, g_used_, q_hold_, acc_, tau_applied_prev_;
+  Eigen::VectorXd g_residual_;  ///< g_used + dg(q) - dg(q0): the residual's gravity
   Eigen::VectorXd q_brake_;     ///< the brake's target: where the stop came to rest [rad]
   Eigen::VectorXd brake_lead_;  ///< (damping - brake_gain) / stiffness per joint, >= 0 by the rule [s]
   bool has_brake_ = false;      ///< q_brake_ is set for the current stop

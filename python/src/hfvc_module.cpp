@@ -473,6 +473,8 @@ void bindParameters(nb::module_& m) {
                                      "Stiffness-aware force gain (docs/method.md#stiffness).");
   bindParams<FrictionModelParams>(m, "FrictionModelParams", "observer.friction.",
                                   "Joint friction subtracted from the residual's torque (docs/method.md#friction).");
+  bindParams<GravityFitParams>(m, "GravityFitParams", "observer.gravity_fit.",
+                               "The gravity the model lacks, fitted to the start-up tare (docs/method.md#gravity-fit).");
   bindParams<ResidualObserverParams>(m, "ResidualObserverParams", "observer.", "The momentum residual, eq. (7), and its inputs.");
   bindParams<ForceEstimatorParams>(m, "ForceEstimatorParams", "estimator.", "F_hat = (J_c^T)^# r, eq. (9).");
   bindParams<TaskFrameParams>(m, "TaskFrameParams", "frame.", "The task frame, eqs. (10)-(15) corrected.");
@@ -926,6 +928,22 @@ void bindPipelineClass(nb::module_& m) {
       .def("copy_params", [](const PyPipeline& p) { return p.pipe->params(); },
            "a copy of its PipelineParams (the pipeline's own are fixed at construction)")
       .def_prop_ro("dt", [](const PyPipeline& p) { return p.pipe->dt(); })
+      .def_prop_ro(
+          "gravity_fit",
+          [](const PyPipeline& p) {
+            const GravityFitState& f = p.pipe->gravityFit();
+            nb::dict d;
+            d["fitted"] = f.fitted;
+            d["rejected"] = f.rejected;
+            d["scale"] = f.scale;
+            d["mass"] = f.mass;
+            d["moment"] = Eigen::Vector3d(f.moment);
+            d["dg"] = Vec(f.dg);
+            d["dg0"] = Vec(f.dg0);
+            return d;
+          },
+          "the gravity fit to the start-up tare (observer.gravity_fit): fitted, rejected, scale, mass [kg], moment "
+          "m c [kg m], dg at the last pose and dg0 at the tare pose [N m]")
       .def("reset", [](PyPipeline& p) { p.pipe->reset(); });
 
   m.def(

@@ -4,6 +4,7 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/regressor.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/parsers/urdf.hpp>
 #include <urdf_parser/urdf_parser.h>
@@ -169,6 +170,8 @@ RobotData::RobotData(const RobotModel& model)
       CTdq(Eigen::VectorXd::Zero(model.n())),
       g(Eigen::VectorXd::Zero(model.n())),
       J_c(Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, model.n())),
+      Y_load(Eigen::Matrix<double, Eigen::Dynamic, 4>::Zero(model.n(), 4)),
+      pin_regressor(model.pinocchio()),
       J6_work(Eigen::Matrix<double, 6, Eigen::Dynamic>::Zero(6, model.n())),
       zero_n(Eigen::VectorXd::Zero(model.n())) {
   M_llt.compute(Eigen::MatrixXd::Identity(model.n(), model.n()));
@@ -210,6 +213,14 @@ void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<
   data.C = data.pin.C;
   data.Cdq.noalias() = data.C * dq;
   data.CTdq.noalias() = data.C.transpose() * dq;
+}
+
+void computeLoadGravityRegressor(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q) {
+  const pinocchio::Model& pm = model.pinocchio();
+  assert(q.size() == pm.nq);
+  // tau = Y pi with pi_i = (m, m c, I) per body (Pinocchio's order); at dq = ddq = 0, tau = g(q)
+  pinocchio::computeJointTorqueRegressor(pm, data.pin_regressor, q, data.zero_n, data.zero_n);
+  data.Y_load = data.pin_regressor.jointTorqueRegressor.middleCols<4>(10 * (model.n() - 1));
 }
 
 void computeContactKinematics(const RobotModel& model, RobotData& data, const ContactPoint& c) {

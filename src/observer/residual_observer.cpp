@@ -2,6 +2,7 @@
 
 #include "hfvc/common/validation.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace hfvc {
@@ -16,6 +17,14 @@ ResidualObserver::ResidualObserver(int n, ResidualObserverParams params, double 
   input_ = ((1.0 - decay_.array()) / dt_).matrix();
   const auto& f = params_.friction;
   has_friction_ = (f.coulomb.array() != 0.0).any() || (f.viscous.array() != 0.0).any();
+  // (at most 60 s, as tare_time: a gain near 0 would otherwise wait for ever)
+  const double settle = std::min(5.0 / params_.gain.minCoeff(), 60.0);
+  tare_settle_ = params_.tare_time > 0.0 ? static_cast<int>(std::lround(settle / dt_)) : 0;
+}
+
+int ResidualObserver::tareSamples() const {
+  if (params_.tare_time <= 0.0) return 0;
+  return tare_settle_ + std::max(1, static_cast<int>(std::lround(params_.tare_time / dt_)));
 }
 
 // v += sign * tau_f(dq), the one place the friction model is evaluated
@@ -56,6 +65,7 @@ void ResidualObserver::clear(ResidualObserverState& s) const {
   s.tare_sum.setZero();
   s.tare_remaining = 0;
   s.tare_count = 0;
+  s.tare_settle = 0;
   s.tared = false;
   s.delayed.count = 0;
 }
@@ -69,8 +79,10 @@ bool ResidualObserver::update(ResidualObserverState& s, const Eigen::Ref<const E
     return false;
   }
   // the start-up tare; again after clear() (reset, or a refused sample: the bias is forgotten)
-  if (params_.tare_time > 0.0 && !s.tared && s.tare_remaining == 0)
+  if (params_.tare_time > 0.0 && !s.tared && s.tare_remaining == 0) {
     startTare(s, std::max(1, static_cast<int>(std::lround(params_.tare_time / dt_))));
+    s.tare_settle = tare_settle_;  // r starts at 0: average only once it has reached the bias
+  }
   const double dt = dt_;
   if (s.samples == 0) {
     s.r_raw.setZero();
@@ -92,7 +104,9 @@ bool ResidualObserver::update(ResidualObserverState& s, const Eigen::Ref<const E
   s.p_prev = p;
   ++s.samples;
 
-  if (s.tare_remaining > 0) {
+  if (s.tare_settle > 0) {
+    --s.tare_settle;
+  } else if (s.tare_remaining > 0) {
     s.tare_sum += s.r_raw;
     ++s.tare_count;
     if (--s.tare_remaining == 0) {
@@ -146,6 +160,7 @@ bool ResidualObserver::updateDelayed(ResidualObserverState& s, const Eigen::Ref<
 void ResidualObserver::startTare(ResidualObserverState& s, int samples) const {
   s.tare_sum.setZero();
   s.tare_count = 0;
+  s.tare_settle = 0;
   s.tare_remaining = samples < 1 ? 1 : samples;
 }
 

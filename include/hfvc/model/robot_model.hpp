@@ -120,6 +120,12 @@ struct RobotData {
   Eigen::Matrix<double, 3, Eigen::Dynamic> J_c;        ///< 3 x n contact Jacobian, world [m/rad]
   Eigen::Vector3d dJc_dq = Eigen::Vector3d::Zero();    ///< J_c' dq, world [m/s^2]
 
+  // ---- filled by computeLoadGravityRegressor(q) ----
+  /// n x 4: the gravity torque of a load on the last link is Y_load [m, m c] (m [kg], c [m] in
+  /// the last link's frame) [N m/kg, N m/(kg m)]
+  Eigen::Matrix<double, Eigen::Dynamic, 4> Y_load;
+  pinocchio::Data pin_regressor;  ///< Pinocchio's workspace for the regressor (keeps `pin` intact)
+
   Eigen::Matrix<double, 6, Eigen::Dynamic> J6_work;    ///< workspace (6 x n)
   Eigen::VectorXd zero_n;                              ///< n zeros (ddq = 0 for J' dq)
 };
@@ -147,6 +153,12 @@ void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<
 /// computeDynamics calls it. Does not allocate.
 void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                      const Eigen::Ref<const Eigen::VectorXd>& dq);
+
+/// Fills Y_load at q [rad]: the columns of Pinocchio's joint-torque regressor, at zero velocity
+/// and acceleration, for the mass and the first mass moment of the last link's body. Uses its own
+/// Pinocchio workspace, so the state of the last computeDynamics call stays. Does not allocate.
+/// tests/test_model.cpp checks it against computeDynamics' g(q) on a model with the load added.
+void computeLoadGravityRegressor(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q);
 
 /// Fills x_c, xdot_c, J_c and J_c' dq for the point `c`, at the state of the last
 /// computeDynamics call. The last n-k columns of J_c are zero. Does not allocate.

@@ -18,9 +18,11 @@
 // stays second order in practice. r starts at 0 with p(0), the first sample's momentum, as
 // the integral's initial condition.
 //
-// Bias taring: while the robot is at rest before contact, the first tare_time of samples (or the
-// next N after startTare(N)) are averaged into a bias; from then on r = r_raw - bias. See
-// docs/method.md for which bias this removes.
+// Bias taring: while the robot is at rest before contact, tare_time of samples (or the next N
+// after startTare(N)) are averaged into a bias; from then on r = r_raw - bias. The start-up tare
+// begins once r, which starts at 0, has settled: after 5 / min(K_I) (0.7 % of the bias left; an
+// average from the first sample kept about 1 - 1/(K_I tare_time) of it, 90 % at 50/s and 0.2 s).
+// See docs/method.md for which bias this removes.
 //
 // Central-difference momentum (ObserverVelocity::kCentralDifference, docs/method.md#residual):
 // the state keeps sample k-1 (q, M, torque, gravity) and q_{k-2}; the caller computes
@@ -29,6 +31,7 @@
 #pragma once
 
 #include "hfvc/common/params.hpp"
+#include "hfvc/observer/gravity_fit.hpp"
 
 #include <Eigen/Core>
 
@@ -95,6 +98,7 @@ struct ResidualObserverParams {
   bool use_robot_gravity = true;
   double tare_time = 0.2;  ///< [s]
   FrictionModelParams friction;
+  GravityFitParams gravity_fit;  ///< used by the Pipeline (docs/method.md#gravity-fit)
 
   template <class V>
   static void describe(V& v) {
@@ -107,8 +111,9 @@ struct ResidualObserverParams {
     v(&P::velocity, {"velocity", "", {}, "residual momentum from the measured dq, or from a lag-free central difference of q, one sample late"},
       std::span<const Choice<ObserverVelocity>>(kObserverVelocityChoices));
     v(&P::use_robot_gravity, {"use_robot_gravity", "", {}, "use the robot's reported gravity vector in the residual (false: the model's g(q)) (Pipeline)"});
-    v(&P::tare_time, {"tare_time", "s", within(0, 60), "bias taring at start-up, at rest and untouched: the first tare_time of samples (0: off)"});
+    v(&P::tare_time, {"tare_time", "s", within(0, 60), "bias taring at start-up, at rest and untouched: tare_time of samples, averaged once r has settled (5 / min(gain) after start; 0: off)"});
     v.group(&P::friction, "friction");
+    v.group(&P::gravity_fit, "gravity_fit");
   }
   void validate(int n) const { validateParams(*this, "observer.", n); }  ///< throws ConfigError naming the key
 };
@@ -137,6 +142,7 @@ struct ResidualObserverState {
   long samples = 0;           ///< updates since reset
   int tare_remaining = 0;     ///< samples left in the current tare (0: not taring)
   int tare_count = 0;         ///< samples accumulated in the current tare
+  int tare_settle = 0;        ///< samples still to wait before the start-up tare averages
   bool tared = false;         ///< a tare has completed since reset
 };
 
@@ -156,6 +162,8 @@ class ResidualObserver {
   /// reset() and forgets the bias, any tare in progress (s.tared = false) and the
   /// central-difference history; the start-up tare runs again. No allocation.
   void clear(ResidualObserverState& s) const;
+  /// Samples from start-up to the end of the start-up tare: 5 / min(K_I) to settle, then tare_time.
+  int tareSamples() const;
   /// r is usable: the start-up tare is done (or tare_time = 0).
   bool ready(const ResidualObserverState& s) const { return params_.tare_time <= 0.0 || s.tared; }
 
@@ -194,6 +202,7 @@ class ResidualObserver {
   ResidualObserverParams params_;
   Eigen::VectorXd decay_;  ///< a = exp(-K_I dt)
   Eigen::VectorXd input_;  ///< (1 - a) / dt
+  int tare_settle_ = 0;    ///< samples in 5 / min(K_I): the start-up tare waits for them
   bool has_friction_ = false;
   void accumulateFriction(const Eigen::Ref<const Eigen::VectorXd>& dq, Eigen::Ref<Eigen::VectorXd> v, double sign) const;
 };
