@@ -203,6 +203,45 @@ TEST_F(ObserverTest, TheStartUpTareWaitsForTheResidualToSettle) {
   EXPECT_LT(s.r.norm(), 1e-3 * offset.norm());
 }
 
+// The gravity fit on its own (docs/method.md#gravity-fit), at experiment 2's initial pose. A load
+// is found: its gravity at the pose is the bias's, to 1e-3. A torque-sensor offset is not taken
+// for one: 1 N m on joint 6 fits as 0.5 kg at 2.4 m, outside max_com, so the load fit is refused
+// (and, with the scale, dropped for the scale alone); the tare alone removes an offset everywhere.
+TEST_F(ObserverTest, TheGravityFitFindsALoadAndTakesNoSensorOffsetForOne) {
+  const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, -0.4, 0.0, 1.7, 0.0, -1.0, 0.0).finished();
+  computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
+  computeLoadGravityRegressor(model, data, q);
+  GravityFitParams load_only;
+  load_only.load = true;
+  GravityFitParams both = load_only;
+  both.scale = true;
+  const GravityFit fit_load(7, load_only), fit_both(7, both);
+  auto s = fit_load.makeState();
+  // a 0.8 kg load at (0.02, -0.01, 0.06) m: b0 = -(its gravity)
+  const Eigen::Vector4d theta(0.8, 0.8 * 0.02, -0.8 * 0.01, 0.8 * 0.06);
+  const Eigen::VectorXd load = data.Y_load * theta;
+  fit_load.fit(s, -load, data.g, data.Y_load);
+  ASSERT_TRUE(s.fitted);
+  EXPECT_LT((s.dg0 - load).norm(), 1e-3 * load.norm());
+  EXPECT_NEAR(s.mass, 0.8, 0.05);
+  // the offset
+  Eigen::VectorXd offset = Eigen::VectorXd::Zero(7);
+  offset[5] = 1.0;
+  fit_load.fit(s, offset, data.g, data.Y_load);
+  EXPECT_FALSE(s.fitted);
+  EXPECT_TRUE(s.rejected);
+  EXPECT_EQ(s.dg0.norm(), 0.0);
+  fit_both.fit(s, offset, data.g, data.Y_load);
+  if (s.fitted) {
+    EXPECT_EQ(s.mass, 0.0);
+    EXPECT_LT(std::abs(s.scale), 0.05);
+  }
+  // a mass error common to every link, with the load's columns in the fit too
+  fit_both.fit(s, -0.05 * data.g, data.g, data.Y_load);
+  ASSERT_TRUE(s.fitted);
+  EXPECT_LT((s.dg0 - 0.05 * data.g).norm(), 1e-2 * 0.05 * data.g.norm());
+}
+
 // The friction model (docs/method.md#friction): a plant whose joints lose exactly
 // tau_f(dq) = c tanh(dq / s) + b dq leaves that torque in the residual of a torque signal taken
 // before friction, and the model removes it (what is left: the friction's change within a sample,

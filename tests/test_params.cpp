@@ -210,6 +210,28 @@ TEST(Parameters, RulesAcrossFieldsNameBothKeys) {
   } catch (const ConfigError& e) {
     EXPECT_STREQ(e.what(), "controller.max_desired_force: must be below controller.supervisor.max_force (got 90 >= 80)");
   }
+  // the gravity fit's dg goes into the residual and the command: one gravity for both, and a tare
+  p = PipelineParams::defaults(7);
+  p.observer.gravity_fit.load = true;
+  EXPECT_NO_THROW(validateParams(p, "controller.", 7));
+  p.observer.use_robot_gravity = false;
+  try {
+    validateParams(p, "controller.", 7);
+    ADD_FAILURE();
+  } catch (const ConfigError& e) {
+    EXPECT_STREQ(e.what(),
+                 "controller.observer.gravity_fit: needs the residual's gravity to be the one added to the command: "
+                 "controller.observer.use_robot_gravity and controller.robot_compensates_gravity both true or both "
+                 "false (got false and true)");
+  }
+  p.observer.use_robot_gravity = true;
+  p.observer.tare_time = 0.0;
+  try {
+    validateParams(p, "controller.", 7);
+    ADD_FAILURE();
+  } catch (const ConfigError& e) {
+    EXPECT_STREQ(e.what(), "controller.observer.gravity_fit: fits the start-up tare: controller.observer.tare_time must be > 0 (got 0)");
+  }
 }
 
 TEST(Parameters, UrdfErrorsNameTheFile) {

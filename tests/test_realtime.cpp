@@ -54,7 +54,7 @@ class RealTime : public ::testing::TestWithParam<std::tuple<ObserverVelocity, Ob
 namespace {
 // The closed loop of the allocation tests: idle, a push on link 6 (engaged), the release
 // (stopping, hold), and a NaN at the very end (fault). Counts update()'s heap allocations.
-void runCountedLoop(const PipelineParams& p, long& allocations_in_update, int (&cycles)[5]) {
+void runCountedLoop(const PipelineParams& p, long& allocations_in_update, int (&cycles)[5], bool* fitted = nullptr) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   // Exercise every branch of the law. (With the central-difference residual AND the Rdot term
   // this rig went unstable after ~0.4 s engaged: an open finding, see the notes.)
@@ -94,6 +94,7 @@ void runCountedLoop(const PipelineParams& p, long& allocations_in_update, int (&
     ++cycles[static_cast<int>(out.mode)];
     rig.tau_applied = out.tau + rig.meas.g_robot;
     rig.plant.step(rig.tau_applied, rig.pipe.dt(), 1);
+    if (fitted && k == 2000) *fitted = rig.pipe.gravityFit().fitted;
   }
 }
 
@@ -133,9 +134,12 @@ TEST(RealTimeGravityFit, UpdateMakesNoHeapAllocationInAnyMode) {
   PipelineParams p = PipelineParams::defaults(7);
   p.observer.gravity_fit.load = true;
   p.observer.gravity_fit.scale = true;
+  p.observer.velocity = ObserverVelocity::kCentralDifference;
   long allocations = 0;
   int cycles[5];
-  runCountedLoop(p, allocations, cycles);
+  bool fitted = false;
+  runCountedLoop(p, allocations, cycles, &fitted);
+  EXPECT_TRUE(fitted);  // (no load on this plant: the scale alone, near 0)
   expectEveryMode(allocations, cycles);
 }
 

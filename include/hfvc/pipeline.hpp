@@ -139,6 +139,23 @@ struct PipelineParams {
                  : "must be below " + at + "supervisor.max_force (got " + detail::str(p.max_desired_force) +
                        " >= " + detail::str(p.supervisor.max_force) + ")";
     });
+    // dg is fitted against the residual's gravity and added to the command: they must be the
+    // gravity the robot adds (use_robot_gravity with a gravity-compensating robot), or the model's
+    // g that the law adds itself
+    v.rule("observer.gravity_fit", [](const P& p, const std::string& at) {
+      const bool same = p.observer.use_robot_gravity == p.robot_compensates_gravity;
+      return !p.observer.gravity_fit.enabled() || same
+                 ? std::string()
+                 : "needs the residual's gravity to be the one added to the command: " + at +
+                       "observer.use_robot_gravity and " + at + "robot_compensates_gravity both true or both false (got " +
+                       (p.observer.use_robot_gravity ? "true" : "false") + " and " +
+                       (p.robot_compensates_gravity ? "true" : "false") + ")";
+    });
+    v.rule("observer.gravity_fit", [](const P& p, const std::string& at) {
+      return !p.observer.gravity_fit.enabled() || p.observer.tare_time > 0.0
+                 ? std::string()
+                 : "fits the start-up tare: " + at + "observer.tare_time must be > 0 (got 0)";
+    });
   }
 
   /// The defaults (the paper's experiment 1) with every per-joint vector sized for n joints.

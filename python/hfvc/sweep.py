@@ -424,6 +424,27 @@ def _stops(log):
     return out
 
 
+def joint_limit_stop(log, scenario, stops):
+    """The joint (1..n) and the kind ("position" or "speed") of the first joint_limit stop, from
+    the measured q and dq of its first stopping row (the cycle the supervisor stopped on); (None, None)
+    without one. Position: a joint within min_joint_margin of a limit; else the fastest joint
+    relative to its velocity limit."""
+    first = next((s for s in stops if s["reason"] == "joint_limit"), None)
+    if first is None:
+        return None, None
+    model, sup = scenario.model, scenario.controller.supervisor
+    i = int(np.searchsorted(log["t"], first["t"]))
+    n = model.n
+    q = np.array([log[f"q{j + 1}"][i] for j in range(n)])
+    dq = np.array([log[f"dq{j + 1}"][i] for j in range(n)])
+    margin = np.minimum(np.asarray(model.position_upper) - q, q - np.asarray(model.position_lower))
+    if margin.min() <= sup.min_joint_margin + 1e-9:
+        return int(np.argmin(margin)) + 1, "position"
+    limit = np.asarray(model.velocity_limit)
+    ratio = np.where(limit > 0, np.abs(dq) / np.where(limit > 0, limit, 1.0), 0.0)
+    return int(np.argmax(ratio)) + 1, "speed"
+
+
 def evaluate(result, scenario, spec):
     """The row of one finished run: every metric, the bound and safety checks, the stops."""
     log, metrics = result["log"], result["metrics"]
@@ -433,6 +454,7 @@ def evaluate(result, scenario, spec):
     engaged = bool((state == 1).any())
     row["engaged"] = engaged
     row["stop_reasons"] = ";".join(s["reason"] for s in stops)
+    row["stop_joint"], row["stop_joint_kind"] = joint_limit_stop(log, scenario, stops)
     row["max_rest_after_stop"] = max((s["rest"] for s in stops if s["rest"] is not None), default=0.0)
     row["max_true_force"] = float(np.nanmax(log["F_norm"]))
     row["max_torque_ratio_log"] = float(np.nanmax(log["tau_ratio"]))
@@ -667,7 +689,7 @@ def flat(v):
 def results_csv(rows, spec):
     """One row per sample: its number, status, error, the sampled values, every metric and check."""
     keys = ["sample", "status", "error", "ok", "safety_ok", "bounds_ok", "engaged", "completed", "feasible", "cause",
-            "checks_failed", "stop_reasons",
+            "checks_failed", "stop_reasons", "stop_joint", "stop_joint_kind",
             "wall_time", "sim_wall_time", "max_true_force", "max_rest_after_stop", "max_torque_ratio_log"]
     sampled = sorted({k for r in rows for k in r.get("sets", {})})
     rest = sorted({k for r in rows for k in r if k.startswith(("metric.", "bound.", "task."))})

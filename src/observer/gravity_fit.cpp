@@ -40,44 +40,43 @@ void GravityFit::fit(GravityFitState& s, const Eigen::Ref<const Eigen::VectorXd>
   if (!enabled()) return;
   // Columns: 0 = g_used (scale), 1..4 = Y_load (m, m c). The normal equations of the columns in
   // use, each normalized to unit length, with a ridge; a column not in use stays 0 (identity row).
-  Mat5 N = Mat5::Zero();
-  Vec5 b = Vec5::Zero(), unit = Vec5::Zero();
-  auto column = [&](int j) -> double {  // |a_j|, or 0 if the column is not used
-    if (j == 0) return params_.scale ? g0.norm() : 0.0;
-    return params_.load ? Y0.col(j - 1).norm() : 0.0;
-  };
   auto a = [&](int j, int i) { return j == 0 ? g0[i] : Y0(i, j - 1); };
-  for (int j = 0; j < 5; ++j) {
-    const double len = column(j);
-    unit[j] = len > 1e-12 && std::isfinite(len) ? 1.0 / len : 0.0;
-  }
-  for (int j = 0; j < 5; ++j) {
-    if (unit[j] == 0.0) continue;
-    for (int i = 0; i < n_; ++i) b[j] -= a(j, i) * unit[j] * bias[i];  // fits dg(q0) = -b0
-    for (int k = 0; k < 5; ++k) {
-      if (unit[k] == 0.0) continue;
-      double sum = 0.0;
-      for (int i = 0; i < n_; ++i) sum += a(j, i) * a(k, i);
-      N(j, k) = sum * unit[j] * unit[k];
+  auto solve = [&](bool scale, bool load, Vec5& theta) {
+    Mat5 N = Mat5::Zero();
+    Vec5 b = Vec5::Zero(), unit = Vec5::Zero();
+    for (int j = 0; j < 5; ++j) {
+      const double len = (j == 0 ? scale : load) ? (j == 0 ? g0.norm() : Y0.col(j - 1).norm()) : 0.0;
+      unit[j] = len > 1e-12 && std::isfinite(len) ? 1.0 / len : 0.0;
     }
-  }
-  const double largest = Eigen::SelfAdjointEigenSolver<Mat5>(N, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff();
-  if (!(largest > 0.0) || !std::isfinite(largest)) return;
-  for (int j = 0; j < 5; ++j) N(j, j) += unit[j] == 0.0 ? 1.0 : params_.ridge * largest;
-  const Vec5 theta = unit.cwiseProduct(N.partialPivLu().solve(b));
-  if (!theta.allFinite()) return;
-
-  const double mass = theta[1];
-  const Eigen::Vector3d moment = theta.tail<3>();
-  if (std::abs(theta[0]) > params_.max_scale || std::abs(mass) > params_.max_mass ||
-      moment.norm() > params_.max_mass * params_.max_com) {
+    for (int j = 0; j < 5; ++j) {
+      if (unit[j] == 0.0) continue;
+      for (int i = 0; i < n_; ++i) b[j] -= a(j, i) * unit[j] * bias[i];  // fits dg(q0) = -b0
+      for (int k = 0; k < 5; ++k) {
+        if (unit[k] == 0.0) continue;
+        double sum = 0.0;
+        for (int i = 0; i < n_; ++i) sum += a(j, i) * a(k, i);
+        N(j, k) = sum * unit[j] * unit[k];
+      }
+    }
+    const double largest = Eigen::SelfAdjointEigenSolver<Mat5>(N, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff();
+    if (!(largest > 0.0) || !std::isfinite(largest)) return false;
+    for (int j = 0; j < 5; ++j) N(j, j) += unit[j] == 0.0 ? 1.0 : params_.ridge * largest;
+    theta = unit.cwiseProduct(N.partialPivLu().solve(b));
+    return theta.allFinite();
+  };
+  auto centre_ok = [&](const Vec5& t) { return t.tail<3>().norm() <= params_.max_com * std::abs(t[1]); };
+  Vec5 theta = Vec5::Zero();
+  bool ok = solve(params_.scale, params_.load, theta);
+  // a load whose centre is out of reach (an offset, or no load at all): the scale alone, if fitted
+  if (ok && params_.load && params_.scale && !centre_ok(theta)) ok = solve(true, false, theta);
+  if (!ok || std::abs(theta[0]) > params_.max_scale || std::abs(theta[1]) > params_.max_mass || !centre_ok(theta)) {
     s.rejected = true;
     return;
   }
   s.fitted = true;
   s.scale = theta[0];
-  s.mass = mass;
-  s.moment = moment;
+  s.mass = theta[1];
+  s.moment = theta.tail<3>();
   evaluate(s, g0, Y0);
   s.dg0 = s.dg;
 }

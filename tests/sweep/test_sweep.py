@@ -180,6 +180,27 @@ def test_samples_are_reproducible_and_do_not_depend_on_the_count(tmp_path):
         assert s["human.link"] in (5, 6, 7)
 
 
+def test_a_joint_limit_stop_names_its_joint_and_whether_it_was_a_position_or_a_speed():
+    """results.csv's stop_joint and stop_joint_kind come from the measured q and dq of the first
+    stopping row, against the scenario's own limits and thresholds."""
+    import hfvc
+    s = hfvc.load(EXP1)
+    lo, hi = np.asarray(s.model.position_lower), np.asarray(s.model.position_upper)
+    vmax = np.asarray(s.model.velocity_limit)
+    q = 0.5 * (lo + hi)
+    log = {"t": np.array([0.0, 0.001, 0.002])}
+    for j in range(7):
+        log[f"q{j + 1}"] = np.full(3, q[j])
+        log[f"dq{j + 1}"] = np.full(3, 0.1 * vmax[j])
+    stop = [{"t": 0.001, "reason": "joint_limit", "rest": 0.1}]
+    log["q6"][1] = hi[5] - 0.5 * s.controller.supervisor.min_joint_margin  # joint 6 near its upper limit
+    assert sweep.joint_limit_stop(log, s, stop) == (6, "position")
+    log["q6"][1] = q[5]
+    log["dq4"][1] = -0.95 * vmax[3]  # joint 4 the fastest, relative to its limit
+    assert sweep.joint_limit_stop(log, s, stop) == (4, "speed")
+    assert sweep.joint_limit_stop(log, s, [{"t": 0.001, "reason": "released", "rest": 0.1}]) == (None, None)
+
+
 def test_random_postures_keep_their_margin_and_contacts_are_physical():
     import hfvc
 

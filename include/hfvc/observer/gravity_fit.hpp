@@ -15,8 +15,12 @@
 // sets what the tare cannot see to zero. The Pipeline then
 //   * evaluates the residual with g_used + dg(q) - dg(q0) (zero at q0: no step at the fit), and
 //   * adds dg(q) to the command in every mode that commands a torque.
-// A fit with |m| > max_mass, |m c| > max_mass max_com or |s| > max_scale is rejected (someone touched the arm during the
-// tare, or the error is not of this form): then dg = 0 and the chain is as without the fit.
+// A fit with |m| > max_mass, a centre |c| > max_com or |s| > max_scale is rejected (someone touched
+// the arm during the tare, a torque-sensor offset, or an error not of this form): then dg = 0 and
+// the chain is as without the fit; with `scale` too, a load outside max_com is first dropped and
+// the scale fitted alone. The centre bound matters most: a constant offset, which the
+// tare alone removes at every pose, fits as a light load far away (1 N m on joint 6 of
+// experiment 2's pose: 0.51 kg at 2.4 m), whose gravity then changes fast with the pose.
 #pragma once
 
 #include "hfvc/common/params.hpp"
@@ -29,7 +33,7 @@ struct GravityFitParams {
   bool load = false;       ///< fit a point load on the last link: its mass and first moment
   bool scale = false;      ///< fit a scale of the gravity model (a mass error common to every link)
   double max_mass = 5.0;   ///< [kg] a larger fitted load rejects the fit
-  double max_com = 0.3;    ///< [m] a fitted first moment |m c| above max_mass max_com rejects it
+  double max_com = 0.3;    ///< [m] a fitted centre farther from the last joint's origin rejects it
   double max_scale = 0.3;  ///< |s| above this rejects the fit
   double ridge = 1e-4;     ///< ridge, relative to the largest squared singular value of the columns
 
@@ -39,7 +43,7 @@ struct GravityFitParams {
     v(&P::load, {"load", "", {}, "fit a point load on the last link (mass, centre) to the start-up tare, and compensate its gravity in the residual and the command"});
     v(&P::scale, {"scale", "", {}, "fit a scale of the gravity model to the tare likewise (a mass error common to every link)"});
     v(&P::max_mass, {"max_mass", "kg", above(0, 100), "a fitted load heavier than this rejects the fit (no compensation)"});
-    v(&P::max_com, {"max_com", "m", above(0, 2), "a fitted first moment |m c| above max_mass max_com rejects the fit"});
+    v(&P::max_com, {"max_com", "m", above(0, 2), "a fitted load centre farther than this from the last joint (|m c| > max_com |m|) rejects the fit"});
     v(&P::max_scale, {"max_scale", "", above(0, 1), "a fitted |scale| above this rejects the fit"});
     v(&P::ridge, {"ridge", "", above(0, 1), "ridge of the fit, relative to its largest squared singular value: what the tare pose cannot see is set to 0"});
   }
@@ -49,7 +53,7 @@ struct GravityFitParams {
 /// What the fit found, and dg at the last evaluated pose. Create with GravityFit::makeState().
 struct GravityFitState {
   bool fitted = false;    ///< a fit was accepted: dg is in use
-  bool rejected = false;  ///< the last fit was outside the limits (dg = 0)
+  bool rejected = false;  ///< the last fit was outside the limits, or not finite (dg = 0)
   double scale = 0.0;     ///< s
   double mass = 0.0;      ///< m [kg]
   Eigen::Vector3d moment = Eigen::Vector3d::Zero();  ///< m c [kg m], last link's frame

@@ -20,7 +20,7 @@
 //
 // Bias taring: while the robot is at rest before contact, tare_time of samples (or the next N
 // after startTare(N)) are averaged into a bias; from then on r = r_raw - bias. The start-up tare
-// begins once r, which starts at 0, has settled: after 5 / min(K_I) (0.7 % of the bias left; an
+// begins once r, which starts at 0, has settled: after 5 / min(K_I) (r then lacks 0.7 % of the bias, and the average 0.07 %; an
 // average from the first sample kept about 1 - 1/(K_I tare_time) of it, 90 % at 50/s and 0.2 s).
 // See docs/method.md for which bias this removes.
 //
