@@ -213,7 +213,7 @@ TEST(Fuzz, ResetAfterInvalidInputIsLikeNew) {
   PipelineParams p = PipelineParams::defaults(7);
   const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
   for (const double bad : {std::numeric_limits<double>::quiet_NaN(), 1e155, -std::numeric_limits<double>::infinity()}) {
-    for (const int at : {0, 5, 150, 400}) {  // before, during and after the 0.2 s tare
+    for (const int at : {0, 5, 150, 400}) {  // before, while settling, during and after the tare (done at 300)
       Pipeline fresh(model, p, 1e-3), used(model, p, 1e-3);
       Measurements m;
       m.resize(7);

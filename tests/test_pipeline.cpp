@@ -62,7 +62,7 @@ TEST_P(ClosedLoop, RegulatesTheForceAndTracksTheVelocity) {
   double max_f_err = 0.0, max_v_err = 0.0;
   int engaged_cycles_checked = 0;
   for (int k = 0; k < 5000; ++k) {
-    if (k == 300) {  // the hand arrives after the 0.2 s tare
+    if (k == 300) {  // the hand arrives as the tare completes (0.1 s to settle, then 0.2 s)
       rig.plant.force_law = hand;
       rig.meas.contact_valid = true;
     }

@@ -203,7 +203,7 @@ def test_the_proprioceptive_answer_is_in_every_output():
     pipe = hfvc.Pipeline(model, p, dt=1e-3)
     data = hfvc.RobotData(model)
     hfvc.compute_dynamics(model, data, Q0, np.zeros(7))
-    for _ in range(300):  # past the residual's tare time
+    for _ in range(400):  # past the residual's tare (0.1 s to settle, then 0.2 s)
         out = pipe.update(Q0, np.zeros(7), data.g, data.g)
     loc = out.localization
     assert set(loc) == {"status", "link", "point_link", "point", "normal", "F", "fit", "residual_norm",
@@ -290,3 +290,29 @@ def test_the_null_space_joint_limit_term_from_python():
     c = hfvc.HybridController(7, params=p, dt=1e-3, observer_rate=50.0,
                               q_lower=model.position_lower, q_upper=model.position_upper)
     c.reset(Q0)
+
+
+def test_the_gravity_fit_is_reported_and_a_configuration_it_cannot_serve_is_refused():
+    """Pipeline.gravity_fit (docs/method.md#gravity-fit): at rest, links 5 % heavier than the model
+    (tau_msr = 1.05 g while the robot reports g), the fit to the start-up tare finds the scale. A
+    residual gravity that is not the one the command lacks is a ValueError naming both keys."""
+    model = hfvc.RobotModel.from_urdf(str(ROOT / "models" / "lwr4.urdf"))
+    p = hfvc.PipelineParams.defaults(7)
+    p.observer.gravity_fit.load = True
+    p.observer.gravity_fit.scale = True
+    pipe = hfvc.Pipeline(model, p, dt=1e-3)
+    data = hfvc.RobotData(model)
+    hfvc.compute_dynamics(model, data, Q0, np.zeros(7))
+    assert pipe.gravity_fit["fitted"] is False
+    for _ in range(400):
+        pipe.update(Q0, np.zeros(7), 1.05 * data.g, data.g)
+    fit = pipe.gravity_fit
+    assert set(fit) == {"fitted", "rejected", "scale", "mass", "moment", "dg", "dg0"}
+    assert fit["fitted"] and not fit["rejected"]
+    assert abs(fit["scale"] - 0.05) < 2e-3
+    assert np.allclose(fit["dg0"], 0.05 * data.g, atol=0.02 * np.abs(0.05 * data.g).max())
+    p.observer.use_robot_gravity = False
+    with pytest.raises(ValueError, match=r"observer\.gravity_fit: needs the residual's gravity to be the one added to "
+                                         r"the command: observer\.use_robot_gravity and robot_compensates_gravity both "
+                                         r"true or both false \(got false and true\)"):
+        hfvc.Pipeline(model, p, dt=1e-3)
