@@ -159,32 +159,32 @@ DOC_TAIL = """
 
 `sweeps/robustness_lwr4.yaml` varies everything at once: the contact, the hand, F_d, ν_d, the
 posture, the mass, the payload, the friction, the camera noise and every seed. It was run over
-1000 samples (`docs/sweeps.md#measured`, measured 2026-12-18). All 1000 passed every safety
-check; 511 passed every check, a completed task included. Each run that failed is counted once,
-under the first cause that applies:
+1000 samples (`docs/sweeps.md#measured`, measured 2026-12-18 with the corrected start-up tare,
+docs/method.md#residual-inputs). All 1000 passed every safety check; 506 passed every check, a
+completed task included. Each run that failed is counted once, under the first cause that
+applies:
 
 | cause | samples | share | of which the task was infeasible |
 |---|---|---|---|
-| safe stop before the end of the task: joint_limit | 221 | 22.1 % | 102 |
+| safe stop before the end of the task: joint_limit | 208 | 20.8 % | 96 |
 | never engaged: ill_conditioned | 108 | 10.8 % | 108 |
-| safe stop before the end of the task: released | 47 | 4.7 % | 18 |
-| safe stop before the end of the task: over_force | 42 | 4.2 % | 29 |
-| completed outside the bounds: rms_force_error | 27 | 2.7 % | 0 |
-| completed outside the bounds: rms_force_error, rms_estimate_error | 16 | 1.6 % | 0 |
-| safe stop before the end of the task: law_unusable | 10 | 1.0 % | 4 |
-| safe stop before the end of the task: camera_timeout | 6 | 0.6 % | 0 |
+| safe stop before the end of the task: over_force | 50 | 5.0 % | 31 |
+| safe stop before the end of the task: released | 42 | 4.2 % | 17 |
+| completed outside the bounds: rms_force_error | 37 | 3.7 % | 0 |
+| completed outside the bounds: rms_force_error, rms_estimate_error | 19 | 1.9 % | 1 |
+| safe stop before the end of the task: law_unusable | 14 | 1.4 % | 4 |
 | completed outside the bounds: rms_velocity_error | 5 | 0.5 % | 2 |
-| completed outside the bounds: rms_estimate_error | 2 | 0.2 % | 1 |
-| safe stop before the end of the task: no_answer | 2 | 0.2 % | 0 |
-| completed outside the bounds: rms_estimate_error, rms_velocity_error | 1 | 0.1 % | 0 |
-| completed outside the bounds: rms_force_error, rms_velocity_error | 1 | 0.1 % | 0 |
-| completed outside the bounds: rms_force_error, rms_estimate_error, rms_velocity_error | 1 | 0.1 % | 0 |
+| safe stop before the end of the task: no_answer | 4 | 0.4 % | 1 |
+| completed outside the bounds: rms_estimate_error, rms_velocity_error | 2 | 0.2 % | 0 |
+| completed outside the bounds: rms_force_error, rms_estimate_error, rms_velocity_error | 2 | 0.2 % | 1 |
+| completed outside the bounds: rms_estimate_error | 2 | 0.2 % | 0 |
+| safe stop before the end of the task: camera_timeout | 1 | 0.1 % | 1 |
 
 "Infeasible" means that no joint path follows the drawn task within the joint limits and speeds
-(docs/sweeps.md#feasibility); 269 of the 1000 draws are. Over the 731 feasible ones, 506 passed
-every check (69.2 %).
+(docs/sweeps.md#feasibility); 269 of the 1000 draws are. Over the 731 feasible ones, 499 passed
+every check (68.3 %).
 
-- **Safe, all 1000.** The longest time to rest after a stop was 0.396 s.
+- **Safe, all 1000.** The longest time to rest after a stop was 0.354 s.
   - On 2026-12-14, four runs were not at rest within 0.5 s.
   - Three of them (samples 142, 754 and 841) were the old brake, a pure damper, which let an
     unmodelled payload or the person's push make the arm drift. The brake now stops at a point
@@ -196,12 +196,13 @@ every check (69.2 %).
   - Details are in docs/sweeps.md#measured.
 - **The causes above are safe.** They are refusals (`never engaged`), safe stops before the end
   of the task, or runs that completed outside the loose bounds.
-- **The joint-limit stops** come with fast ν_d from random postures. 102 of the 221 have a task
-  with no joint path (the replayed ones were speed stops near the stretched-elbow singularity);
-  in 54 of them, though, the run stopped before the point where that path fails. The other 119
-  are the law's: a path exists, and the paper's law, whose null space is only damped, still
-  stopped on a limit. The null-space posture and joint-limit terms (`control.K_PN`,
-  `control.K_JL`, extensions) leave 30 of them (docs/sweeps.md#null-space).
+- **The joint-limit stops** come with fast ν_d from random postures. 96 of the 208 have a task
+  with no joint path. The other 112 are the law's: a path exists, and the paper's law, whose
+  null space is only damped, still stopped on a limit, most often joint 6 at its position limit
+  (the wrist drifting under the unmodelled payload). The null-space posture and joint-limit
+  terms with the gravity fit (`control.K_PN`, `control.K_JL`, `observer.gravity_fit`,
+  extensions) leave 24 of them, and 92.5 % of the feasible tasks pass every check
+  (docs/sweeps.md#gravity-fit).
 - The report lists each failing sample with the command that replays it.
 """
 
