@@ -68,11 +68,17 @@ def test_the_arm_stops_after_a_withdrawal_while_friction_holds_the_estimate_up(t
     # No friction model in the residual: franky-sim's joint friction biases |F_hat| by ~4 N.
     # The hand withdraws slowly (1 s): |F_hat| stays above the release level, and the force
     # loop pushes on into nothing. The force-answer check must stop it.
-    code, where, s = run(tmp_path, "bias", {"controller.observer.friction.coulomb": "0",
-                                            "controller.observer.friction.viscous": "0",
-                                            "human.release_time": "1.0"})
+    sets = {"controller.observer.friction.coulomb": "0", "controller.observer.friction.viscous": "0",
+            "human.release_time": "1.0"}
+    code, where, s = run(tmp_path, "bias", sets)
+    print(json.dumps(s["metrics"], indent=1), s["stops"], s["cycle_gap"])
+    # The link runs at 1 kHz wall-clock. A stall of the machine (a gap of more than 5 cycles)
+    # once gave an over-force stop at 3.5 s in a CI run, while 5 runs alone all stopped on the
+    # force answer at 4.33 s. Such a run says nothing about the check: it is run once more.
+    if code == 0 and s["stops"] and s["stops"][0]["reason"] != "no_answer" and s["cycle_gap"]["max_us"] > 5000:
+        code, where, s = run(tmp_path, "bias-again", sets)
+        print("the link stalled; again:", s["stops"], s["cycle_gap"])
     m = s["metrics"]
-    print(json.dumps(m, indent=1), s["stops"])
     assert code == 0, s["error"]
     assert m["rest_after_contact_lost"] <= 0.5
     # |F_hat| stayed above the release level: the force-answer check stopped it, not the release test
