@@ -162,7 +162,7 @@ void Pipeline::updateResidual(const Measurements& meas) noexcept {
   // the gravity the model lacks, as fitted at the tare pose: its change since then
   g_residual_ = g_used_;
   if (fit_state_.fitted) {
-    computeLoadGravityRegressor(model_, data_, q);
+    if (params_.observer.gravity_fit.load) computeLoadGravityRegressor(model_, data_, q);
     gravity_fit_.evaluate(fit_state_, g_used_, data_.Y_load);
     g_residual_ += fit_state_.dg;
     g_residual_ -= fit_state_.dg0;
@@ -183,7 +183,7 @@ void Pipeline::updateResidual(const Measurements& meas) noexcept {
     if (!fit_pending_) gravity_fit_.clear(fit_state_);
     fit_pending_ = true;
   } else if (fit_pending_) {  // the tare has just completed, at rest: fit to its bias here
-    computeLoadGravityRegressor(model_, data_, q);
+    if (params_.observer.gravity_fit.load) computeLoadGravityRegressor(model_, data_, q);
     gravity_fit_.fit(fit_state_, obs_state_.bias, g_used_, data_.Y_load);
     fit_pending_ = false;
   }

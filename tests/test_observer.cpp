@@ -27,6 +27,8 @@ struct ObserverTest : ::testing::Test {
   RobotData data{model};
   test::IdealPlant plant{model};
   Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.2, 0.6, -0.3, -1.2, 0.4, 0.8, 0.1).finished();
+  // A torque-sensor offset the model does not know, for the tare tests: the measured torque is off by it.
+  const Eigen::VectorXd offset = (Eigen::VectorXd(7) << 0.8, -1.1, 0.3, 0.5, -0.2, 0.15, 0.05).finished();
 
   ResidualObserver makeObserver(double K) { return ResidualObserver(7, gains(Eigen::VectorXd::Constant(7, K)), kDt); }
 
@@ -158,8 +160,6 @@ TEST_F(ObserverTest, TaringRemovesAConstantBiasMeasuredAtRest) {
   auto s = obs.makeState();
   plant.q = q0;
   plant.dq.setZero();
-  // A torque-sensor offset the model does not know: the measured torque is off by `offset`.
-  const Eigen::VectorXd offset = (Eigen::VectorXd(7) << 0.8, -1.1, 0.3, 0.5, -0.2, 0.15, 0.05).finished();
   computeDynamics(model, data, plant.q, plant.dq);
   const Eigen::VectorXd tau = data.g;
   observe(obs, s, tau + offset);
@@ -190,7 +190,6 @@ TEST_F(ObserverTest, TheStartUpTareWaitsForTheResidualToSettle) {
   auto s = obs.makeState();
   plant.q = q0;
   plant.dq.setZero();
-  const Eigen::VectorXd offset = (Eigen::VectorXd(7) << 0.8, -1.1, 0.3, 0.5, -0.2, 0.15, 0.05).finished();
   computeDynamics(model, data, plant.q, plant.dq);
   const Eigen::VectorXd tau = data.g;
   for (int k = 0; k < obs.tareSamples(); ++k) {
@@ -225,13 +224,13 @@ TEST_F(ObserverTest, TheGravityFitFindsALoadAndTakesNoSensorOffsetForOne) {
   EXPECT_LT((s.dg0 - load).norm(), 1e-3 * load.norm());
   EXPECT_NEAR(s.mass, 0.8, 0.05);
   // the offset
-  Eigen::VectorXd offset = Eigen::VectorXd::Zero(7);
-  offset[5] = 1.0;
-  fit_load.fit(s, offset, data.g, data.Y_load);
+  Eigen::VectorXd joint6_offset = Eigen::VectorXd::Zero(7);
+  joint6_offset[5] = 1.0;
+  fit_load.fit(s, joint6_offset, data.g, data.Y_load);
   EXPECT_FALSE(s.fitted);
   EXPECT_TRUE(s.rejected);
   EXPECT_EQ(s.dg0.norm(), 0.0);
-  fit_both.fit(s, offset, data.g, data.Y_load);
+  fit_both.fit(s, joint6_offset, data.g, data.Y_load);
   if (s.fitted) {
     EXPECT_EQ(s.mass, 0.0);
     EXPECT_LT(std::abs(s.scale), 0.05);

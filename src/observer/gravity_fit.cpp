@@ -88,6 +88,7 @@ void GravityFit::evaluate(GravityFitState& s, const Eigen::Ref<const Eigen::Vect
     return;
   }
   s.dg = s.scale * g;
+  if (!params_.load) return;  // (Y is then not needed, and the Pipeline does not compute it)
   s.dg.noalias() += Y.col(0) * s.mass;
   s.dg.noalias() += Y.rightCols<3>() * s.moment;
 }
