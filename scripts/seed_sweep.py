@@ -2,7 +2,10 @@
 """Acceptance over many seeds: each shipped realistic experiment, and the stiff-hand row, over
 N seed triples, every run held to the realistic bounds of experiments/acceptance.yaml.
 
-usage: seed_sweep.py [--seeds N] [--workers W] [--json PATH]
+usage: seed_sweep.py [--seeds N] [--workers W] [--json PATH] [--set KEY=VALUE ...]
+
+--set applies to every case (a variant of the law, for example
+--set controller.control.posture_projection=kinematic), read as YAML, as hfvc run reads it.
 
 Seed triple S (S = 1..N): camera.seed = S, plant.seed = S + 10, human.seed = S + 20, the
 convention of the issue that found the seed sensitivity. Each run is the library in-process
@@ -43,8 +46,8 @@ def seeds_of(s):
 def run_one(job):
     import hfvc  # in the worker
 
-    case, scenario, extra, seed = job
-    sets = dict(extra)
+    case, scenario, extra, seed, common = job
+    sets = {**common, **extra}
     if seed is not None:
         sets.update(seeds_of(seed))
     r = hfvc.run(ROOT / "experiments" / f"{scenario}.yaml", sets)
@@ -60,11 +63,26 @@ def main():
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario key for every case")
     a = ap.parse_args()
     if a.seeds < 1:
-        sys.exit("seed_sweep.py: --seeds must be >= 1")
+        sys.exit(f"seed_sweep.py: --seeds must be >= 1 (got {a.seeds})")
+    common = {}
+    for item in a.set:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            sys.exit(f"seed_sweep.py: --set must be KEY=VALUE (got '{item}')")
+        common[key] = yaml.safe_load(value)
+    if common:  # a bad key or value fails here, before any run, with hfvc validate's error
+        import hfvc
+
+        for _, scenario, extra in CASES:
+            try:
+                hfvc.load(ROOT / "experiments" / f"{scenario}.yaml", {**common, **extra})
+            except Exception as e:  # noqa: BLE001 (the library's message names the key and its range)
+                sys.exit(f"seed_sweep.py: {e}")
     bounds, _ = load_bounds()
-    jobs = [(c, s, e, seed) for c, s, e in CASES for seed in [None] + list(range(1, a.seeds + 1))]
+    jobs = [(c, s, e, seed, common) for c, s, e in CASES for seed in [None] + list(range(1, a.seeds + 1))]
     with mp.get_context("fork").Pool(a.workers) as pool:
         results = pool.map(run_one, jobs, chunksize=1)
     by_case = {}
@@ -88,7 +106,8 @@ def main():
                          f"{worst:.4g}", f"{op} {bound:g} {unit}".strip(), f"{sum(ok.values())}/{len(ok)}"))
     head = ("case", "metric", "default seeds", "median", "worst", "bound", "seeds within")
     w = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
-    print(f"Realistic acceptance over {a.seeds} seed triples (camera S, plant S+10, human S+20; S = 1..{a.seeds})")
+    print(f"Realistic acceptance over {a.seeds} seed triples (camera S, plant S+10, human S+20; S = 1..{a.seeds})"
+          + "".join(f" --set {k}={v}" for k, v in common.items()))
     print("  ".join(h.ljust(w[i]) for i, h in enumerate(head)))
     print("-" * (sum(w) + 2 * (len(w) - 1)))
     for r in rows:
@@ -96,7 +115,7 @@ def main():
     for case, s, key, v in failures:
         scen = next(sc for c, sc, _ in CASES if c == case)
         extra = next(e for c, _, e in CASES if c == case)
-        sets = " ".join(f"--set {k}={v2}" for k, v2 in {**extra, **seeds_of(s)}.items())
+        sets = " ".join(f"--set {k}={v2}" for k, v2 in {**common, **extra, **seeds_of(s)}.items())
         print(f"FAIL {case} seed {s}: {key} = {v}   replay: hfvc run experiments/{scen}.yaml --out DIR {sets}")
     if a.json:
         a.json.write_text(json.dumps({c: {str(s): m for s, m in r.items()} for c, r in by_case.items()}, indent=1))

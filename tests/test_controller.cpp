@@ -4,6 +4,7 @@
 #include "hfvc/frame/task_frame.hpp"
 #include "support/ideal_plant.hpp"
 
+#include <Eigen/QR>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -253,6 +254,105 @@ TEST_F(ControllerTest, JointLimitTermActsOnlyInTheNullSpaceAwayFromTheLimits) {
   EXPECT_GT(far, 5);
   EXPECT_LT(worst_task, 1e-9);
   RecordProperty("worst_task_leak_relative", std::to_string(worst_task));
+}
+
+// posture_projection = kinematic: the K_PN and K_JL terms go through P_k = I - J^+ J instead of
+// P_c. Against an independent projector (Eigen's complete orthogonal decomposition of J_c): the
+// change in the joint acceleration is exactly P_k (K_PN (q_N - q) + K_JL phi), so it changes no
+// task acceleration and it moves the joints toward q_N and off the limits in the joint metric.
+TEST_F(ControllerTest, KinematicProjectionPutsThePostureTermsThroughTheUnweightedProjector) {
+  HybridControllerParams p0 = params(), p1 = params();
+  p0.K_PN.setZero();
+  p1.K_PN.setConstant(10.0);
+  p1.K_JL = 50.0;
+  p1.posture_projection = PostureProjection::kKinematic;
+  const Eigen::VectorXd &lo = model.positionLower(), &hi = model.positionUpper();
+  HybridController c0 = make(p0), c1(7, p1, 1e-3, 50.0, gravity_, lo, hi);
+  double worst = 0.0, worst_task = 0.0;
+  int checked = 0;
+  for (int trial = 0; trial < 60; ++trial) {
+    Eigen::VectorXd q = randomQ();
+    std::uniform_real_distribution<double> d(0.0, 0.25);
+    for (int i = trial % 2; i < 7; i += 3) q[i] = (trial + i) % 2 ? hi[i] - d(rng) : lo[i] + d(rng);
+    const Eigen::VectorXd dq = randomV(), q_N = q + 0.3 * randomV();
+    Eigen::VectorXd phi(7);
+    for (int i = 0; i < 7; ++i) phi[i] = std::max(0.0, 0.3 - (q[i] - lo[i])) - std::max(0.0, 0.3 - (hi[i] - q[i]));
+    computeDynamics(model, data, q, dq);
+    computeContactKinematics(model, data, randomContact(4 + trial % 4));
+    const Eigen::Vector3d F(3.0, 12.0, -2.0);
+    Eigen::Matrix3d R;
+    TaskFrameState fs;
+    frame.update(fs, F, R);
+    HybridControllerState s0, s1;
+    c0.reset(s0, q_N);
+    c1.reset(s1, q_N);
+    HybridControllerDiagnostics d0, d1;
+    Eigen::VectorXd tau0(7), tau1(7);
+    ControlReference ref;
+    if (!c0.compute(data, q, dq, R, F, ref, false, s0, tau0, d0)) continue;
+    ASSERT_TRUE(c1.compute(data, q, dq, R, F, ref, false, s1, tau1, d1));
+    const Eigen::VectorXd dddq = data.M_llt.solve(Eigen::VectorXd(tau1 - tau0));  // exact plant: ddq = a
+    const Eigen::MatrixXd J = data.J_c;
+    const Eigen::MatrixXd P_k = Eigen::MatrixXd::Identity(7, 7) - J.completeOrthogonalDecomposition().pseudoInverse() * J;
+    const Eigen::VectorXd posture = 10.0 * (q_N - q) + 50.0 * phi;
+    const Eigen::VectorXd expected = P_k * posture;
+    worst = std::max(worst, (dddq - expected).norm() / expected.norm());
+    worst_task = std::max(worst_task, (data.J_c * dddq).norm() / dddq.norm());
+    EXPECT_GE(posture.dot(dddq), -1e-9 * posture.norm() * dddq.norm());  // = |P_k posture|^2
+    ++checked;
+  }
+  EXPECT_GT(checked, 40);
+  EXPECT_LT(worst, 1e-8);
+  EXPECT_LT(worst_task, 1e-9);
+  RecordProperty("worst_relative_to_projector", std::to_string(worst));
+}
+
+// Why the option exists. P_c is inertia-weighted: J^# makes a contact motion with the light
+// joints, so P_c keeps little of a push along a light joint. LWR4 with the experiments' armature,
+// a contact on link 6 and joint 6 0.19 rad from its upper limit (sample 5 of robustness_lwr4, as
+// it stopped): of K_JL phi_6, P_c keeps 22 % on joint 6 and P_k 71 % (computed with numpy, 0.224
+// and 0.706). The bounds below leave a third of either figure as margin.
+TEST_F(ControllerTest, OnALightJointTheKinematicProjectionKeepsMostOfTheJointLimitPush) {
+  const RobotModel arm = model.withArmature((Eigen::VectorXd(7) << 0.4, 0.4, 0.2, 0.2, 0.1, 0.05, 0.05).finished());
+  RobotData ad{arm};
+  const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.4707, -0.7324, 0.1042, -0.9041, 2.2332, 1.9, 1.2412).finished();
+  const Eigen::VectorXd dq = Eigen::VectorXd::Zero(7);
+  computeDynamics(arm, ad, q, dq);
+  computeContactKinematics(arm, ad, {6, Eigen::Vector3d(-0.0611, -0.0222, 0.0743)});
+  const Eigen::VectorXd &lo = arm.positionLower(), &hi = arm.positionUpper();
+  const double phi6 = -(0.3 - (hi[5] - q[5]));
+  for (int i = 0; i < 7; ++i)
+    if (i != 5) ASSERT_GT(std::min(q[i] - lo[i], hi[i] - q[i]), 0.3) << "only joint 6 is within the zone";
+  ASSERT_LT(phi6, -0.05);
+  const Eigen::Vector3d F = 20.0 * Eigen::Vector3d(-0.02, -0.77, 0.64).normalized();
+  Eigen::Matrix3d R;
+  TaskFrameState fs;
+  frame.update(fs, F, R);
+  auto kept = [&](PostureProjection projection) {  // dddq_6 / (K_JL phi_6)
+    HybridControllerParams p0 = params(false), p1 = params(false);
+    p0.K_PN.setZero();
+    p1.K_PN.setZero();
+    p1.K_JL = 100.0;
+    p1.posture_projection = projection;
+    HybridController c0(7, p0, 1e-3, 50.0, false), c1(7, p1, 1e-3, 50.0, false, lo, hi);
+    HybridControllerState s0, s1;
+    c0.reset(s0, q);
+    c1.reset(s1, q);
+    HybridControllerDiagnostics d0, d1;
+    Eigen::VectorXd tau0(7), tau1(7);
+    const ControlReference ref;
+    EXPECT_TRUE(c0.compute(ad, q, dq, R, F, ref, false, s0, tau0, d0));
+    EXPECT_TRUE(c1.compute(ad, q, dq, R, F, ref, false, s1, tau1, d1));
+    const Eigen::VectorXd dddq = ad.M_llt.solve(Eigen::VectorXd(tau1 - tau0));
+    return dddq[5] / (100.0 * phi6);
+  };
+  const double dynamic = kept(PostureProjection::kDynamic), kinematic = kept(PostureProjection::kKinematic);
+  EXPECT_GT(dynamic, 0.0);
+  EXPECT_LT(dynamic, 0.3);
+  EXPECT_GT(kinematic, 0.5);
+  EXPECT_GT(kinematic, 2.5 * dynamic);
+  RecordProperty("kept_dynamic", std::to_string(dynamic));
+  RecordProperty("kept_kinematic", std::to_string(kinematic));
 }
 
 TEST_F(ControllerTest, JointLimitGainNeedsTheLimits) {

@@ -143,6 +143,19 @@ TEST(RealTimeGravityFit, UpdateMakesNoHeapAllocationInAnyMode) {
   expectEveryMode(allocations, cycles);
 }
 
+// The null-space extensions, through the kinematic projector (docs/method.md#null-space-projection):
+// the posture and joint-limit terms and the 3x3 factorization of J_c J_c^T in every engaged cycle.
+TEST(RealTimeKinematicProjection, UpdateMakesNoHeapAllocationInAnyMode) {
+  PipelineParams p = PipelineParams::defaults(7);
+  p.control.K_PN.setConstant(5.0);
+  p.control.K_JL = 100.0;
+  p.control.posture_projection = PostureProjection::kKinematic;
+  long allocations = 0;
+  int cycles[5];
+  runCountedLoop(p, allocations, cycles);
+  expectEveryMode(allocations, cycles);
+}
+
 INSTANTIATE_TEST_SUITE_P(EveryResidualInput, RealTime,
                          ::testing::Combine(::testing::Values(ObserverVelocity::kMeasured, ObserverVelocity::kCentralDifference),
                                             ::testing::Values(ObserverTorque::kMeasured, ObserverTorque::kCommanded)),

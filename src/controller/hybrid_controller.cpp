@@ -13,7 +13,7 @@ HybridController::HybridController(int n, HybridControllerParams params, double 
                                    bool include_gravity, const Eigen::VectorXd& q_lower,
                                    const Eigen::VectorXd& q_upper)
     : n_(n), dt_(dt), include_gravity_(include_gravity), params_(std::move(params)), X_(n, 3), Jpinv_(n, 3), q0_(n),
-      a_(n), tau_(n) {
+      a_(n), tau_(n), posture_(n) {
   if (n < 1) throw ConfigError("control: n must be >= 1 (got " + std::to_string(n) + ")");
   requireRange("dt", dt, 1e-5, 0.1, false, "s");
   params_.validate(n);
@@ -31,6 +31,8 @@ HybridController::HybridController(int n, HybridControllerParams params, double 
     q_lower_ = q_lower;
     q_upper_ = q_upper;
   }
+  has_posture_ = params_.K_JL > 0.0 || (params_.K_PN.array() != 0.0).any();
+  posture_.setZero();
   stiffness_filter_ = ContactStiffnessFilter::make(params_.stiffness, dt, observer_rate);
 }
 
@@ -129,16 +131,33 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   const Eigen::Vector3d x_acc = R * diag.a_c - data.dJc_dq;
 
   // a = J^# (x_acc - J q0) + q0,  q0 = -K_N dq + K_PN (q_N - q) + K_JL phi   (= J^# x_acc + P_c q0).
-  q0_ = params_.K_PN.cwiseProduct(s.q_N - q) - params_.K_N.cwiseProduct(dq);
+  // With the kinematic projection the posture terms go through P_k instead: a += P_k posture.
+  const bool kinematic = has_posture_ && params_.posture_projection == PostureProjection::kKinematic;
+  Eigen::VectorXd& posture = kinematic ? posture_ : q0_;  // where the K_PN and K_JL terms go
+  if (kinematic) {
+    q0_.noalias() = -params_.K_N.cwiseProduct(dq);
+    posture_ = params_.K_PN.cwiseProduct(s.q_N - q);
+  } else {
+    q0_ = params_.K_PN.cwiseProduct(s.q_N - q) - params_.K_N.cwiseProduct(dq);
+  }
   if (params_.K_JL > 0.0) {  // a spring off each limit a joint is within joint_limit_zone of
     const double z = params_.joint_limit_zone;
     for (int i = 0; i < n_; ++i) {
       const double push = std::max(0.0, z - (q[i] - q_lower_[i])) - std::max(0.0, z - (q_upper_[i] - q[i]));
-      q0_[i] += params_.K_JL * push;
+      posture[i] += params_.K_JL * push;
     }
   }
   a_.noalias() = Jpinv_ * (x_acc - J * q0_);
   a_ += q0_;
+  if (kinematic) {
+    // P_k posture = posture - J^T (J J^T)^-1 J posture. J J^T has full rank wherever
+    // J M^-1 J^T does (lambda_min above); a failed factorization refuses the cycle all the same.
+    jjt_llt_.compute(J * J.transpose());
+    if (jjt_llt_.info() != Eigen::Success) return false;
+    const Eigen::Vector3d y = jjt_llt_.solve(J * posture_);
+    a_ += posture_;
+    a_.noalias() -= J.transpose() * y;
+  }
 
   tau_.noalias() = data.M * a_;
   tau_ += data.Cdq;

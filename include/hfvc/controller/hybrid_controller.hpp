@@ -4,6 +4,8 @@
 //   tau = M a + C dq [+ g] - J_c^T F_hat
 //   a   = J_c^# ( R_t a_c + Rdot_t tx_c' - J_c' dq ) + P_c q0'',
 //   q0'' = -K_N dq + K_PN (q_N - q) + K_JL phi(q)   (K_PN = K_JL = 0: the paper's null-space damping)
+//   (posture_projection = kinematic: the K_PN and K_JL terms act through P_k = I - J_c^+ J_c,
+//    J_c^+ = J_c^T (J_c J_c^T)^-1, instead of P_c; the damping always acts through P_c)
 //   phi_i = (z - (q_i - q_lo,i))+ - (z - (q_hi,i - q_i))+   (z: joint_limit_zone; a spring off the limits)
 //   J_c^# = M^-1 J_c^T M_d,  M_d = (J_c M^-1 J_c^T)^-1,  P_c = I - J_c^# J_c
 //
@@ -32,6 +34,11 @@
 // The joint-limit term K_JL is an extension too (docs/method.md#null-space-joint-limits): a
 // spring that pushes each joint within joint_limit_zone of a limit back inside, through P_c
 // only, so that the redundancy keeps the arm off its limits without touching the task.
+// P_c is the inertia-weighted projector: on a light joint it keeps little of a push along that
+// joint (LWR4 with the experiments' armature, joint 6, a contact on link 6: 22 % of it),
+// because J^# moves the light joint itself to make the contact motion the push would cause.
+// posture_projection = kinematic puts the two terms through P_k, which keeps most of it (71 %
+// there): docs/method.md#null-space-projection.
 // With y_f measured along +w, as the printed text reads, the loop is unstable against a
 // compliant hand (docs/method.md#force-loop-sign); the sign above is the stable one.
 #pragma once
@@ -46,6 +53,15 @@
 
 namespace hfvc {
 
+/// The projector the null-space posture (K_PN) and joint-limit (K_JL) terms act through
+/// (docs/method.md#null-space-projection). Either keeps the contact's motion exact.
+enum class PostureProjection {
+  kDynamic,    ///< P_c = I - J_c^# J_c, inertia-weighted, as the damping (the paper's projector)
+  kKinematic,  ///< P_k = I - J_c^+ J_c, J_c^+ = J_c^T (J_c J_c^T)^-1: unweighted
+};
+inline constexpr std::array<Choice<PostureProjection>, 2> kPostureProjectionChoices{
+    {{"dynamic", PostureProjection::kDynamic}, {"kinematic", PostureProjection::kKinematic}}};
+
 struct HybridControllerParams {
   double k_f = 5.3;                                  ///< [m/(s^2 N)]
   double k_df = 18.5;                                ///< [1/s]
@@ -55,6 +71,7 @@ struct HybridControllerParams {
   Eigen::VectorXd K_PN;                              ///< n [1/s^2]
   double K_JL = 0.0;                                 ///< [1/s^2]
   double joint_limit_zone = 0.3;                     ///< [rad]
+  PostureProjection posture_projection = PostureProjection::kDynamic;
   double max_force_speed = 0.1;                      ///< [m/s]
   double integral_limit = 0.05;                      ///< [m]
   /// Integral gain of the force loop (an extension; 0: the paper's (19)). Scaled with k_f by the
@@ -81,6 +98,8 @@ struct HybridControllerParams {
     v(&P::K_PN, {"K_PN", "1/s^2", within(0, 1e4), "null-space posture gains toward q at engagement, q0'' += K_PN (q_N - q) (extension; 0: the paper's law)", 0.0});
     v(&P::K_JL, {"K_JL", "1/s^2", within(0, 1e4), "null-space joint-limit gain: q0'' += K_JL (z - d) away from a limit a joint is within d < z of (extension; 0: the paper's law)"});
     v(&P::joint_limit_zone, {"joint_limit_zone", "rad", above(0, 10), "the distance z from a joint limit within which K_JL pushes the joint back"});
+    v(&P::posture_projection, {"posture_projection", "", {}, "the null-space projector of the K_PN and K_JL terms: dynamic, P_c = I - J^# J (inertia-weighted, as the damping), or kinematic, I - J^+ J (keeps a push on a light joint)"},
+      std::span<const Choice<PostureProjection>>(kPostureProjectionChoices));
     v(&P::max_force_speed, {"max_force_speed", "m/s", above(0, 10), "bound on the force loop's speed target |k_f e_f / k_df| along the force"});
     v(&P::integral_limit, {"integral_limit", "m", above(0, 10), "anti-windup clamp of each entry of int(nu_d - nu)"});
     v(&P::k_if, {"k_if", "m/(s^3 N)", within(0, 1e4), "integral gain of the force loop (extension; 0: the paper's (19)), scaled with k_f by the stiffness schedule"});
@@ -172,7 +191,10 @@ class HybridController {
   Eigen::Matrix<double, Eigen::Dynamic, 3> Jpinv_;  ///< J_c^# (inertia-weighted)
   Eigen::VectorXd q_lower_, q_upper_;               ///< the joint limits K_JL keeps off [rad]
   Eigen::VectorXd q0_, a_, tau_;
+  Eigen::VectorXd posture_;                         ///< K_PN (q_N - q) + K_JL phi [rad/s^2]
+  bool has_posture_ = false;                        ///< K_PN or K_JL is non-zero
   Eigen::LLT<Eigen::Matrix3d> lambda_llt_;
+  Eigen::LLT<Eigen::Matrix3d> jjt_llt_;             ///< J_c J_c^T (kinematic projection)
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_;
 };
 
