@@ -4,6 +4,10 @@
 //   BM_Update/<link>/<cd>   one engaged Pipeline::update() on the LWR4, contact on link 6 or 7;
 //                           cd = 1: the central-difference residual (one more Coriolis pass)
 //   BM_Floor/<link>         the Pinocchio computations no cycle can avoid, same state
+//   BM_UpdateExtensions/<v> BM_Update/7/1 with the extensions on (experiment 2's residual):
+//                           v = 1 the gravity fit (load and scale: Pinocchio's torque regressor
+//                           every cycle), 2 K_PN 5 and K_JL 100 through the kinematic projector,
+//                           3 both; v = 0 none (the same as BM_Update/7/1, in the same run)
 //   BM_Latency/<link>       10^5 individually timed update() calls interleaved with 10^5 floor
 //                           calls: median, p99, p99.9 of update, and the median-to-median ratio
 //   BM_UpdateChain/<n>      update() on a generated serial chain of n joints, contact on link n
@@ -75,12 +79,21 @@ struct EngagedRig {
   Eigen::Matrix<double, 6, Eigen::Dynamic> floor_J;
 
   EngagedRig(RobotModel m, ContactPoint c, Eigen::VectorXd q0, Eigen::Vector3d force,
-             ObserverVelocity velocity = ObserverVelocity::kMeasured)
+             ObserverVelocity velocity = ObserverVelocity::kMeasured, int extensions = 0)
       : model(std::move(m)), contact(c), q(std::move(q0)), F(force), floor_data(model),
         floor_llt(model.n()), floor_J(6, model.n()) {
     const int n = model.n();
     PipelineParams p = PipelineParams::defaults(n);
     p.observer.velocity = velocity;
+    if (extensions & 1) {  // the gravity fit (docs/method.md#gravity-fit)
+      p.observer.gravity_fit.load = true;
+      p.observer.gravity_fit.scale = true;
+    }
+    if (extensions & 2) {  // both null-space terms, kinematic projector (docs/method.md#null-space-projection)
+      p.control.K_PN.setConstant(5.0);
+      p.control.K_JL = 100.0;
+      p.control.posture_projection = PostureProjection::kKinematic;
+    }
     pipe = std::make_unique<Pipeline>(model, p, 1e-3);
     RobotData d(model);
     computeDynamics(model, d, q, Eigen::VectorXd::Zero(n));
@@ -125,13 +138,14 @@ struct EngagedRig {
   }
 };
 
-std::unique_ptr<EngagedRig> lwr4Rig(int link, ObserverVelocity velocity = ObserverVelocity::kMeasured) {
+std::unique_ptr<EngagedRig> lwr4Rig(int link, ObserverVelocity velocity = ObserverVelocity::kMeasured,
+                                    int extensions = 0) {
   RobotModel m = RobotModel::fromUrdf(kRoot + "/models/lwr4.urdf", Eigen::VectorXd());
   const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.1, -0.5, 0.1, 1.6, 0.1, -0.9, 0.2).finished();
   const ContactPoint c = link == 6 ? ContactPoint{6, Eigen::Vector3d(0.0, -0.065, 0.039)}
                                    : ContactPoint{7, Eigen::Vector3d(-0.045, 0.0, 0.025)};
   return std::make_unique<EngagedRig>(std::move(m), c, q0, Eigen::Vector3d(3.0, 14.0, 4.0).normalized() * 15.0,
-                                      velocity);
+                                      velocity, extensions);
 }
 
 std::unique_ptr<EngagedRig> chainRig(int n) {
@@ -158,6 +172,16 @@ void BM_Update(benchmark::State& state) {
   timeUpdate(state, *rig);
 }
 BENCHMARK(BM_Update)->Args({6, 0})->Args({7, 0})->Args({7, 1})->Unit(benchmark::kMicrosecond);
+
+void BM_UpdateExtensions(benchmark::State& state) {
+  auto rig = lwr4Rig(7, ObserverVelocity::kCentralDifference, static_cast<int>(state.range(0)));
+  if ((state.range(0) & 1) && !rig->pipe->gravityFit().fitted) {
+    state.SkipWithError("bench rig: the gravity fit did not run at the tare");
+    return;
+  }
+  timeUpdate(state, *rig);
+}
+BENCHMARK(BM_UpdateExtensions)->Arg(0)->Arg(1)->Arg(2)->Arg(3)->Unit(benchmark::kMicrosecond);
 
 void BM_Floor(benchmark::State& state) {
   auto rig = lwr4Rig(static_cast<int>(state.range(0)));

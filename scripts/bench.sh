@@ -9,7 +9,7 @@ BUILD="${HFVC_BUILD_DIR:-$ROOT/build}"
 REPS="${HFVC_BENCH_REPS:-10}"
 json="$(mktemp)"
 trap 'rm -f "$json"' EXIT
-"$BUILD/bench/hfvc_bench" --benchmark_filter='BM_Update/|BM_Floor/|BM_FloorGravity|Chain' --benchmark_repetitions="$REPS" \
+"$BUILD/bench/hfvc_bench" --benchmark_filter='BM_Update/|BM_UpdateExtensions|BM_Floor/|BM_FloorGravity|Chain' --benchmark_repetitions="$REPS" \
   --benchmark_enable_random_interleaving=true --benchmark_format=json --benchmark_out="$json.micro" > /dev/null
 "$BUILD/bench/hfvc_bench" --benchmark_filter='Latency|Simulate' --benchmark_format=json \
   --benchmark_out="$json.once" > /dev/null

@@ -31,6 +31,14 @@ def main(micro_path, once_path):
         u, f = med[f"BM_Update/{link}/{cd}"], med[f"BM_Floor/{link}"]
         label = f"contact on link {link}" + (", central difference" if cd else "")
         print(f"{label:34s} {u:12.2f} {f:11.2f} {u / f:13.2f}")
+    names = {0: "none (= link 7, central difference)", 1: "gravity fit (load + scale)",
+             2: "K_PN + K_JL, kinematic projector", 3: "gravity fit, K_PN + K_JL kinematic"}
+    if "BM_UpdateExtensions/0" in med:
+        print("\nextensions on (link 7, central difference), update [us] and against none:")
+        for v, label in names.items():
+            u = med.get(f"BM_UpdateExtensions/{v}")
+            if u is not None:
+                print(f"{label:34s} {u:12.2f} {u / med['BM_UpdateExtensions/0']:11.2f}x")
     g = med.get("BM_FloorGravityPass")
     if g is not None:
         print(f"(the floor's gravity pass alone: {g:.2f} us; update() skips it when the robot reports gravity)")

@@ -5,7 +5,9 @@ N seed triples, every run held to the realistic bounds of experiments/acceptance
 usage: seed_sweep.py [--seeds N] [--workers W] [--json PATH] [--set KEY=VALUE ...]
 
 --set applies to every case (a variant of the law, for example
---set controller.control.posture_projection=kinematic), read as YAML, as hfvc run reads it.
+--set controller.control.posture_projection=kinematic); the value is passed as written, as
+hfvc run reads it. The seeds are the sweep's own and cannot be set. A key a case sets itself
+(human.stiffness in the stiff-hand case) keeps the case's value; the table says so.
 
 Seed triple S (S = 1..N): camera.seed = S, plant.seed = S + 10, human.seed = S + 20, the
 convention of the issue that found the seed sensitivity. Each run is the library in-process
@@ -17,11 +19,11 @@ median, the worst over the seeds, and how many seeds pass; then "P passed, F fai
 import argparse
 import json
 import multiprocessing as mp
+import shlex
 import statistics
 import sys
 from pathlib import Path
 
-import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
@@ -72,7 +74,10 @@ def main():
         key, eq, value = item.partition("=")
         if not eq or not key:
             sys.exit(f"seed_sweep.py: --set must be KEY=VALUE (got '{item}')")
-        common[key] = yaml.safe_load(value)
+        if key in seeds_of(0):
+            sys.exit(f"seed_sweep.py: --set {key}: the seeds are the sweep's own (S, S + 10, S + 20), "
+                     "so they cannot be set")
+        common[key] = value  # the raw text: hfvc reads it as YAML, exactly as hfvc run does
     if common:  # a bad key or value fails here, before any run, with hfvc validate's error
         import hfvc
 
@@ -107,7 +112,11 @@ def main():
     head = ("case", "metric", "default seeds", "median", "worst", "bound", "seeds within")
     w = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
     print(f"Realistic acceptance over {a.seeds} seed triples (camera S, plant S+10, human S+20; S = 1..{a.seeds})"
-          + "".join(f" --set {k}={v}" for k, v in common.items()))
+          + "".join(f" --set {shlex.quote(f'{k}={v}')}" for k, v in common.items()))
+    for case, _, extra in CASES:
+        kept = sorted(set(extra) & set(common))
+        if kept:
+            print(f"  ({case} keeps its own {', '.join(f'{k}={extra[k]}' for k in kept)})")
     print("  ".join(h.ljust(w[i]) for i, h in enumerate(head)))
     print("-" * (sum(w) + 2 * (len(w) - 1)))
     for r in rows:
@@ -115,7 +124,7 @@ def main():
     for case, s, key, v in failures:
         scen = next(sc for c, sc, _ in CASES if c == case)
         extra = next(e for c, _, e in CASES if c == case)
-        sets = " ".join(f"--set {k}={v2}" for k, v2 in {**common, **extra, **seeds_of(s)}.items())
+        sets = " ".join(f"--set {shlex.quote(f'{k}={v2}')}" for k, v2 in {**common, **extra, **seeds_of(s)}.items())
         print(f"FAIL {case} seed {s}: {key} = {v}   replay: hfvc run experiments/{scen}.yaml --out DIR {sets}")
     if a.json:
         a.json.write_text(json.dumps({c: {str(s): m for s, m in r.items()} for c, r in by_case.items()}, indent=1))

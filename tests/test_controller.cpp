@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <random>
 #include <sstream>
 
@@ -302,9 +303,13 @@ TEST_F(ControllerTest, KinematicProjectionPutsThePostureTermsThroughTheUnweighte
     ++checked;
   }
   EXPECT_GT(checked, 40);
-  EXPECT_LT(worst, 1e-8);
+  EXPECT_LT(worst, 1e-10);  // measured 2.3e-13: rounding through the M solve (cond(M) ~ 1e3-1e4)
   EXPECT_LT(worst_task, 1e-9);
-  RecordProperty("worst_relative_to_projector", std::to_string(worst));
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.3e", worst);
+  RecordProperty("worst_relative_to_projector", buf);
+  std::snprintf(buf, sizeof buf, "%.3e", worst_task);
+  RecordProperty("worst_task_leak_relative", buf);
 }
 
 // Why the option exists. P_c is inertia-weighted: J^# makes a contact motion with the light

@@ -69,6 +69,13 @@ bool HybridController::contactPseudoInverse(const RobotData& data, HybridControl
   lambda_llt_.compute(lambda_inv);
   const Eigen::Matrix3d M_d = lambda_llt_.solve(Eigen::Matrix3d::Identity());
   Jpinv_.noalias() = X_ * M_d;
+  if (has_posture_ && params_.posture_projection == PostureProjection::kKinematic) {
+    // J J^T for P_k = I - J^T (J J^T)^-1 J. Its smallest eigenvalue is at least lambda_min(M)
+    // times lambda_min above, so it is positive definite here; a failure is refused all the
+    // same, before any state changes, as a singular contact is.
+    jjt_llt_.compute(J * J.transpose());
+    if (jjt_llt_.info() != Eigen::Success) return false;
+  }
   return true;
 }
 
@@ -150,10 +157,7 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   a_.noalias() = Jpinv_ * (x_acc - J * q0_);
   a_ += q0_;
   if (kinematic) {
-    // P_k posture = posture - J^T (J J^T)^-1 J posture. J J^T has full rank wherever
-    // J M^-1 J^T does (lambda_min above); a failed factorization refuses the cycle all the same.
-    jjt_llt_.compute(J * J.transpose());
-    if (jjt_llt_.info() != Eigen::Success) return false;
+    // P_k posture = posture - J^T (J J^T)^-1 J posture (J J^T factorized in contactPseudoInverse)
     const Eigen::Vector3d y = jjt_llt_.solve(J * posture_);
     a_ += posture_;
     a_.noalias() -= J.transpose() * y;
