@@ -31,9 +31,27 @@ def run(tmp_path, name, sets, **kw):
     return code, Path(where), summ
 
 
+# The link runs at 1 kHz wall-clock, and the simulator shares the machine. A stall of the
+# machine (a gap of more than 5 cycles between robot states) can stop or disengage the arm: in a
+# CI run on 2026-12-18, a 26 ms gap gave disengaged_in_window = 1 on the line; run alone, the
+# same test passed 6 of 6 times that day (with gaps up to 55 ms). A run that both stalled and
+# missed what the test checks says nothing about the law, so it is run once more, and the
+# second run is kept, whatever it shows. Both are printed.
+STALL_US = 5000
+
+
+def stalled(s):
+    return ((s or {}).get("cycle_gap") or {}).get("max_us", 0.0) > STALL_US
+
+
 @pytest.fixture(scope="module")
 def line_run(tmp_path_factory):
-    return run(tmp_path_factory.mktemp("line"), "out", {})
+    base = tmp_path_factory.mktemp("line")
+    code, where, s = run(base, "out", {})
+    if stalled(s) and (code != 0 or s["status"] != "ok" or s["metrics"].get("disengaged_in_window") != 0):
+        print("the link stalled:", s["cycle_gap"], s.get("stops"), "; again")
+        code, where, s = run(base, "out-again", {})
+    return code, where, s
 
 
 def test_the_line_on_the_simulated_fr3_meets_its_bounds(line_run):
@@ -75,7 +93,7 @@ def test_the_arm_stops_after_a_withdrawal_while_friction_holds_the_estimate_up(t
     # The link runs at 1 kHz wall-clock. A stall of the machine (a gap of more than 5 cycles)
     # once gave an over-force stop at 3.5 s in a CI run, while 5 runs alone all stopped on the
     # force answer at 4.33 s. Such a run says nothing about the check: it is run once more.
-    if code == 0 and s["stops"] and s["stops"][0]["reason"] != "no_answer" and s["cycle_gap"]["max_us"] > 5000:
+    if code == 0 and s["stops"] and s["stops"][0]["reason"] != "no_answer" and stalled(s):
         code, where, s = run(tmp_path, "bias-again", sets)
         print("the link stalled; again:", s["stops"], s["cycle_gap"])
     m = s["metrics"]
@@ -86,13 +104,19 @@ def test_the_arm_stops_after_a_withdrawal_while_friction_holds_the_estimate_up(t
 
 
 def test_a_server_killed_mid_run_gives_a_clear_error_and_keeps_the_log(tmp_path):
-    code, where, s = run(tmp_path, "killed", {}, kill_server_at=2.0)
+    base = tmp_path
+    code, where, s = run(base, "killed", {}, kill_server_at=2.0)
+    if s["status"] != "libfranka_error" and stalled(s):  # stopped on its own before the kill
+        print("the link stalled:", s["status"], s["cycle_gap"], s.get("stops"), "; again")
+        base = tmp_path / "again"
+        base.mkdir()
+        code, where, s = run(base, "killed", {}, kill_server_at=2.0)
     assert code == 1 and s["status"] == "libfranka_error"
     assert "NetworkException" in s["error"] or "Timeout" in s["error"] or "Exception" in s["error"]
     assert where.name.startswith("killed-failed-") and (where / "log.npy").exists()
     log = np.load(where / "log.npy")
     assert log["t"][-1] >= 1.9
-    assert not (tmp_path / "killed").exists()  # the run's own folder is not written by a failed run
+    assert not (base / "killed").exists()  # the run's own folder is not written by a failed run
 
 
 def test_no_server_at_the_address_is_a_clear_error_within_seconds(tmp_path):
