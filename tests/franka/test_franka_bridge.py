@@ -44,14 +44,23 @@ def stalled(s):
     return ((s or {}).get("cycle_gap") or {}).get("max_us", 0.0) > STALL_US
 
 
+def run_again_if_stalled(tmp_path, name, sets, missed, **kw):
+    """run(), and once more in tmp_path/again if the link stalled and missed(code, summary)."""
+    code, where, s = run(tmp_path, name, sets, **kw)
+    print(json.dumps(s.get("metrics"), indent=1), s.get("stops"), s.get("cycle_gap"))
+    if stalled(s) and missed(code, s):
+        print("the link stalled:", s.get("status"), s.get("stops"), s["cycle_gap"], "; again")
+        again = tmp_path / "again"
+        again.mkdir()
+        code, where, s = run(again, name, sets, **kw)
+        print(json.dumps(s.get("metrics"), indent=1), s.get("stops"), s.get("cycle_gap"))
+    return code, where, s
+
+
 @pytest.fixture(scope="module")
 def line_run(tmp_path_factory):
-    base = tmp_path_factory.mktemp("line")
-    code, where, s = run(base, "out", {})
-    if stalled(s) and (code != 0 or s["status"] != "ok" or s["metrics"].get("disengaged_in_window") != 0):
-        print("the link stalled:", s["cycle_gap"], s.get("stops"), "; again")
-        code, where, s = run(base, "out-again", {})
-    return code, where, s
+    return run_again_if_stalled(tmp_path_factory.mktemp("line"), "out", {}, lambda code, s: (
+        code != 0 or s["status"] != "ok" or s["metrics"].get("disengaged_in_window") != 0))
 
 
 def test_the_line_on_the_simulated_fr3_meets_its_bounds(line_run):
@@ -88,14 +97,10 @@ def test_the_arm_stops_after_a_withdrawal_while_friction_holds_the_estimate_up(t
     # loop pushes on into nothing. The force-answer check must stop it.
     sets = {"controller.observer.friction.coulomb": "0", "controller.observer.friction.viscous": "0",
             "human.release_time": "1.0"}
-    code, where, s = run(tmp_path, "bias", sets)
-    print(json.dumps(s["metrics"], indent=1), s["stops"], s["cycle_gap"])
-    # The link runs at 1 kHz wall-clock. A stall of the machine (a gap of more than 5 cycles)
-    # once gave an over-force stop at 3.5 s in a CI run, while 5 runs alone all stopped on the
-    # force answer at 4.33 s. Such a run says nothing about the check: it is run once more.
-    if code == 0 and s["stops"] and s["stops"][0]["reason"] != "no_answer" and stalled(s):
-        code, where, s = run(tmp_path, "bias-again", sets)
-        print("the link stalled; again:", s["stops"], s["cycle_gap"])
+    # (a stall once gave an over-force stop at 3.5 s in a CI run; 5 runs alone all stopped on the
+    # force answer at 4.33 s)
+    code, where, s = run_again_if_stalled(tmp_path, "bias", sets, lambda code, s: (
+        code == 0 and s["stops"] and s["stops"][0]["reason"] != "no_answer"))
     m = s["metrics"]
     assert code == 0, s["error"]
     assert m["rest_after_contact_lost"] <= 0.5
@@ -104,19 +109,14 @@ def test_the_arm_stops_after_a_withdrawal_while_friction_holds_the_estimate_up(t
 
 
 def test_a_server_killed_mid_run_gives_a_clear_error_and_keeps_the_log(tmp_path):
-    base = tmp_path
-    code, where, s = run(base, "killed", {}, kill_server_at=2.0)
-    if s["status"] != "libfranka_error" and stalled(s):  # stopped on its own before the kill
-        print("the link stalled:", s["status"], s["cycle_gap"], s.get("stops"), "; again")
-        base = tmp_path / "again"
-        base.mkdir()
-        code, where, s = run(base, "killed", {}, kill_server_at=2.0)
+    code, where, s = run_again_if_stalled(tmp_path, "killed", {}, lambda code, s: s["status"] != "libfranka_error",
+                                          kill_server_at=2.0)  # (missed: it stopped on its own before the kill)
     assert code == 1 and s["status"] == "libfranka_error"
     assert "NetworkException" in s["error"] or "Timeout" in s["error"] or "Exception" in s["error"]
     assert where.name.startswith("killed-failed-") and (where / "log.npy").exists()
     log = np.load(where / "log.npy")
     assert log["t"][-1] >= 1.9
-    assert not (base / "killed").exists()  # the run's own folder is not written by a failed run
+    assert not (where.parent / "killed").exists()  # the run's own folder is not written by a failed run
 
 
 def test_no_server_at_the_address_is_a_clear_error_within_seconds(tmp_path):
