@@ -51,6 +51,39 @@ struct ControllerTest : ::testing::Test {
     const double a = ang(rng);
     return {k, c.pose_in_link * Eigen::Vector3d(c.radius * std::cos(a), c.radius * std::sin(a), z(rng) * c.length)};
   }
+  // phi(q), the joint-limit spring's push (docs/method.md#null-space-joint-limits), zone z.
+  Eigen::VectorXd limitPush(const Eigen::VectorXd& q, double z) const {
+    const Eigen::VectorXd &lo = model.positionLower(), &hi = model.positionUpper();
+    Eigen::VectorXd phi(q.size());
+    for (int i = 0; i < q.size(); ++i) phi[i] = std::max(0.0, z - (q[i] - lo[i])) - std::max(0.0, z - (hi[i] - q[i]));
+    return phi;
+  }
+  // One state, two laws: a random contact on link k, the frame of a fixed F, then c0 and c1 reset
+  // to q_N. dtau = tau1 - tau0, and dddq = M^-1 dtau is the change in the joint acceleration on the
+  // exact plant (ddq = a). False if c0 refuses the contact; c1 refusing it alone is a failure.
+  bool lawDifference(HybridController& c0, HybridController& c1, const Eigen::VectorXd& q, const Eigen::VectorXd& dq,
+                     const Eigen::VectorXd& q_N, int k, Eigen::VectorXd& dtau, Eigen::VectorXd& dddq) {
+    computeDynamics(model, data, q, dq);
+    computeContactKinematics(model, data, randomContact(k));
+    const Eigen::Vector3d F(3.0, 12.0, -2.0);
+    Eigen::Matrix3d R;
+    TaskFrameState fs;
+    frame.update(fs, F, R);
+    HybridControllerState s0, s1;
+    c0.reset(s0, q_N);
+    c1.reset(s1, q_N);
+    HybridControllerDiagnostics d0, d1;
+    Eigen::VectorXd tau0(7), tau1(7);
+    const ControlReference ref;
+    if (!c0.compute(data, q, dq, R, F, ref, false, s0, tau0, d0)) return false;
+    if (!c1.compute(data, q, dq, R, F, ref, false, s1, tau1, d1)) {
+      ADD_FAILURE() << "c1 refused a contact that c0 accepted";
+      return false;
+    }
+    dtau = tau1 - tau0;
+    dddq = data.M_llt.solve(dtau);
+    return true;
+  }
   // Task-frame acceleration of the contact point that the plant produces for tau, with the
   // true force F applied at the contact.
   Eigen::Vector3d taskAcceleration(const Eigen::VectorXd& q, const Eigen::VectorXd& dq, const Eigen::VectorXd& tau,
@@ -182,21 +215,8 @@ TEST_F(ControllerTest, PostureTermActsOnlyInTheNullSpaceTowardThePosture) {
   double worst_task = 0.0;
   for (int trial = 0; trial < 50; ++trial) {
     const Eigen::VectorXd q = randomQ(), dq = randomV(), q_N = q + 0.3 * randomV();
-    computeDynamics(model, data, q, dq);
-    computeContactKinematics(model, data, randomContact(4 + trial % 4));
-    const Eigen::Vector3d F(3.0, 12.0, -2.0);
-    Eigen::Matrix3d R;
-    TaskFrameState fs;
-    frame.update(fs, F, R);
-    HybridControllerState s0, s1;
-    c0.reset(s0, q_N);
-    c1.reset(s1, q_N);
-    HybridControllerDiagnostics d0, d1;
-    Eigen::VectorXd tau0(7), tau1(7);
-    ControlReference ref;
-    if (!c0.compute(data, q, dq, R, F, ref, false, s0, tau0, d0)) continue;
-    ASSERT_TRUE(c1.compute(data, q, dq, R, F, ref, false, s1, tau1, d1));
-    const Eigen::VectorXd dddq = data.M_llt.solve(Eigen::VectorXd(tau1 - tau0));  // exact plant: ddq = a
+    Eigen::VectorXd dtau, dddq;
+    if (!lawDifference(c0, c1, q, dq, q_N, 4 + trial % 4, dtau, dddq)) continue;
     const Eigen::VectorXd e = q_N - q;
     worst_task = std::max(worst_task, (data.J_c * dddq).norm() / dddq.norm());
     EXPECT_GE(e.dot(data.M * dddq), -1e-9 * e.norm() * (data.M * dddq).norm());
@@ -224,25 +244,11 @@ TEST_F(ControllerTest, JointLimitTermActsOnlyInTheNullSpaceAwayFromTheLimits) {
       for (int i = trial % 2; i < 7; i += 3) q[i] = (trial + i) % 2 ? hi[i] - d(rng) : lo[i] + d(rng);
     }
     const Eigen::VectorXd dq = randomV();
-    Eigen::VectorXd phi(7);
-    for (int i = 0; i < 7; ++i) phi[i] = std::max(0.0, 0.3 - (q[i] - lo[i])) - std::max(0.0, 0.3 - (hi[i] - q[i]));
-    computeDynamics(model, data, q, dq);
-    computeContactKinematics(model, data, randomContact(4 + trial % 4));
-    const Eigen::Vector3d F(3.0, 12.0, -2.0);
-    Eigen::Matrix3d R;
-    TaskFrameState fs;
-    frame.update(fs, F, R);
-    HybridControllerState s0, s1;
-    c0.reset(s0, q);
-    c1.reset(s1, q);
-    HybridControllerDiagnostics d0, d1;
-    Eigen::VectorXd tau0(7), tau1(7);
-    ControlReference ref;
-    if (!c0.compute(data, q, dq, R, F, ref, false, s0, tau0, d0)) continue;
-    ASSERT_TRUE(c1.compute(data, q, dq, R, F, ref, false, s1, tau1, d1));
-    const Eigen::VectorXd dddq = data.M_llt.solve(Eigen::VectorXd(tau1 - tau0));
+    const Eigen::VectorXd phi = limitPush(q, 0.3);
+    Eigen::VectorXd dtau, dddq;
+    if (!lawDifference(c0, c1, q, dq, q, 4 + trial % 4, dtau, dddq)) continue;
     if (phi.isZero()) {
-      EXPECT_EQ(tau1, tau0) << "no joint within the zone: the law is unchanged";
+      EXPECT_TRUE((dtau.array() == 0.0).all()) << "no joint within the zone: the law is unchanged";
       ++far;
       continue;
     }
@@ -276,23 +282,9 @@ TEST_F(ControllerTest, KinematicProjectionPutsThePostureTermsThroughTheUnweighte
     std::uniform_real_distribution<double> d(0.0, 0.25);
     for (int i = trial % 2; i < 7; i += 3) q[i] = (trial + i) % 2 ? hi[i] - d(rng) : lo[i] + d(rng);
     const Eigen::VectorXd dq = randomV(), q_N = q + 0.3 * randomV();
-    Eigen::VectorXd phi(7);
-    for (int i = 0; i < 7; ++i) phi[i] = std::max(0.0, 0.3 - (q[i] - lo[i])) - std::max(0.0, 0.3 - (hi[i] - q[i]));
-    computeDynamics(model, data, q, dq);
-    computeContactKinematics(model, data, randomContact(4 + trial % 4));
-    const Eigen::Vector3d F(3.0, 12.0, -2.0);
-    Eigen::Matrix3d R;
-    TaskFrameState fs;
-    frame.update(fs, F, R);
-    HybridControllerState s0, s1;
-    c0.reset(s0, q_N);
-    c1.reset(s1, q_N);
-    HybridControllerDiagnostics d0, d1;
-    Eigen::VectorXd tau0(7), tau1(7);
-    ControlReference ref;
-    if (!c0.compute(data, q, dq, R, F, ref, false, s0, tau0, d0)) continue;
-    ASSERT_TRUE(c1.compute(data, q, dq, R, F, ref, false, s1, tau1, d1));
-    const Eigen::VectorXd dddq = data.M_llt.solve(Eigen::VectorXd(tau1 - tau0));  // exact plant: ddq = a
+    const Eigen::VectorXd phi = limitPush(q, 0.3);
+    Eigen::VectorXd dtau, dddq;
+    if (!lawDifference(c0, c1, q, dq, q_N, 4 + trial % 4, dtau, dddq)) continue;
     const Eigen::MatrixXd J = data.J_c;
     const Eigen::MatrixXd P_k = Eigen::MatrixXd::Identity(7, 7) - J.completeOrthogonalDecomposition().pseudoInverse() * J;
     const Eigen::VectorXd posture = 10.0 * (q_N - q) + 50.0 * phi;
