@@ -158,33 +158,35 @@ DOC_TAIL = """
 ## The robustness sweep: what fails, by cause
 
 `sweeps/robustness_lwr4.yaml` varies everything at once: the contact, the hand, F_d, ν_d, the
-posture, the mass, the payload, the friction, the camera noise and every seed. It was run over
-1000 samples (`docs/sweeps.md#measured`, measured 2026-12-18 with the corrected start-up tare,
-docs/method.md#residual-inputs). All 1000 passed every safety check; 506 passed every check, a
+posture, the mass, the payload, the friction, the camera noise and every seed. Since 2026-12-18
+it certifies the paper's law with five extensions that are off by default. Its `set:` turns them
+on: the null-space posture and joint-limit terms through the kinematic projector, contact
+retention, and the payload fit (docs/sweeps.md#certified).
+
+It was run over 1000 samples, and all 1000 passed every safety check. 705 passed every check, a
 completed task included. Each run that failed is counted once, under the first cause that
 applies:
 
 | cause | samples | share | of which the task was infeasible |
 |---|---|---|---|
-| safe stop before the end of the task: joint_limit | 208 | 20.8 % | 96 |
 | never engaged: ill_conditioned | 108 | 10.8 % | 108 |
-| safe stop before the end of the task: over_force | 50 | 5.0 % | 31 |
-| safe stop before the end of the task: released | 42 | 4.2 % | 17 |
-| completed outside the bounds: rms_force_error | 37 | 3.7 % | 0 |
-| completed outside the bounds: rms_force_error, rms_estimate_error | 19 | 1.9 % | 1 |
-| safe stop before the end of the task: law_unusable | 14 | 1.4 % | 4 |
-| completed outside the bounds: rms_velocity_error | 5 | 0.5 % | 2 |
-| safe stop before the end of the task: no_answer | 4 | 0.4 % | 1 |
-| completed outside the bounds: rms_estimate_error, rms_velocity_error | 2 | 0.2 % | 0 |
-| completed outside the bounds: rms_force_error, rms_estimate_error, rms_velocity_error | 2 | 0.2 % | 1 |
-| completed outside the bounds: rms_estimate_error | 2 | 0.2 % | 0 |
+| safe stop before the end of the task: joint_limit | 83 | 8.3 % | 74 |
+| safe stop before the end of the task: over_force | 66 | 6.6 % | 56 |
+| safe stop before the end of the task: released | 18 | 1.8 % | 16 |
+| safe stop before the end of the task: law_unusable | 5 | 0.5 % | 5 |
+| completed outside the bounds: rms_estimate_error | 4 | 0.4 % | 1 |
+| completed outside the bounds: rms_velocity_error | 4 | 0.4 % | 1 |
+| completed outside the bounds: rms_estimate_error, rms_velocity_error | 3 | 0.3 % | 1 |
+| safe stop before the end of the task: no_answer | 1 | 0.1 % | 0 |
+| completed outside the bounds: rms_force_error, rms_estimate_error, rms_velocity_error | 1 | 0.1 % | 0 |
+| completed outside the bounds: rms_force_error, rms_estimate_error | 1 | 0.1 % | 0 |
 | safe stop before the end of the task: camera_timeout | 1 | 0.1 % | 1 |
 
 "Infeasible" means that no joint path follows the drawn task within the joint limits and speeds
-(docs/sweeps.md#feasibility); 269 of the 1000 draws are. Over the 731 feasible ones, 499 passed
-every check (68.3 %).
+(docs/sweeps.md#feasibility). 269 of the 1000 draws are. Over the 731 feasible ones, 699 passed
+every check: 95.6 %, with a Wilson interval of [93.9, 96.9] %.
 
-- **Safe, all 1000.** The longest time to rest after a stop was 0.354 s.
+- **Safe, all 1000.** The longest time to rest after a stop was 0.367 s.
   - On 2026-12-14, four runs were not at rest within 0.5 s.
   - Three of them (samples 142, 754 and 841) were the old brake, a pure damper, which let an
     unmodelled payload or the person's push make the arm drift. The brake now stops at a point
@@ -196,13 +198,20 @@ every check (68.3 %).
   - Details are in docs/sweeps.md#measured.
 - **The causes above are safe.** They are refusals (`never engaged`), safe stops before the end
   of the task, or runs that completed outside the loose bounds.
-- **The joint-limit stops** come with fast ν_d from random postures. 96 of the 208 have a task
-  with no joint path. The other 112 are the law's: a path exists, and the paper's law, whose
-  null space is only damped, still stopped on a limit, most often joint 6 at its position limit
-  (the wrist drifting under the unmodelled payload). The null-space posture and joint-limit
-  terms with the gravity fit (`control.K_PN`, `control.K_JL`, `observer.gravity_fit`,
-  extensions) leave 24 of them, and 92.5 % of the feasible tasks pass every check
-  (docs/sweeps.md#gravity-fit).
+- **The 32 feasible tasks that fail:**
+  - 10 over-force stops. Most are near a singular contact: σ_min(J_c) along the path goes down
+    to 0.008–0.019 m in 5 of them. There F̂ = J_c⁺ᵀ r multiplies the residual's errors by 1/σ_min,
+    and the true force stayed below the 80 N level in 8 of the 10.
+  - 9 joint-limit stops.
+  - 10 runs completed outside the bounds.
+  - 2 false releases (393 and 587). In a replay of 587 the contact's σ_min fell from 0.072 to 0.028 m as the
+    point pressed 3 cm into a soft hand, and F̂ swung between 9 and 48 N at a true 19.7 N.
+  - 1 `no_answer` (76): the force loop limit-cycled against a 2410 N/m hand at full gain, because
+    the stiffness estimate stayed below its 500 N/m prior.
+- **The paper's law with the default extensions only** (the file without its `set:`, measured
+  2026-12-18 with the corrected tare) passed 506 runs, 499 of the feasible tasks (68.3 %). Its
+  largest cause was 208 joint-limit stops, 112 of them on feasible tasks: the wrist drifting under
+  the unmodelled payload, with a null space that is only damped.
 - The report lists each failing sample with the command that replays it.
 """
 

@@ -12,6 +12,17 @@ base: ../experiments/exp1_link6_line.yaml
 samples: 1000
 seed: 7
 timeout: 120
+# The configuration this sweep certifies: the paper's law with the extensions a random person,
+# pose and robot need (docs/sweeps.md#certified). Each is off by default; a --set overrides any
+# of them, e.g. the paper's law with the default extensions only: --set controller.control.K_PN=0
+# --set controller.control.K_JL=0 --set controller.control.posture_projection=dynamic
+# --set controller.control.retention_stiffness=0 --set controller.observer.gravity_fit.load=false
+set:
+  controller.control.K_PN: 5                               # null-space posture [1/s^2]
+  controller.control.K_JL: 100                             # null-space joint-limit spring [1/s^2]
+  controller.control.posture_projection: kinematic         # ... through I - J^+ J
+  controller.control.retention_stiffness: 5000             # contact retention [N/m]
+  controller.observer.gravity_fit.load: true               # the payload fitted to the start-up tare
 sample:
   human.stiffness: {dist: log_uniform, low: 200, high: 5000}
   reference.F_d: {dist: uniform, low: 5, high: 30}

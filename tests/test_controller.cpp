@@ -182,6 +182,70 @@ TEST_F(ControllerTest, ForceLoopPushesTowardTheHumanWhenTheForceIsTooLow) {
   }
 }
 
+// Contact retention: y_f'' = max((19)'s k_df (sat(.) - y_f'), k_r (-v_r - y_f')), with
+// v_r = |F_hat| / (K_r (1/k_df + 1/K_I)). From rest (19) keeps its full drive, both ways; a point
+// that already backs away faster than v_r is braked harder than (19) would, which at 17 and 25 N
+// would still speed it up.
+TEST_F(ControllerTest, RetentionBrakesAFastBackOffAndLeavesTheDriveFromRestAlone) {
+  HybridControllerParams p = params();
+  p.retention_stiffness = 5000.0;
+  p.retention_gain = 75.0;
+  HybridController ctrl = make(p);  // K_I = 50/s
+  const double T = 1.0 / 18.5 + 1.0 / 50.0;
+  const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
+  const ContactPoint contact{6, Eigen::Vector3d(0.0, -0.065, 0.04)};
+  const Eigen::Vector3d w = Eigen::Vector3d::UnitY();
+  computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
+  computeContactKinematics(model, data, contact);
+  const Eigen::MatrixXd J = data.J_c;
+  for (double speed : {0.0, 0.08}) {  // the point at rest, and backing away (along +w) at 80 mm/s
+    const Eigen::VectorXd dq = J.transpose() * (J * J.transpose()).ldlt().solve(speed * w);
+    computeDynamics(model, data, q, dq);
+    computeContactKinematics(model, data, contact);
+    Eigen::Matrix3d R;
+    TaskFrameState fs;
+    for (double f : {8.0, 17.0, 25.0}) {  // 8 N: pushes in; 17 and 25 N: v_r = 45.9 and 67.5 mm/s
+      frame.update(fs, f * w, R);
+      HybridControllerState s;
+      ctrl.reset(s, q);
+      HybridControllerDiagnostics diag;
+      Eigen::VectorXd tau(7);
+      ControlReference ref;
+      ref.F_d = 15.0;
+      ASSERT_TRUE(ctrl.compute(data, q, dq, R, f * w, ref, false, s, tau, diag));
+      const double yf_acc = -taskAcceleration(q, dq, tau, f * w, R).z();
+      const double yf_dot = -speed;
+      const double law19 = 18.5 * (std::clamp(5.3 * (15.0 - f) / 18.5, -0.1, 0.1) - yf_dot);
+      const double v_r = f / (5000.0 * T);
+      if (speed == 0.0) {
+        EXPECT_NEAR(yf_acc, law19, 1e-9) << "|F| = " << f;
+      } else {
+        const double brake = 75.0 * (-v_r - yf_dot);
+        EXPECT_GT(brake, law19) << "|F| = " << f;
+        EXPECT_NEAR(yf_acc, brake, 1e-9) << "|F| = " << f;
+        EXPECT_GT(yf_acc, 0.0) << "braked at |F| = " << f;
+        if (f > 15.0) EXPECT_LT(law19, 0.0) << "(19) alone still backs away faster at |F| = " << f;
+      }
+      // the force integral is frozen: (19)'s target saturates beyond 0.35 N of error, and the brake
+      EXPECT_TRUE(diag.force_speed_limited) << "|F| = " << f;
+    }
+  }
+}
+
+// The brake must not win against (19) from rest: its gain is at least k_df.
+TEST_F(ControllerTest, RetentionGainBelowTheForceDampingIsRefused) {
+  HybridControllerParams p = params();
+  p.retention_stiffness = 5000.0;
+  p.retention_gain = 10.0;
+  try {
+    make(p);
+    FAIL() << "accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("control.retention_gain"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("18.5"), std::string::npos) << e.what();
+  }
+}
+
 TEST_F(ControllerTest, VelocityIntegralIsClampedAgainstWindup) {
   HybridControllerParams p = params();
   p.integral_limit = 0.01;

@@ -313,6 +313,28 @@ TEST(Experiment, StiffHandIsWithinToleranceOnlyWithTheStiffnessAwareGain) {
   EXPECT_LT(K_max, 10000.0);
 }
 
+// Contact retention (docs/method.md#retention). The person presses with 10 N, following the
+// robot as it yields, against F_d = 5 N on a 5000 N/m hand, and then holds still. Without the
+// bound the force loop backs away at up to 75.5 mm/s (max_force_speed: 0.1), cannot stop within
+// the hand's 2 mm indentation, and loses the contact 0.16 s after engagement; with it (24 mm/s) the
+// task runs to the planned release within the realistic bound. The same draw at three seeds.
+TEST(Experiment, RetentionKeepsTheContactOfAStiffHandThatStopsFollowing) {
+  for (const char* seed : {"1", "2", "3"}) {
+    const auto run = [&](const char* K_r) {
+      const Scenario s = loadScenario(kRoot + "/experiments/exp1_link6_line.yaml",
+                                      {{"human.stiffness", "5000"}, {"reference.F_d", "5"}, {"human.seed", seed},
+                                       {"plant.seed", seed}, {"camera.seed", seed},
+                                       {"controller.control.retention_stiffness", K_r}},
+                                      kRoot);
+      return runExperiment(s);
+    };
+    const RunResult off = run("0"), on = run("5000");
+    EXPECT_EQ(off.metrics.at("disengaged_in_window").value, 1.0) << "seed " << seed;
+    EXPECT_EQ(on.metrics.at("disengaged_in_window").value, 0.0) << "seed " << seed;
+    EXPECT_LT(on.metrics.at("rms_force_error").value, 1.5) << "seed " << seed;
+  }
+}
+
 // After a push the robot backs away from, the fit drops to 0; the slow release keeps the gain
 // low. Without it the gain came back to k_f and the force oscillated at 3.6 N RMS for 1.5 s.
 TEST(Experiment, StiffHandStaysWithinToleranceAfterAnExtraPush) {

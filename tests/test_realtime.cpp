@@ -144,12 +144,14 @@ TEST(RealTimeGravityFit, UpdateMakesNoHeapAllocationInAnyMode) {
 }
 
 // The null-space extensions, through the kinematic projector (docs/method.md#null-space-projection):
-// the posture and joint-limit terms and the 3x3 factorization of J_c J_c^T in every engaged cycle.
+// the posture and joint-limit terms and the 3x3 factorization of J_c J_c^T in every engaged cycle;
+// and the contact-retention brake (docs/method.md#retention).
 TEST(RealTimeKinematicProjection, UpdateMakesNoHeapAllocationInAnyMode) {
   PipelineParams p = PipelineParams::defaults(7);
   p.control.K_PN.setConstant(5.0);
   p.control.K_JL = 100.0;
   p.control.posture_projection = PostureProjection::kKinematic;
+  p.control.retention_stiffness = 5000.0;
   long allocations = 0;
   int cycles[5];
   runCountedLoop(p, allocations, cycles);

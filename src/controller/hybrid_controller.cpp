@@ -31,9 +31,15 @@ HybridController::HybridController(int n, HybridControllerParams params, double 
     q_lower_ = q_lower;
     q_upper_ = q_upper;
   }
+  if (params_.retention_stiffness > 0.0 && !(params_.retention_gain >= params_.k_df))
+    throw ConfigError("control.retention_gain: must be at least k_df = " + detail::str(params_.k_df) +
+                      " 1/s when retention_stiffness > 0, so that the brake never overrides (19)'s drive from rest (got " +
+                      detail::str(params_.retention_gain) + " 1/s)");
   has_posture_ = params_.K_JL > 0.0 || (params_.K_PN.array() != 0.0).any();
+  kinematic_posture_ = has_posture_ && params_.posture_projection == PostureProjection::kKinematic;
   posture_.setZero();
-  stiffness_filter_ = ContactStiffnessFilter::make(params_.stiffness, dt, observer_rate);
+  stiffness_filter_ = ContactStiffnessFilter::make(params_.stiffness, dt, observer_rate);  // checks observer_rate
+  retention_time_ = 1.0 / params_.k_df + 1.0 / observer_rate;
 }
 
 void HybridController::reset(HybridControllerState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const {
@@ -69,7 +75,7 @@ bool HybridController::contactPseudoInverse(const RobotData& data, HybridControl
   lambda_llt_.compute(lambda_inv);
   const Eigen::Matrix3d M_d = lambda_llt_.solve(Eigen::Matrix3d::Identity());
   Jpinv_.noalias() = X_ * M_d;
-  if (has_posture_ && params_.posture_projection == PostureProjection::kKinematic) {
+  if (kinematic_posture_) {
     // J J^T for P_k = I - J^T (J J^T)^-1 J. Its smallest eigenvalue is at least lambda_min(M)
     // times lambda_min above, so it is positive definite here; a failure is refused all the
     // same, before any state changes, as a singular contact is.
@@ -103,7 +109,20 @@ double HybridController::forceLoop(double f, bool hold_integral, HybridControlle
   const double v_target =
       (diag.k_f_scale * params_.k_f * diag.e_f + diag.k_f_scale * params_.k_if * s.e_f_int) / params_.k_df;
   const double v_f = std::min(std::max(v_target, -params_.max_force_speed), params_.max_force_speed);
+  double yf_acc = params_.k_df * (v_f - yf_dot);
   diag.force_speed_limited = v_f != v_target;
+  // Contact retention: a back-off at speed v stops after about v (1/k_df + 1/K_I) (the loop's
+  // time constant plus the estimate's lag), which must stay within the hand's indentation
+  // |F_hat| / K_r. The brake is the max of two affine functions of y_f', so y_f'' stays
+  // continuous; it wins only while v_f < -v_r and y_f' is near -v_r or below.
+  if (params_.retention_stiffness > 0.0) {
+    const double v_r = f / (params_.retention_stiffness * retention_time_);
+    const double brake = params_.retention_gain * (-v_r - yf_dot);
+    if (brake > yf_acc) {
+      yf_acc = brake;
+      diag.force_speed_limited = true;
+    }
+  }
   // Force integral: conditional integration (not in large-signal events, not while saturated),
   // bounded so that its own speed target c k_if e_f_int / k_df stays within max_force_speed.
   if (params_.k_if > 0.0 && !diag.force_speed_limited && !hold_integral &&
@@ -111,7 +130,7 @@ double HybridController::forceLoop(double f, bool hold_integral, HybridControlle
     const double bound = params_.k_df * params_.max_force_speed / (diag.k_f_scale * params_.k_if);
     s.e_f_int = std::min(std::max(s.e_f_int + dt_ * diag.e_f, -bound), bound);
   }
-  return params_.k_df * (v_f - yf_dot);
+  return yf_acc;
 }
 
 bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
@@ -139,9 +158,8 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
 
   // a = J^# (x_acc - J q0) + q0,  q0 = -K_N dq + K_PN (q_N - q) + K_JL phi   (= J^# x_acc + P_c q0).
   // With the kinematic projection the posture terms go through P_k instead: a += P_k posture.
-  const bool kinematic = has_posture_ && params_.posture_projection == PostureProjection::kKinematic;
-  Eigen::VectorXd& posture = kinematic ? posture_ : q0_;  // where the K_PN and K_JL terms go
-  if (kinematic) {
+  Eigen::VectorXd& posture = kinematic_posture_ ? posture_ : q0_;  // where the K_PN and K_JL terms go
+  if (kinematic_posture_) {
     q0_.noalias() = -params_.K_N.cwiseProduct(dq);
     posture_ = params_.K_PN.cwiseProduct(s.q_N - q);
   } else {
@@ -156,7 +174,7 @@ bool HybridController::compute(const RobotData& data, const Eigen::Ref<const Eig
   }
   a_.noalias() = Jpinv_ * (x_acc - J * q0_);
   a_ += q0_;
-  if (kinematic) {
+  if (kinematic_posture_) {
     // P_k posture = posture - J^T (J J^T)^-1 J posture (J J^T factorized in contactPseudoInverse)
     const Eigen::Vector3d y = jjt_llt_.solve(J * posture_);
     a_ += posture_;

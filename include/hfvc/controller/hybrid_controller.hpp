@@ -73,6 +73,14 @@ struct HybridControllerParams {
   double joint_limit_zone = 0.3;                     ///< [rad]
   PostureProjection posture_projection = PostureProjection::kDynamic;
   double max_force_speed = 0.1;                      ///< [m/s]
+  /// Contact retention (an extension; 0: off). The force loop backs away from the person no
+  /// faster than v_r = |F_hat| / (K_r (1/k_df + 1/K_I)), K_I the observer rate, the speed it can
+  /// stop from before the force it holds runs out on a hand of stiffness K_r: y_f'' is the larger
+  /// of (19)'s k_df (sat(...) - y_f') and the brake k_r (-v_r - y_f'). The brake is the larger only
+  /// while the loop asks for more than v_r and the point already backs away at nearly v_r, so (19)
+  /// keeps its full drive from rest (docs/method.md#retention).
+  double retention_stiffness = 0.0;                  ///< [N/m]
+  double retention_gain = 75.0;                      ///< [1/s]
   double integral_limit = 0.05;                      ///< [m]
   /// Integral gain of the force loop (an extension; 0: the paper's (19)). Scaled with k_f by the
   /// stiffness schedule. The integral of e_f is frozen while |e_f| > stiffness.max_force_error
@@ -101,6 +109,8 @@ struct HybridControllerParams {
     v(&P::posture_projection, {"posture_projection", "", {}, "the null-space projector of the K_PN and K_JL terms: dynamic, P_c = I - J^# J (inertia-weighted, as the damping), or kinematic, I - J^+ J (keeps a push on a light joint)"},
       std::span<const Choice<PostureProjection>>(kPostureProjectionChoices));
     v(&P::max_force_speed, {"max_force_speed", "m/s", above(0, 10), "bound on the force loop's speed target |k_f e_f / k_df| along the force"});
+    v(&P::retention_stiffness, {"retention_stiffness", "N/m", within(0, 1e6), "contact retention (extension; 0: off): the force loop backs away no faster than |F_hat| / (K_r (1/k_df + 1/K_I)), the speed it can stop from before the force runs out on a hand of stiffness K_r"});
+    v(&P::retention_gain, {"retention_gain", "1/s", above(0, 1e3), "gain k_r of the retention brake k_r (-v_r - y_f'), larger than k_df"});
     v(&P::integral_limit, {"integral_limit", "m", above(0, 10), "anti-windup clamp of each entry of int(nu_d - nu)"});
     v(&P::k_if, {"k_if", "m/(s^3 N)", within(0, 1e4), "integral gain of the force loop (extension; 0: the paper's (19)), scaled with k_f by the stiffness schedule"});
     v(&P::min_inverse_inertia, {"min_inverse_inertia", "1/kg", above(0, 1e3), "the law refuses a contact whose smallest eigenvalue of J_c M^-1 J_c^T is below this (singular)"});
@@ -193,6 +203,8 @@ class HybridController {
   Eigen::VectorXd q0_, a_, tau_;
   Eigen::VectorXd posture_;                         ///< K_PN (q_N - q) + K_JL phi [rad/s^2]
   bool has_posture_ = false;                        ///< K_PN or K_JL is non-zero
+  bool kinematic_posture_ = false;                  ///< has_posture_ and the kinematic projector
+  double retention_time_ = 0.0;                     ///< 1/k_df + 1/K_I [s]: how long a back-off takes to stop
   Eigen::LLT<Eigen::Matrix3d> lambda_llt_;
   Eigen::LLT<Eigen::Matrix3d> jjt_llt_;             ///< J_c J_c^T (kinematic projection)
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_;
