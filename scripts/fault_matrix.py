@@ -170,23 +170,23 @@ applies:
 | cause | samples | share | of which the task was infeasible |
 |---|---|---|---|
 | never engaged: ill_conditioned | 108 | 10.8 % | 108 |
-| safe stop before the end of the task: joint_limit | 83 | 8.3 % | 74 |
-| safe stop before the end of the task: over_force | 66 | 6.6 % | 56 |
-| safe stop before the end of the task: released | 18 | 1.8 % | 16 |
+| safe stop before the end of the task: joint_limit | 86 | 8.6 % | 77 |
+| safe stop before the end of the task: over_force | 63 | 6.3 % | 53 |
+| safe stop before the end of the task: released | 18 | 1.8 % | 15 |
 | safe stop before the end of the task: law_unusable | 5 | 0.5 % | 5 |
 | completed outside the bounds: rms_estimate_error | 4 | 0.4 % | 1 |
 | completed outside the bounds: rms_velocity_error | 4 | 0.4 % | 1 |
 | completed outside the bounds: rms_estimate_error, rms_velocity_error | 3 | 0.3 % | 1 |
 | safe stop before the end of the task: no_answer | 1 | 0.1 % | 0 |
-| completed outside the bounds: rms_force_error, rms_estimate_error, rms_velocity_error | 1 | 0.1 % | 0 |
 | completed outside the bounds: rms_force_error, rms_estimate_error | 1 | 0.1 % | 0 |
 | safe stop before the end of the task: camera_timeout | 1 | 0.1 % | 1 |
+| completed outside the bounds: rms_force_error, rms_estimate_error, rms_velocity_error | 1 | 0.1 % | 1 |
 
 "Infeasible" means that no joint path follows the drawn task within the joint limits and speeds
 (docs/sweeps.md#feasibility). 269 of the 1000 draws are. Over the 731 feasible ones, 699 passed
 every check: 95.6 %, with a Wilson interval of [93.9, 96.9] %.
 
-- **Safe, all 1000.** The longest time to rest after a stop was 0.367 s.
+- **Safe, all 1000.** The longest time to rest after a stop was 0.358 s.
   - On 2026-12-14, four runs were not at rest within 0.5 s.
   - Three of them (samples 142, 754 and 841) were the old brake, a pure damper, which let an
     unmodelled payload or the person's push make the arm drift. The brake now stops at a point
@@ -199,12 +199,12 @@ every check: 95.6 %, with a Wilson interval of [93.9, 96.9] %.
 - **The causes above are safe.** They are refusals (`never engaged`), safe stops before the end
   of the task, or runs that completed outside the loose bounds.
 - **The 32 feasible tasks that fail:**
-  - 10 over-force stops. Most are near a singular contact: σ_min(J_c) along the path goes down
+  - 10 over-force stops. Half are near a singular contact: σ_min(J_c) along the path goes down
     to 0.008–0.019 m in 5 of them. There F̂ = J_c⁺ᵀ r multiplies the residual's errors by 1/σ_min,
     and the true force stayed below the 80 N level in 8 of the 10.
   - 9 joint-limit stops.
-  - 10 runs completed outside the bounds.
-  - 2 false releases (393 and 587). In a replay of 587 the contact's σ_min fell from 0.072 to 0.028 m as the
+  - 9 runs completed outside the bounds.
+  - 3 releases. Sample 102's path passes σ_min 0.002 m. 393 and 587 are false releases. In a replay of 587 the contact's σ_min fell from 0.072 to 0.028 m as the
     point pressed 3 cm into a soft hand, and F̂ swung between 9 and 48 N at a true 19.7 N.
   - 1 `no_answer` (76): the force loop limit-cycled against a 2410 N/m hand at full gain, because
     the stiffness estimate stayed below its 500 N/m prior.

@@ -183,67 +183,82 @@ TEST_F(ControllerTest, ForceLoopPushesTowardTheHumanWhenTheForceIsTooLow) {
 }
 
 // Contact retention: y_f'' = max((19)'s k_df (sat(.) - y_f'), k_r (-v_r - y_f')), with
-// v_r = |F_hat| / (K_r (1/k_df + 1/K_I)). From rest (19) keeps its full drive, both ways; a point
-// that already backs away faster than v_r is braked harder than (19) would, which at 17 and 25 N
-// would still speed it up.
+// v_r = |F_hat| / (K_r (1/k_df + 1/K_I)). From rest (19) keeps its full drive, both ways, while
+// k_r v_r >= k_df max_force_speed (|F_hat| >= 2.28 N here); a point that already backs away
+// faster than v_r is braked, harder than (19) would brake it, and at 17 and 25 N (19) alone would
+// still speed it up.
 TEST_F(ControllerTest, RetentionBrakesAFastBackOffAndLeavesTheDriveFromRestAlone) {
   HybridControllerParams p = params();
-  p.retention_stiffness = 5000.0;
-  p.retention_gain = 75.0;
+  p.retention_stiffness = 5000.0;  // retention_gain: the default, 300/s
   HybridController ctrl = make(p);  // K_I = 50/s
-  const double T = 1.0 / 18.5 + 1.0 / 50.0;
+  const double T = 1.0 / 18.5 + 1.0 / 50.0, k_r = 300.0;
+  EXPECT_NEAR(5000.0 * T * 18.5 * 0.1 / k_r, 2.28, 0.005);  // the force above which rest is untouched
   const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
   const ContactPoint contact{6, Eigen::Vector3d(0.0, -0.065, 0.04)};
   const Eigen::Vector3d w = Eigen::Vector3d::UnitY();
   computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
   computeContactKinematics(model, data, contact);
   const Eigen::MatrixXd J = data.J_c;
+  // (F_d, |F_hat|): pushing in (15, 8); backing off at low force (5, 3 and 5, 6); backing off
+  // (15, 17 and 15, 25: v_r = 45.9 and 67.5 mm/s); within the linear range of (19) (15, 15.2)
+  const std::pair<double, double> cases[] = {{15.0, 8.0}, {5.0, 3.0}, {5.0, 6.0}, {15.0, 17.0}, {15.0, 25.0}, {15.0, 15.2}};
   for (double speed : {0.0, 0.08}) {  // the point at rest, and backing away (along +w) at 80 mm/s
     const Eigen::VectorXd dq = J.transpose() * (J * J.transpose()).ldlt().solve(speed * w);
     computeDynamics(model, data, q, dq);
     computeContactKinematics(model, data, contact);
     Eigen::Matrix3d R;
     TaskFrameState fs;
-    for (double f : {8.0, 17.0, 25.0}) {  // 8 N: pushes in; 17 and 25 N: v_r = 45.9 and 67.5 mm/s
+    for (const auto& [F_d, f] : cases) {
       frame.update(fs, f * w, R);
       HybridControllerState s;
       ctrl.reset(s, q);
       HybridControllerDiagnostics diag;
       Eigen::VectorXd tau(7);
       ControlReference ref;
-      ref.F_d = 15.0;
+      ref.F_d = F_d;
       ASSERT_TRUE(ctrl.compute(data, q, dq, R, f * w, ref, false, s, tau, diag));
       const double yf_acc = -taskAcceleration(q, dq, tau, f * w, R).z();
       const double yf_dot = -speed;
-      const double law19 = 18.5 * (std::clamp(5.3 * (15.0 - f) / 18.5, -0.1, 0.1) - yf_dot);
+      const double v19 = 5.3 * (F_d - f) / 18.5;
+      const double law19 = 18.5 * (std::clamp(v19, -0.1, 0.1) - yf_dot);
       const double v_r = f / (5000.0 * T);
+      const std::string at = "F_d " + std::to_string(F_d) + ", |F| " + std::to_string(f) + ", speed " + std::to_string(speed);
       if (speed == 0.0) {
-        EXPECT_NEAR(yf_acc, law19, 1e-9) << "|F| = " << f;
+        EXPECT_NEAR(yf_acc, law19, 1e-9) << at;
+        EXPECT_EQ(diag.force_speed_limited, std::abs(v19) > 0.1) << at;
+        if (f == 15.2) EXPECT_DOUBLE_EQ(s.e_f_int, 1e-3 * (F_d - f)) << "the integral runs without the brake: " << at;
       } else {
-        const double brake = 75.0 * (-v_r - yf_dot);
-        EXPECT_GT(brake, law19) << "|F| = " << f;
-        EXPECT_NEAR(yf_acc, brake, 1e-9) << "|F| = " << f;
-        EXPECT_GT(yf_acc, 0.0) << "braked at |F| = " << f;
-        if (f > 15.0) EXPECT_LT(law19, 0.0) << "(19) alone still backs away faster at |F| = " << f;
+        const double brake = k_r * (-v_r - yf_dot);
+        EXPECT_GT(brake, law19) << at;
+        EXPECT_NEAR(yf_acc, brake, 1e-9) << at;
+        EXPECT_GT(yf_acc, 0.0) << "braked: " << at;
+        if (f - F_d > 1.0) EXPECT_LT(law19, 0.0) << "(19) alone still backs away faster: " << at;
+        EXPECT_TRUE(diag.force_speed_limited) << at;
+        // 15.2 N is within (19)'s linear range (0.2 N of error): only the brake froze the integral
+        if (f == 15.2) EXPECT_EQ(s.e_f_int, 0.0) << at;
       }
-      // the force integral is frozen: (19)'s target saturates beyond 0.35 N of error, and the brake
-      EXPECT_TRUE(diag.force_speed_limited) << "|F| = " << f;
     }
   }
 }
 
-// The brake must not win against (19) from rest: its gain is at least k_df.
+// The brake must not override (19) where (19) asks for less than v_r: its gain is at least k_df.
+// A rule across two keys, so `hfvc validate` and the sweep's check refuse it before any run.
 TEST_F(ControllerTest, RetentionGainBelowTheForceDampingIsRefused) {
   HybridControllerParams p = params();
   p.retention_stiffness = 5000.0;
+  p.retention_gain = 18.5;  // = k_df: accepted
+  EXPECT_NO_THROW(p.validate(7));
   p.retention_gain = 10.0;
   try {
-    make(p);
+    p.validate(7);
     FAIL() << "accepted";
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("control.retention_gain"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("18.5"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("control.k_df"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("10 < 18.5"), std::string::npos) << e.what();
   }
+  p.retention_stiffness = 0.0;  // retention off: the gain does not matter
+  EXPECT_NO_THROW(p.validate(7));
 }
 
 TEST_F(ControllerTest, VelocityIntegralIsClampedAgainstWindup) {

@@ -31,10 +31,6 @@ HybridController::HybridController(int n, HybridControllerParams params, double 
     q_lower_ = q_lower;
     q_upper_ = q_upper;
   }
-  if (params_.retention_stiffness > 0.0 && !(params_.retention_gain >= params_.k_df))
-    throw ConfigError("control.retention_gain: must be at least k_df = " + detail::str(params_.k_df) +
-                      " 1/s when retention_stiffness > 0, so that the brake never overrides (19)'s drive from rest (got " +
-                      detail::str(params_.retention_gain) + " 1/s)");
   has_posture_ = params_.K_JL > 0.0 || (params_.K_PN.array() != 0.0).any();
   kinematic_posture_ = has_posture_ && params_.posture_projection == PostureProjection::kKinematic;
   posture_.setZero();
@@ -114,7 +110,8 @@ double HybridController::forceLoop(double f, bool hold_integral, HybridControlle
   // Contact retention: a back-off at speed v stops after about v (1/k_df + 1/K_I) (the loop's
   // time constant plus the estimate's lag), which must stay within the hand's indentation
   // |F_hat| / K_r. The brake is the max of two affine functions of y_f', so y_f'' stays
-  // continuous; it wins only while v_f < -v_r and y_f' is near -v_r or below.
+  // continuous. With k_r >= k_df it never wins while y_f' >= -v_r and v_f >= -v_r; from rest it
+  // leaves (19) alone while k_r v_r >= k_df |v_f| (docs/method.md#retention).
   if (params_.retention_stiffness > 0.0) {
     const double v_r = f / (params_.retention_stiffness * retention_time_);
     const double brake = params_.retention_gain * (-v_r - yf_dot);

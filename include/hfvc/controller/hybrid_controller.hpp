@@ -76,11 +76,12 @@ struct HybridControllerParams {
   /// Contact retention (an extension; 0: off). The force loop backs away from the person no
   /// faster than v_r = |F_hat| / (K_r (1/k_df + 1/K_I)), K_I the observer rate, the speed it can
   /// stop from before the force it holds runs out on a hand of stiffness K_r: y_f'' is the larger
-  /// of (19)'s k_df (sat(...) - y_f') and the brake k_r (-v_r - y_f'). The brake is the larger only
-  /// while the loop asks for more than v_r and the point already backs away at nearly v_r, so (19)
-  /// keeps its full drive from rest (docs/method.md#retention).
+  /// of (19)'s k_df (sat(...) - y_f') and the brake k_r (-v_r - y_f'). With k_r >= k_df the brake
+  /// never wins while y_f' >= -v_r and (19) asks for no more than v_r; from rest it leaves (19)'s
+  /// full drive alone while k_r v_r >= k_df max_force_speed, i.e. |F_hat| >= 2.28 N with the
+  /// defaults (docs/method.md#retention).
   double retention_stiffness = 0.0;                  ///< [N/m]
-  double retention_gain = 75.0;                      ///< [1/s]
+  double retention_gain = 300.0;                     ///< [1/s]
   double integral_limit = 0.05;                      ///< [m]
   /// Integral gain of the force loop (an extension; 0: the paper's (19)). Scaled with k_f by the
   /// stiffness schedule. The integral of e_f is frozen while |e_f| > stiffness.max_force_error
@@ -110,11 +111,16 @@ struct HybridControllerParams {
       std::span<const Choice<PostureProjection>>(kPostureProjectionChoices));
     v(&P::max_force_speed, {"max_force_speed", "m/s", above(0, 10), "bound on the force loop's speed target |k_f e_f / k_df| along the force"});
     v(&P::retention_stiffness, {"retention_stiffness", "N/m", within(0, 1e6), "contact retention (extension; 0: off): the force loop backs away no faster than |F_hat| / (K_r (1/k_df + 1/K_I)), the speed it can stop from before the force runs out on a hand of stiffness K_r"});
-    v(&P::retention_gain, {"retention_gain", "1/s", above(0, 1e3), "gain k_r of the retention brake k_r (-v_r - y_f'), larger than k_df"});
+    v(&P::retention_gain, {"retention_gain", "1/s", above(0, 1e4), "gain k_r of the retention brake k_r (-v_r - y_f'), at least k_df; from rest it leaves (19)'s drive alone while |F_hat| >= K_r (1/k_df + 1/K_I) k_df max_force_speed / k_r"});
     v(&P::integral_limit, {"integral_limit", "m", above(0, 10), "anti-windup clamp of each entry of int(nu_d - nu)"});
     v(&P::k_if, {"k_if", "m/(s^3 N)", within(0, 1e4), "integral gain of the force loop (extension; 0: the paper's (19)), scaled with k_f by the stiffness schedule"});
     v(&P::min_inverse_inertia, {"min_inverse_inertia", "1/kg", above(0, 1e3), "the law refuses a contact whose smallest eigenvalue of J_c M^-1 J_c^T is below this (singular)"});
     v.group(&P::stiffness, "stiffness");
+    v.rule("retention_gain", [](const P& p, const std::string& at) -> std::string {
+      if (p.retention_stiffness == 0.0 || p.retention_gain >= p.k_df) return "";
+      return "must be at least " + at + "k_df while " + at + "retention_stiffness > 0, else the brake overrides (19) "
+             "even where (19) asks for less than the retention speed (got " + detail::str(p.retention_gain) + " < " + detail::str(p.k_df) + " 1/s)";
+    });
   }
   void validate(int n) const { validateParams(*this, "control.", n); }
 };
@@ -141,7 +147,7 @@ struct HybridControllerDiagnostics {
   double e_f = 0.0;                                  ///< F_d - |F_hat| [N]
   double lambda_min = 0.0;   ///< smallest eigenvalue of J_c M^-1 J_c^T [1/kg]
   bool windup = false;       ///< the integral hit its clamp this cycle
-  bool force_speed_limited = false;  ///< the force loop's speed target was saturated
+  bool force_speed_limited = false;  ///< the force loop's speed target was saturated, or the retention brake acted
   double K_hat = 0.0;        ///< estimated contact stiffness along w [N/m]
   double k_f_scale = 1.0;    ///< k_f used = k_f * k_f_scale, in (0, 1]
 };
