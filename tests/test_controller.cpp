@@ -184,24 +184,25 @@ TEST_F(ControllerTest, ForceLoopPushesTowardTheHumanWhenTheForceIsTooLow) {
 
 // Contact retention: y_f'' = max((19)'s k_df (sat(.) - y_f'), k_r (-v_r - y_f')), with
 // v_r = |F_hat| / (K_r (1/k_df + 1/K_I)). From rest (19) keeps its full drive, both ways, while
-// k_r v_r >= k_df max_force_speed (|F_hat| >= 2.28 N here); a point that already backs away
-// faster than v_r is braked, harder than (19) would brake it, and at 17 and 25 N (19) alone would
-// still speed it up.
+// k_r v_r >= k_df max_force_speed: |F_hat| >= 2.28 N here, pinned by the cases at 2.0 and 2.5 N.
+// A point backing away at 80 mm/s, faster than v_r in every case here, is braked harder than (19)
+// would brake it; at 6, 17 and 25 N (19) alone would still speed it up.
 TEST_F(ControllerTest, RetentionBrakesAFastBackOffAndLeavesTheDriveFromRestAlone) {
   HybridControllerParams p = params();
   p.retention_stiffness = 5000.0;  // retention_gain: the default, 300/s
   HybridController ctrl = make(p);  // K_I = 50/s
   const double T = 1.0 / 18.5 + 1.0 / 50.0, k_r = 300.0;
-  EXPECT_NEAR(5000.0 * T * 18.5 * 0.1 / k_r, 2.28, 0.005);  // the force above which rest is untouched
   const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
   const ContactPoint contact{6, Eigen::Vector3d(0.0, -0.065, 0.04)};
   const Eigen::Vector3d w = Eigen::Vector3d::UnitY();
   computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
   computeContactKinematics(model, data, contact);
   const Eigen::MatrixXd J = data.J_c;
-  // (F_d, |F_hat|): pushing in (15, 8); backing off at low force (5, 3 and 5, 6); backing off
-  // (15, 17 and 15, 25: v_r = 45.9 and 67.5 mm/s); within the linear range of (19) (15, 15.2)
-  const std::pair<double, double> cases[] = {{15.0, 8.0}, {5.0, 3.0}, {5.0, 6.0}, {15.0, 17.0}, {15.0, 25.0}, {15.0, 15.2}};
+  // (F_d, |F_hat|): pushing in (15, 8 and 5, 3); backing off (5, 6; 15, 17 and 15, 25: v_r = 16.2,
+  // 45.9 and 67.5 mm/s); within the linear range of (19) (15, 15.2); and backing off on either
+  // side of the 2.28 N level below which the brake wins even from rest (1.5, 2.0 and 2.0, 2.5)
+  const std::pair<double, double> cases[] = {{15.0, 8.0}, {5.0, 3.0},   {5.0, 6.0},  {15.0, 17.0},
+                                             {15.0, 25.0}, {15.0, 15.2}, {1.5, 2.0}, {2.0, 2.5}};
   for (double speed : {0.0, 0.08}) {  // the point at rest, and backing away (along +w) at 80 mm/s
     const Eigen::VectorXd dq = J.transpose() * (J * J.transpose()).ldlt().solve(speed * w);
     computeDynamics(model, data, q, dq);
@@ -223,7 +224,11 @@ TEST_F(ControllerTest, RetentionBrakesAFastBackOffAndLeavesTheDriveFromRestAlone
       const double law19 = 18.5 * (std::clamp(v19, -0.1, 0.1) - yf_dot);
       const double v_r = f / (5000.0 * T);
       const std::string at = "F_d " + std::to_string(F_d) + ", |F| " + std::to_string(f) + ", speed " + std::to_string(speed);
-      if (speed == 0.0) {
+      if (speed == 0.0 && f < 2.28) {  // below the level: the brake cuts the drive from rest
+        const double brake = k_r * (-v_r - yf_dot);
+        EXPECT_GT(brake, law19) << at;
+        EXPECT_NEAR(yf_acc, brake, 1e-9) << at;
+      } else if (speed == 0.0) {
         EXPECT_NEAR(yf_acc, law19, 1e-9) << at;
         EXPECT_EQ(diag.force_speed_limited, std::abs(v19) > 0.1) << at;
         if (f == 15.2) EXPECT_DOUBLE_EQ(s.e_f_int, 1e-3 * (F_d - f)) << "the integral runs without the brake: " << at;

@@ -78,8 +78,8 @@ struct HybridControllerParams {
   /// stop from before the force it holds runs out on a hand of stiffness K_r: y_f'' is the larger
   /// of (19)'s k_df (sat(...) - y_f') and the brake k_r (-v_r - y_f'). With k_r >= k_df the brake
   /// never wins while y_f' >= -v_r and (19) asks for no more than v_r; from rest it leaves (19)'s
-  /// full drive alone while k_r v_r >= k_df max_force_speed, i.e. |F_hat| >= 2.28 N with the
-  /// defaults (docs/method.md#retention).
+  /// full drive alone while k_r v_r >= k_df max_force_speed, i.e. |F_hat| >= 2.28 N at K_r = 5000
+  /// N/m and the other defaults (docs/method.md#retention).
   double retention_stiffness = 0.0;                  ///< [N/m]
   double retention_gain = 300.0;                     ///< [1/s]
   double integral_limit = 0.05;                      ///< [m]
