@@ -35,9 +35,12 @@ def run(tmp_path, name, sets, **kw):
 # machine (a gap of more than 5 cycles between robot states) can stop or disengage the arm: in a
 # CI run on 2026-12-18, a 26 ms gap gave disengaged_in_window = 1 on the line; run alone, the
 # same test passed 6 of 6 times that day (with gaps up to 55 ms). A run that both stalled and
-# missed what the test checks says nothing about the law, so it is run once more, and the
-# second run is kept, whatever it shows. Both are printed.
+# missed what the test checks says nothing about the law, so it is run again, up to RUNS runs in
+# all, and the last run is kept, whatever it shows. Every run is printed. (A CI run on 2026-12-18,
+# on an idle machine: the withdrawal test stalled twice, by 55 and 54 ms, and its second run
+# stopped on a cycle overrun; hence 3 runs, and an overrun counts as a miss there.)
 STALL_US = 5000
+RUNS = 3
 
 
 def stalled(s):
@@ -45,12 +48,15 @@ def stalled(s):
 
 
 def run_again_if_stalled(tmp_path, name, sets, missed, **kw):
-    """run(), and once more in tmp_path/again if the link stalled and missed(code, summary)."""
+    """run(), and again in tmp_path/again-<k> while the link stalled and missed(code, summary), at
+    most RUNS runs in all; the last run is kept."""
     code, where, s = run(tmp_path, name, sets, **kw)
     print(json.dumps(s.get("metrics"), indent=1), s.get("stops"), s.get("cycle_gap"))
-    if stalled(s) and missed(code, s):
+    for k in range(1, RUNS):
+        if not (stalled(s) and missed(code, s)):
+            break
         print("the link stalled:", s.get("status"), s.get("stops"), s["cycle_gap"], "; again")
-        again = tmp_path / "again"
+        again = tmp_path / f"again-{k}"
         again.mkdir()
         code, where, s = run(again, name, sets, **kw)
         print(json.dumps(s.get("metrics"), indent=1), s.get("stops"), s.get("cycle_gap"))
@@ -100,7 +106,7 @@ def test_the_arm_stops_after_a_withdrawal_while_friction_holds_the_estimate_up(t
     # (a stall once gave an over-force stop at 3.5 s in a CI run; 5 runs alone all stopped on the
     # force answer at 4.33 s)
     code, where, s = run_again_if_stalled(tmp_path, "bias", sets, lambda code, s: (
-        code == 0 and s["stops"] and s["stops"][0]["reason"] != "no_answer"))
+        code != 0 or not s["stops"] or s["stops"][0]["reason"] != "no_answer"))
     m = s["metrics"]
     assert code == 0, s["error"]
     assert m["rest_after_contact_lost"] <= 0.5
