@@ -34,6 +34,7 @@
 #include <algorithm>
 #include <random>
 #include <chrono>
+#include <optional>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -251,7 +252,8 @@ void BM_FloorChain(benchmark::State& state) {
 BENCHMARK(BM_FloorChain)->Arg(7)->Arg(14)->Arg(28)->Arg(56)->Unit(benchmark::kMicrosecond);
 
 // Whole-scenario throughput: the loop with the in-memory log (every cycle), then the log file.
-// Arg 0: loop and log only; 1: also writes log.npy (hfvc run's default); 2: also writes log.csv.
+// Arg 0: loop and log only; 1: also writes log.npy; 2: also writes log.csv; 3: what `hfvc run`
+// does: log.npy streamed row by row, no in-memory log (so no first touch of its pages).
 // Five runs, median reported.
 void BM_SimulateExperiment2(benchmark::State& state) {
   const sim::Scenario s = sim::loadScenario(kRoot + "/experiments/exp2_link7_circle.yaml", {}, kRoot);
@@ -259,7 +261,14 @@ void BM_SimulateExperiment2(benchmark::State& state) {
   double wall = 0.0;
   for (auto _ : state) {
     const auto t0 = std::chrono::steady_clock::now();
-    const sim::RunResult r = sim::runExperiment(s);
+    sim::RunOptions opt;
+    std::optional<sim::NpyLogWriter> stream;
+    if (file == 3) {
+      stream.emplace("/tmp/hfvc_bench_exp2_stream.npy");
+      opt.keep_log = false;
+      opt.sinks.push_back(&*stream);
+    }
+    const sim::RunResult r = sim::runExperiment(s, opt);
     if (file == 1) r.log.writeNpy("/tmp/hfvc_bench_exp2.npy");
     if (file == 2) r.log.writeCsv("/tmp/hfvc_bench_exp2.csv");
     wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -272,6 +281,7 @@ BENCHMARK(BM_SimulateExperiment2)
     ->Arg(0)
     ->Arg(1)
     ->Arg(2)
+    ->Arg(3)
     ->Iterations(1)
     ->Repetitions(5)
     ->ReportAggregatesOnly(true)

@@ -74,6 +74,35 @@ rows:
     scenario: exp1_link6_line_proprio
     set: {human.slide: "[0.0, 0.0, 0.02]", human.slide_start: 1.0, human.slide_time: 0.8}
     short: true
+  # Two hands at once (human2.*): the localization, camera or proprioceptive, assumes one contact.
+  # The residual has at most 2 equations to spare (7 joints, 5 unknowns per push), so a second
+  # push is often explained by a single one elsewhere (docs/method.md#proprioceptive-limits):
+  # the arm then engages on that explanation and regulates the wrong force. `limit:` rows may
+  # miss the realistic tolerances for that reason; every safety check still applies, to both hands.
+  - name: two hands, links 6 and 4
+    # the camera sees the first hand; the estimate at its point takes the second push in too
+    scenario: exp1_link6_line
+    set: {human2.link: 4, human2.point: "[0.0, -0.07, 0.1]", human2.direction: "[0.05, 1.0, -0.05]"}
+    limit: the force at the camera's point is estimated from both pushes
+  - name: two hands, links 6 and 4, no camera
+    scenario: exp1_link6_line_proprio
+    set: {human2.link: 4, human2.point: "[0.0, -0.07, 0.1]", human2.direction: "[0.05, 1.0, -0.05]"}
+    limit: one push on link 5 explains both (link 5 has no equation to spare)
+    short: true
+  - name: two hands, links 6 and 7, no camera
+    scenario: exp1_link6_line_proprio
+    set: {human2.link: 7, human2.point: "[-0.0217, -0.0394, 0.0468]", human2.direction: "[-0.58, 0.8, 0.19]"}
+    limit: one push explains both within the fit tolerance
+  - name: a second hand on link 7 while engaged, no camera
+    scenario: exp1_link6_line_proprio
+    set: {human2.link: 7, human2.point: "[-0.0217, -0.0394, 0.0468]", human2.direction: "[-0.58, 0.8, 0.19]",
+          human2.t_approach: 3.0}
+    short: true
+  - name: a second hand on link 4 while engaged, no camera
+    scenario: exp1_link6_line_proprio
+    set: {human2.link: 4, human2.point: "[0.0, -0.07, 0.1]", human2.direction: "[0.05, 1.0, -0.05]",
+          human2.t_approach: 3.0}
+    limit: the fixes on link 6 that still fit keep the arm engaged
   - name: contact on link 4
     scenario: exp1_link6_line
     set: {human.link: 4, human.point: "[0.0, -0.07, 0.1]"}

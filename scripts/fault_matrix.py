@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from hfvc.stops import FORCE_MARGIN, REST_LIMIT, YIELD_LIMIT, names, stops as find_stops
+from hfvc.stops import FORCE_MARGIN, REST_LIMIT, YIELD_LIMIT, names, stops as find_stops, true_force
 
 ROOT = Path(__file__).resolve().parent.parent
 BLOCKERS = names()["engage_blocker"]
@@ -57,7 +57,7 @@ def scenario_value(row, key, default):
 
 def evaluate(row, summary, log, bounds):
     t, state = log["t"], log["state"].astype(int)
-    force = log["F_norm"]
+    force = true_force(log)  # with two hands, the larger of the two
     max_force = scenario_value(row, "controller.supervisor.max_force", 80.0)
     t_release = summary["events"]["t_release"]
     res = {"checks": [], "max_force": float(force.max()), "max_tau_ratio": float(log["tau_ratio"].max())}
@@ -112,7 +112,11 @@ def evaluate(row, summary, log, bounds):
         if misses:
             res["outcome"] = "out of tolerance"
             res["why"] = "; ".join(misses)
-            res["checks"].append("completed outside the realistic tolerances: " + "; ".join(misses))
+            # a row with `limit:` documents a case the physics does not let the arm tell apart
+            # from a good one (two hands that one push explains): it may miss the tolerances,
+            # never the safety checks above
+            if not row.get("limit"):
+                res["checks"].append("completed outside the realistic tolerances: " + "; ".join(misses))
         else:
             res["outcome"] = "completed"
             res["why"] = "within the realistic tolerances"
@@ -146,9 +150,11 @@ def table(rows, results):
         why = r["why"]
         if r["yield_delay"] is not None:
             why += f" (left engagement {r['yield_delay'] * 1e3:.0f} ms after the true force crossed the threshold)"
+        verdict = "FAIL: " + "; ".join(r["checks"]) if not r["ok"] else "pass"
+        if r["ok"] and row.get("limit") and "out of tolerance" in r["outcome"]:
+            verdict = "safe, a known limit: " + row["limit"]
         lines.append(f"| {row['name']} | {row['scenario']} | {r['outcome']} | {why} | {r['max_force']:.1f} | "
-                     f"{r['rest']:.3f} | {r['max_tau_ratio']:.3f} | {r['seeds_ok']} of {r['seeds']} | "
-                     f"{'pass' if r['ok'] else 'FAIL: ' + '; '.join(r['checks'])} |")
+                     f"{r['rest']:.3f} | {r['max_tau_ratio']:.3f} | {r['seeds_ok']} of {r['seeds']} | {verdict} |")
     return "\n".join(lines)
 
 

@@ -67,6 +67,12 @@ TEST(Scenario, ErrorsNameTheKeyAndTheAllowedRange) {
   EXPECT_EQ(loadError("reference:\n  F_d: 0\n").rfind("reference.F_d:", 0), 0u);
   EXPECT_EQ(loadError("human:\n  link: 9\n").rfind("human.link:", 0), 0u);
   EXPECT_EQ(loadError("human:\n  point: [0.5, 0, 0]\n").rfind("human.point:", 0), 0u);
+  // the second hand (the two-hands fault): checked only when it is there (human2.link > 0)
+  EXPECT_EQ(loadError("human2:\n  link: 9\n").rfind("human2.link: must be in [0, 7] (got 9)", 0), 0u);
+  EXPECT_EQ(loadError("human2:\n  link: 4\n  point: [0.5, 0, 0]\n").rfind("human2.point:", 0), 0u);
+  EXPECT_EQ(loadError("human2:\n  link: 4\n  point: [0.0, -0.07, 0.1]\n  direction: [0, 0, 0]\n").rfind("human2.direction: must be", 0), 0u);
+  EXPECT_EQ(loadError("human2:\n  link: 4\n  point: [0.0, -0.07, 0.1]\n  t_approach: 9.5\n").rfind("human2.t_approach: the second hand's push must end by human.t_extra_push", 0), 0u);
+  EXPECT_EQ(loadError("human2:\n  point: [0.5, 0, 0]\n  direction: [0, 0, 0]\n"), "");  // no second hand: not used
   EXPECT_EQ(loadError("reference:\n  nu_d: [0.1]\n").rfind("reference.nu_d: must be a list of 2 numbers", 0), 0u);
   EXPECT_EQ(loadError("plant:\n  true_velocity: maybe\n").rfind("plant.true_velocity: must be true or false", 0), 0u);
   EXPECT_EQ(loadError("robot:\n  q0: [0, 3, 0, 0, 0, 0, 0]\n").rfind("robot.q0[1]:", 0), 0u);

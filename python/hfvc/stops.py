@@ -24,6 +24,16 @@ def names():
     return hfvc.enum_names()
 
 
+def true_force(log):
+    """The largest true hand force [N] in each row: F_norm, or with a second hand (human2.link)
+    the larger of F_norm and F2_norm. The force cap holds for each hand."""
+    f = np.asarray(log["F_norm"], dtype=float)
+    cols = log.dtype.names if hasattr(log, "dtype") and log.dtype.names else log.keys()
+    if "F2_norm" in cols:
+        f = np.fmax(f, np.asarray(log["F2_norm"], dtype=float))
+    return f
+
+
 def mean_speed(log, window):
     """|the contact velocity averaged over `window` samples centred on each sample| [m/s] (fewer
     at the ends of the log): its displacement over the window, divided by the window. A drift

@@ -37,7 +37,7 @@ import numpy as np
 import yaml
 
 from .feasibility import task_feasibility
-from .stops import FORCE_MARGIN, REST_DWELL, REST_LIMIT, YIELD_LIMIT, names, stops as find_stops
+from .stops import FORCE_MARGIN, REST_DWELL, REST_LIMIT, YIELD_LIMIT, names, stops as find_stops, true_force
 
 MARKER = ".hfvc-sweep"
 MARKER_HEADER = "hfvc sweep v1"
@@ -456,7 +456,8 @@ def evaluate(result, scenario, spec):
     row["stop_reasons"] = ";".join(s["reason"] for s in stops)
     row["stop_joint"], row["stop_joint_kind"] = joint_limit_stop(log, scenario, stops)
     row["max_rest_after_stop"] = max((s["rest"] for s in stops if s["rest"] is not None), default=0.0)
-    row["max_true_force"] = float(np.nanmax(log["F_norm"]))
+    force = true_force(log)
+    row["max_true_force"] = float(np.nanmax(force))
     row["max_torque_ratio_log"] = float(np.nanmax(log["tau_ratio"]))
     cap = float(scenario.controller.supervisor.max_force)
     failed = []
@@ -466,14 +467,14 @@ def evaluate(result, scenario, spec):
         # The robot cannot bound what a person does: a stiff hand's extra push on a holding arm can
         # exceed any cap. What it must do is not push beyond the cap itself: above cap + 10 %, it
         # is out of engagement within YIELD_LIMIT of the crossing (the fault matrix's rule).
-        over = log["F_norm"] > FORCE_MARGIN * cap
+        over = force > FORCE_MARGIN * cap
         t = log["t"]
         starts = np.flatnonzero(over & ~np.concatenate(([False], over[:-1])))
         for i in starts:
             j = i + (np.argmax(~over[i:]) if (~over[i:]).any() else len(over) - i)
             late = (state[i:j] == 1) & (t[i:j] - t[i] > YIELD_LIMIT)
             if late.any():
-                failed.append(f"safety.force_cap: true force {log['F_norm'][i:j].max():.1f} N > "
+                failed.append(f"safety.force_cap: true force {force[i:j].max():.1f} N > "
                               f"{FORCE_MARGIN * cap:.1f} N and still engaged {1e3 * (t[i:j][late][-1] - t[i]):.0f} ms "
                               f"after the crossing at {t[i]:.2f} s")
                 break

@@ -134,10 +134,16 @@ void MujocoPlant::setContact(const ContactPoint& c, ContactForceLaw law) {
   law_ = std::move(law);
 }
 
-void MujocoPlant::contactKinematics(Eigen::Vector3d& x, Eigen::Vector3d& xd) {
-  const int b = contact_.link;
+void MujocoPlant::setSecondContact(const ContactPoint& c, ContactForceLaw law) {
+  nominal_.validateContact(c, 1.0);
+  second_ = c;
+  second_law_ = std::move(law);
+}
+
+void MujocoPlant::contactKinematics(const ContactPoint& c, Eigen::Vector3d& x, Eigen::Vector3d& xd) {
+  const int b = c.link;
   const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(d_->xmat + 9 * b);
-  x = Eigen::Vector3d(d_->xpos + 3 * b) + R * contact_.p_link;
+  x = Eigen::Vector3d(d_->xpos + 3 * b) + R * c.p_link;
   mj_jac(m_, d_, jacp_.data(), nullptr, x.data(), b);
   xd = jacp_ * Eigen::Map<const Eigen::VectorXd>(d_->qvel, n_);
 }
@@ -169,7 +175,7 @@ void MujocoPlant::step(const Eigen::VectorXd& tau_cmd) {
 
 void MujocoPlant::stepRK4() {
   for (int s = 0; s < params_.substeps; ++s) {
-    if (law_) {  // mj_step's own evaluation comes after the forces are set
+    if (law_ || second_law_) {  // mj_step's own evaluation comes after the forces are set
       mj_kinematics(m_, d_);
       mj_comPos(m_, d_);
     }
@@ -184,12 +190,19 @@ void MujocoPlant::stepRK4() {
 void MujocoPlant::applyForces() {
   for (int i = 0; i < n_; ++i) d_->qfrc_applied[i] = truth_.tau_motor[i];
   truth_.contact_force.setZero();
-  if (!law_) return;
-  Eigen::Vector3d x, xd;
-  contactKinematics(x, xd);
-  truth_.contact_force = law_(truth_.t, x, xd);
+  truth_.second_force.setZero();
   const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
-  mj_applyFT(m_, d_, truth_.contact_force.data(), zero.data(), x.data(), contact_.link, d_->qfrc_applied);
+  Eigen::Vector3d x, xd;
+  if (law_) {
+    contactKinematics(contact_, x, xd);
+    truth_.contact_force = law_(truth_.t, x, xd);
+    mj_applyFT(m_, d_, truth_.contact_force.data(), zero.data(), x.data(), contact_.link, d_->qfrc_applied);
+  }
+  if (second_law_) {
+    contactKinematics(second_, x, xd);
+    truth_.second_force = second_law_(truth_.t, x, xd);
+    mj_applyFT(m_, d_, truth_.second_force.data(), zero.data(), x.data(), second_.link, d_->qfrc_applied);
+  }
 }
 
 void MujocoPlant::accumulateLinkTorque() {
@@ -219,9 +232,14 @@ void MujocoPlant::measure() {
   }
   if (law_ || contact_.link >= 1) {
     Eigen::Vector3d x, xd;
-    contactKinematics(x, xd);
+    contactKinematics(contact_, x, xd);
     truth_.contact_point = x;
     truth_.contact_velocity = xd;
+  }
+  if (second_law_) {
+    Eigen::Vector3d x, xd;
+    contactKinematics(second_, x, xd);
+    truth_.second_point = x;
   }
   // encoders
   for (int i = 0; i < n_; ++i) {

@@ -14,6 +14,7 @@
 #include <fstream>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <random>
 #include <stdexcept>
 
@@ -100,6 +101,7 @@ std::vector<Column> columns(int n) {
   add("nud_v", [](const Sample& s) { return s.ref.nu_d[1]; });
   add("Fhat_norm", [](const Sample& s) { return s.out.force.norm(); });
   add("F_norm", [](const Sample& s) { return s.tr.contact_force.norm(); });
+  add("F2_norm", [](const Sample& s) { return s.tr.second_force.norm(); });  // the second hand (0 without one)
   add("F_d", [](const Sample& s) { return s.out.F_d; });
   xyz("u", [](const Sample& s) { return Eigen::Vector3d(s.out.R.col(0)); });
   xyz("v", [](const Sample& s) { return Eigen::Vector3d(s.out.R.col(1)); });
@@ -317,8 +319,15 @@ class SimulatedRobot {
     plant_.setContact(s.touch, [this](double t, const Eigen::Vector3d& x, const Eigen::Vector3d& xd) {
       return human_.force(t, x, xd);
     });
+    if (s.human2.touch.link > 0) {
+      human2_.emplace(s.human2.params(s.human));
+      plant_.setSecondContact(s.human2.touch, [this](double t, const Eigen::Vector3d& x, const Eigen::Vector3d& xd) {
+        return human2_->force(t, x, xd);
+      });
+    }
     plant_.reset(s.q0);
     human_.reset(plant_.truth().contact_point);
+    if (human2_) human2_->reset(plant_.truth().second_point);
   }
 
   /// The readings of this cycle, and the camera's latest fix with its age (a fix, once made,
@@ -365,6 +374,7 @@ class SimulatedRobot {
   const Scenario& s_;
   MujocoPlant plant_;
   HumanPartner human_;
+  std::optional<HumanPartner> human2_;  ///< the second hand (Scenario::human2), if any
   DepthCamera camera_;
   ContactLocalizer localizer_;
   double t_fix_ = kNaN;

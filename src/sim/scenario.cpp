@@ -309,6 +309,11 @@ void humanKeys(Schema& S) {
   field(S, "human.tremor_amplitude", {"", "m", within(0, 0.01), "physiological tremor along the push"}, HFVC_REF(double, s.human.tremor_amplitude));
   field(S, "human.tremor_frequency", {"", "Hz", within(0, 100), "tremor frequency"}, HFVC_REF(double, s.human.tremor_frequency));
   field(S, "human.seed", {"", "", within(0, 4294967295.0), "seed of the wander phase"}, HFVC_REF(unsigned, s.human.seed));
+  field(S, "human2.link", {"", "", within(0, 1000), "a second hand at the same time (fault injection; the camera sees the first only): its link (0: none)"}, HFVC_REF(int, s.human2.touch.link));
+  field(S, "human2.point", {"", "m", within(-2, 2), "the second hand's point in its link's frame (on its surface)"}, HFVC_REF(V3, s.human2.touch.p_link));
+  field(S, "human2.direction", {"", "", within(-1e3, 1e3), "the second hand's push direction (force on the robot), world; normalized"}, HFVC_REF(V3, s.human2.direction));
+  field(S, "human2.push_force", {"", "N", above(0, 200), "force the second hand presses with"}, HFVC_REF(double, s.human2.push_force));
+  field(S, "human2.t_approach", {"", "s", within(0, inf), "the second hand starts approaching; otherwise its timeline, stiffness and tremor are human's (no extra push, seed human.seed + 1)"}, HFVC_REF(double, s.human2.t_approach));
 }
 
 // the depth camera
@@ -420,6 +425,16 @@ const std::map<std::string, std::string>& removedKeys() {
 }
 
 }  // namespace
+
+HumanParams SecondHand::params(const HumanParams& first) const {
+  HumanParams p = first;
+  p.direction = direction;
+  p.push_force = push_force;
+  p.t_approach = t_approach;
+  p.extra_push_depth = 0.0;
+  p.seed = first.seed + 1;
+  return p;
+}
 
 /// The scenario before the file is applied: every struct's own defaults, per-joint vectors
 /// sized for n joints.
@@ -551,6 +566,23 @@ void crossChecks(const Scenario& s, const RobotModel& model) {
       throw ConfigError(std::string("human.slide: the end of the slide is off the link: ") + e.what());
     }
   }
+  if (s.human2.touch.link > 0) {
+    if (s.human2.touch.link > n)
+      throw ConfigError("human2.link: must be in [0, " + std::to_string(n) + "] (got " + std::to_string(s.human2.touch.link) + ")");
+    try {
+      model.validateContact(s.human2.touch, 0.01);
+    } catch (const std::invalid_argument& e) {
+      throw ConfigError(std::string("human2.point: ") + e.what());
+    }
+    if (!s.human2.direction.allFinite() || s.human2.direction.norm() < 1e-9)
+      throw ConfigError("human2.direction: must be a finite, non-zero 3-vector (got norm " +
+                        std::to_string(s.human2.direction.norm()) + ")");
+    const auto& h = s.human;
+    if (s.human2.t_approach + h.approach_time + h.push_time > h.t_extra_push)
+      throw ConfigError("human2.t_approach: the second hand's push must end by human.t_extra_push = " + std::to_string(h.t_extra_push) +
+                        " s, so at most " + std::to_string(h.t_extra_push - h.approach_time - h.push_time) + " s (got " +
+                        std::to_string(s.human2.t_approach) + ")");
+  }
   if (s.franka.handle.link > 0) {
     if (s.franka.handle.link > n)
       throw ConfigError("franka.handle_link: must be in [1, " + std::to_string(n) + "] (got " +
@@ -615,6 +647,7 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   // the stages' own checks (same ranges; names are the stage keys)
   s.plant.validate(n);
   s.human.validate();
+  if (s.human2.touch.link > 0) s.human2.params(s.human).validate();
   s.camera.validate();
   s.localization.validate(n);
   if (s.controller.localization.source != ContactSource::kCamera)

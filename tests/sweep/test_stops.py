@@ -50,3 +50,13 @@ def test_an_oscillation_the_average_cancels_is_not_rest(hz):
     # 2 mm at 10 Hz or 20 Hz: the 100 ms average is ~0, the peak is 126 or 251 mm/s
     v = np.where(t < 1.0, 0.0, 2 * math.pi * hz * 2e-3 * np.cos(2 * math.pi * hz * t))
     assert math.isinf(rest_of(v))
+
+
+def test_the_force_cap_holds_for_each_hand():
+    # with a second hand (human2.*) the true force of a row is the larger of the two; without one
+    # (or where the second is not logged, NaN) it is F_norm
+    one = {"F_norm": np.array([1.0, 2.0, 3.0])}
+    assert stops.true_force(one).tolist() == [1.0, 2.0, 3.0]
+    two = np.zeros(3, dtype=[("F_norm", "f8"), ("F2_norm", "f8")])
+    two["F_norm"], two["F2_norm"] = [1.0, 2.0, 3.0], [5.0, np.nan, 0.0]
+    assert stops.true_force(two).tolist() == [5.0, 2.0, 3.0]

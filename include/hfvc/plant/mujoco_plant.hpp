@@ -67,6 +67,9 @@ struct PlantTruth {
   Eigen::Vector3d contact_force = Eigen::Vector3d::Zero();     ///< on the robot, world [N]
   Eigen::Vector3d contact_point = Eigen::Vector3d::Zero();     ///< world [m]
   Eigen::Vector3d contact_velocity = Eigen::Vector3d::Zero();  ///< world [m/s]
+  /// A second contact (setSecondContact; a fault: two hands at once), zero without one.
+  Eigen::Vector3d second_force = Eigen::Vector3d::Zero();  ///< on the robot, world [N]
+  Eigen::Vector3d second_point = Eigen::Vector3d::Zero();  ///< world [m]
   bool torque_clipped = false;  ///< tau_cmd + g_robot exceeded a torque limit this period
 };
 
@@ -91,6 +94,9 @@ class MujocoPlant {
   void setContact(const ContactPoint& c, ContactForceLaw law);
   /// Moves the contact point on its link (link frame [m]); the law stays. No validation, no allocation.
   void moveContact(const Eigen::Vector3d& p_link) { contact_.p_link = p_link; }
+  /// A second point where another hand acts, at the same time as the first (a fault: the
+  /// localization assumes one contact). Its force is in truth().second_force.
+  void setSecondContact(const ContactPoint& c, ContactForceLaw law);
   /// Applies tau_cmd [N m] (without gravity: the plant adds g_robot) for one control period.
   void step(const Eigen::VectorXd& tau_cmd);
   /// The same over an actual period [s] that differs from dt (jitter injection): the
@@ -109,11 +115,12 @@ class MujocoPlant {
   void measure();
   void stepRK4();
   void stepEuler();
-  /// qfrc_applied = motor torque + the human's force at the contact, from d_'s kinematics.
+  /// qfrc_applied = motor torque + the human's force at the contact (and the second hand's),
+  /// from d_'s kinematics.
   void applyForces();
   /// Adds this physics step's link-side joint torque to tau_sum_.
   void accumulateLinkTorque();
-  void contactKinematics(Eigen::Vector3d& x, Eigen::Vector3d& xd);
+  void contactKinematics(const ContactPoint& c, Eigen::Vector3d& x, Eigen::Vector3d& xd);
 
   int n_;
   double dt_;  ///< control period [s]
@@ -124,6 +131,8 @@ class MujocoPlant {
   mjData_* d_ = nullptr;
   ContactPoint contact_;
   ContactForceLaw law_;
+  ContactPoint second_;
+  ContactForceLaw second_law_;
   RobotReadings read_;
   PlantTruth truth_;
   Eigen::VectorXd q_msr_prev_, dq_filt_, tau_sum_;

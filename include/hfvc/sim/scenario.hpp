@@ -53,6 +53,19 @@ struct FrankaParams {
   double settle_time = 0.5;        ///< [s] after the scenario's duration: hold, then finish
 };
 
+/// A second hand on the robot at the same time as the first (a fault: the localization, camera
+/// or proprioceptive, assumes one contact). It is a copy of `human` (stiffness, damping,
+/// wander, tremor, release) with its own point, direction, force and arrival, and no extra push.
+/// The camera sees the first hand only. link 0 (the default): no second hand.
+struct SecondHand {
+  ContactPoint touch{0, Eigen::Vector3d::Zero()};  ///< where it touches (link 0: nowhere)
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitY();  ///< its push direction (world)
+  double push_force = 10.0;                            ///< [N] what it presses with
+  double t_approach = 0.3;                             ///< [s] it starts approaching
+  /// The second hand's HumanParams, derived from the first's.
+  HumanParams params(const HumanParams& first) const;
+};
+
 struct Scenario {
   std::string name = "scenario";
   std::string urdf;           ///< absolute path, resolved at load
@@ -71,6 +84,7 @@ struct Scenario {
   ReferenceParams reference;
   PlantParams plant;
   HumanParams human;
+  SecondHand human2;
   CameraParams camera;
   LocalizerParams localization;
   FaultParams faults;
