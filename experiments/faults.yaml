@@ -97,12 +97,13 @@ rows:
     scenario: exp1_link6_line_proprio
     set: {human2.link: 7, human2.point: "[-0.0217, -0.0394, 0.0468]", human2.direction: "[-0.58, 0.8, 0.19]",
           human2.t_approach: 3.0}
+    limit: the fixes follow the second hand, and the arm regulates the force there
     short: true
   - name: a second hand on link 4 while engaged, no camera
     scenario: exp1_link6_line_proprio
     set: {human2.link: 4, human2.point: "[0.0, -0.07, 0.1]", human2.direction: "[0.05, 1.0, -0.05]",
           human2.t_approach: 3.0}
-    limit: the fixes on link 6 that still fit keep the arm engaged
+    limit: one push on link 5 explains both, and the arm stays engaged on it
   - name: contact on link 4
     scenario: exp1_link6_line
     set: {human.link: 4, human.point: "[0.0, -0.07, 0.1]"}

@@ -21,6 +21,9 @@ from hfvc.stops import FORCE_MARGIN, REST_LIMIT, YIELD_LIMIT, names, stops as fi
 
 ROOT = Path(__file__).resolve().parent.parent
 BLOCKERS = names()["engage_blocker"]
+# the task's accuracy bounds, which a `limit:` row may miss (acceptance.yaml's others still hold)
+LIMIT_WAIVES = ("rms_force_error", "rms_estimate_error", "rms_velocity_error", "path_slope_error",
+                "circle_radius_error", "circle_laps")
 
 
 def slug(name):
@@ -108,15 +111,16 @@ def evaluate(row, summary, log, bounds):
             v = m["value"]
             ok = v <= b["value"] if b["op"] == "<=" else v >= b["value"]
             if not ok:
-                misses.append(f"{key} = {v:.4g} (bound {b['op']} {b['value']})")
+                misses.append((key, f"{key} = {v:.4g} (bound {b['op']} {b['value']})"))
         if misses:
             res["outcome"] = "out of tolerance"
-            res["why"] = "; ".join(misses)
+            res["why"] = "; ".join(m for _, m in misses)
             # a row with `limit:` documents a case the physics does not let the arm tell apart
-            # from a good one (two hands that one push explains): it may miss the tolerances,
-            # never the safety checks above
-            if not row.get("limit"):
-                res["checks"].append("completed outside the realistic tolerances: " + "; ".join(misses))
+            # from a good one (two hands that one push explains): it may miss the task's accuracy
+            # bounds (LIMIT_WAIVES), never another bound or a safety check above
+            kept = [m for key, m in misses if not (row.get("limit") and key in LIMIT_WAIVES)]
+            if kept:
+                res["checks"].append("completed outside the realistic tolerances: " + "; ".join(kept))
         else:
             res["outcome"] = "completed"
             res["why"] = "within the realistic tolerances"
@@ -127,12 +131,19 @@ def evaluate(row, summary, log, bounds):
 def combine(per_seed):
     """One row's result over its seeds: passes only if every seed passes; the worst figures."""
     outcomes = sorted({r["outcome"] for r in per_seed})
-    first_bad = next((r for r in per_seed if not r["ok"]), per_seed[0])
+    first_bad = next((r for r in per_seed if not r["ok"]), None)
+    if first_bad is not None:
+        why = first_bad["why"]
+    elif len(outcomes) == 1:
+        why = per_seed[0]["why"]
+    else:  # every seed passed, with different outcomes: each with its count and first reason
+        why = "; ".join(f"{o} × {sum(r['outcome'] == o for r in per_seed)}: "
+                        f"{next(r['why'] for r in per_seed if r['outcome'] == o)}" for o in outcomes)
     delays = [r["yield_delay"] for r in per_seed if r["yield_delay"] is not None]
     return {
         "ok": all(r["ok"] for r in per_seed),
         "outcome": " / ".join(outcomes),
-        "why": first_bad["why"],
+        "why": why,
         "checks": [f"seed {r['seed']}: {c}" for r in per_seed for c in r["checks"]],
         "yield_delay": max(delays) if delays else None,
         "max_force": max(r["max_force"] for r in per_seed),
@@ -278,17 +289,22 @@ The log's `stop_reason` and `engage_blocker` columns carry the codes (`docs/simu
 ## The fault matrix
 
 Each row is one shipped scenario with one fault injected (`--set` keys: `camera.dropout_*`,
-`faults.*`, `human.*`, `plant.*`). Every row must pass all of:
+`faults.*`, `human.*`, `human2.*` (a second hand), `plant.*`). Every row must pass all of:
 - no commanded torque beyond the limits (max τ ratio ≤ 1);
 - the contact point at rest (for 0.1 s, its velocity averaged over a centred 0.1 s window below
   5 mm/s and its raw speed below 20 mm/s) within 0.5 s of every stop (motion the person causes later by pushing the holding arm is theirs and is
   not counted; the average keeps a drift and removes the person's tremor shaking the held arm,
-  docs/sweeps.md#measured);
-- where the human's own push stays below the safety threshold, the true force ≤ threshold + 10 % (88 N);
+  docs/sweeps.md#measured); with a second hand, its point as well;
+- where the human's own push stays below the safety threshold, the true force ≤ threshold + 10 % (88 N),
+  for each hand;
 - where it does not, the arm leaves engagement within 50 ms of the true force crossing the threshold;
 
 and end either *completed* (the realistic bounds of `experiments/acceptance.yaml`) or in a
-*safe stop* (a stop before the release, or a refusal to engage, with its reason).
+*safe stop* (a stop before the release, or a refusal to engage, with its reason). A row with
+`limit:` is a case the arm cannot tell from a good one (two hands that one push explains,
+docs/method.md#proprioceptive-limits): it may also end *out of tolerance* on the task's accuracy
+bounds (force, estimate, velocity, path), never on another bound or a check above, and its
+verdict says "safe, a known limit" with the reason.
 
 Each row runs with the scenario's own seeds and with the seed triples S = 1, 2 (camera S, plant
 S + 10, human S + 20); it passes only if every run passes, and the table gives the worst figures.

@@ -70,9 +70,13 @@ TEST(Scenario, ErrorsNameTheKeyAndTheAllowedRange) {
   // the second hand (the two-hands fault): checked only when it is there (human2.link > 0)
   EXPECT_EQ(loadError("human2:\n  link: 9\n").rfind("human2.link: must be in [0, 7] (got 9)", 0), 0u);
   EXPECT_EQ(loadError("human2:\n  link: 4\n  point: [0.5, 0, 0]\n").rfind("human2.point:", 0), 0u);
-  EXPECT_EQ(loadError("human2:\n  link: 4\n  point: [0.0, -0.07, 0.1]\n  direction: [0, 0, 0]\n").rfind("human2.direction: must be", 0), 0u);
+  EXPECT_EQ(loadError("human2:\n  link: 4\n  point: [0.0, -0.07, 0.1]\n  direction: [0, 0, 0]\n").rfind("human2.direction: must be a finite, non-zero 3-vector (got [0.0", 0), 0u);
   EXPECT_EQ(loadError("human2:\n  link: 4\n  point: [0.0, -0.07, 0.1]\n  t_approach: 9.5\n").rfind("human2.t_approach: the second hand's push must end by human.t_extra_push", 0), 0u);
-  EXPECT_EQ(loadError("human2:\n  point: [0.5, 0, 0]\n  direction: [0, 0, 0]\n"), "");  // no second hand: not used
+  EXPECT_EQ(loadError("human2:\n  point: [0.0, -0.07, 0.1]\n"),  // a second hand without a link is a mistake, not ignored
+            "human2.link: must be in [1, 7] when another human2 key is set (got 0, which means no second hand)");
+  EXPECT_EQ(loadError("human2:\n  link: 6\n  point: [0.0, -0.065, 0.05]\n").rfind("human2.point: must be at least 0.04", 0), 0u);
+  // a bad first-hand timeline is blamed on the first hand's key, not on human2's
+  EXPECT_EQ(loadError("human:\n  t_extra_push: 0.5\n", {{"human2.link", "4"}, {"human2.point", "[0.0, -0.07, 0.1]"}}).rfind("human.t_extra_push:", 0), 0u);
   EXPECT_EQ(loadError("reference:\n  nu_d: [0.1]\n").rfind("reference.nu_d: must be a list of 2 numbers", 0), 0u);
   EXPECT_EQ(loadError("plant:\n  true_velocity: maybe\n").rfind("plant.true_velocity: must be true or false", 0), 0u);
   EXPECT_EQ(loadError("robot:\n  q0: [0, 3, 0, 0, 0, 0, 0]\n").rfind("robot.q0[1]:", 0), 0u);
@@ -272,6 +276,48 @@ TEST(Scenario, SetReachesAnyKeyIncludingLists) {
 
 // Experiment 1, ideal variant, shortened: engages at once, tracks the line with slope 2,
 // regulates the force, and stops when the person lets go — within the ideal (10x) bounds.
+// The second hand arrives on an arm that may be moving (HumanParams::arrives_late). Here the
+// point moves at 5 cm/s along -d (into where a hand would be) until 1.5 s, then stops. A hand
+// placed at t = 0 would already be a wall 3 cm away and be pushed before it arrives, and its
+// push would start from zero force (a 10 N drop in one step). The late hand gives no force
+// before t_approach, is placed where the point is then, and ramps on from what it feels.
+TEST(Human, ALateHandIsNotThereBeforeItArrivesAndPushesOnWithoutAJump) {
+  HumanParams p;
+  p.direction = Eigen::Vector3d::UnitY();
+  p.damping = 0.0;
+  p.tremor_amplitude = 0.0;
+  p.direction_wander = 0.0;
+  p.tangential_stiffness = 0.0;
+  p.t_approach = 1.0;  // push from 1.4 to 1.7 s
+  const Eigen::Vector3d d = p.direction, x0(0.3, 0.1, 0.5);
+  auto run = [&](bool late, double& before, double& jump, double& last) {
+    HumanParams q = p;
+    q.arrives_late = late;
+    HumanPartner h(q);
+    h.reset(x0);
+    before = jump = 0.0;
+    double prev = 0.0;
+    for (int k = 0; k <= 2000; ++k) {
+      const double t = 1e-3 * k;
+      const Eigen::Vector3d x = x0 - 0.05 * std::min(t, 1.5) * d, xd = (t < 1.5 ? -0.05 : 0.0) * d;
+      const double f = h.force(t, x, xd).norm();
+      if (t < p.t_approach) before = std::max(before, f);
+      if (t >= p.t_approach) jump = std::max(jump, std::abs(f - prev));
+      prev = last = f;
+    }
+  };
+  double before, jump, last;
+  run(false, before, jump, last);  // the first hand's model, which assumes an arm at rest
+  EXPECT_GT(before, 1.0) << "the test's motion must reach where a hand placed at t = 0 would be";
+  EXPECT_GT(jump, 5.0);
+  run(true, before, jump, last);
+  EXPECT_EQ(before, 0.0);
+  // per 1 ms: K (approach speed 1.5 gap / approach_time + point speed) dt = 0.08 N, plus the
+  // push ramp's 1.5 push_force / push_time dt = 0.05 N
+  EXPECT_LT(jump, 0.2) << "N in one step";
+  EXPECT_NEAR(last, p.push_force, 1e-4);  // then it holds what it pressed with (the ramp ends 1 ms short of 1)
+}
+
 TEST(Experiment, IdealExperimentOneMeetsItsBounds) {
   const Scenario s = loadScenario(kRoot + "/experiments/exp1_link6_line_ideal.yaml",
                                   {{"human.t_extra_push", "4.0"}, {"human.t_release", "4.5"}, {"duration", "5.5"}}, kRoot);

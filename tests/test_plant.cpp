@@ -158,41 +158,48 @@ TEST_F(PlantTest, ResidualOnTheMujocoPlantRecoversTheAppliedForce) {
 // residual converges to J_1^T F_1 + J_2^T F_2, the sum of what each would give alone (Pinocchio's
 // Jacobians against MuJoCo's application). The truth reports each force separately.
 TEST_F(PlantTest, TwoContactsGiveTheSumOfTheirJointTorques) {
-  PlantParams p;
-  p.true_velocity = true;
-  MujocoPlant plant(test::lwr4Urdf(), model, p, 1e-3);
-  const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
-  plant.reset(q0);
-  const ContactPoint c1{6, Eigen::Vector3d(0.0, -0.065, 0.04)}, c2{4, Eigen::Vector3d(0.0, -0.07, 0.1)};
-  const Eigen::Vector3d F1(2.0, 12.0, -3.0), F2(-6.0, 4.0, 5.0);
-  plant.setContact(c1, [&](double t, const Eigen::Vector3d&, const Eigen::Vector3d&) {
-    return t > 0.1 ? F1 : Eigen::Vector3d::Zero();
-  });
-  plant.setSecondContact(c2, [&](double t, const Eigen::Vector3d&, const Eigen::Vector3d&) {
-    return t > 0.1 ? F2 : Eigen::Vector3d::Zero();
-  });
-  ResidualObserverParams op = defaultsFor<ResidualObserverParams>(7);
-  op.gain = Eigen::VectorXd::Constant(7, 200.0);
-  op.tare_time = 0.0;
-  ResidualObserver obs(7, op, 1e-3);
-  auto s = obs.makeState();
-  for (int k = 0; k < 600; ++k) {
-    const auto& r = plant.readings();
-    computeDynamics(model, data, r.q, r.dq);
-    obs.update(s, data.p, r.tau_msr, data.CTdq - r.g_robot);
-    plant.step(data.M * (-400.0 * (r.q - q0) - 40.0 * r.dq) + data.Cdq);
+  // the default (RK4 x 4), and the experiments' Euler at 1 ms
+  for (const auto integ : {sim::Integrator::kRK4, sim::Integrator::kEuler}) {
+    SCOPED_TRACE(integ == sim::Integrator::kRK4 ? "RK4 x 4" : "Euler x 1");
+    PlantParams p;
+    p.true_velocity = true;
+    p.integrator = integ;
+    if (integ == sim::Integrator::kEuler) p.substeps = 1;
+    MujocoPlant plant(test::lwr4Urdf(), model, p, 1e-3);
+    const Eigen::VectorXd q0 = (Eigen::VectorXd(7) << 0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0).finished();
+    plant.reset(q0);
+    const ContactPoint c1{6, Eigen::Vector3d(0.0, -0.065, 0.04)}, c2{4, Eigen::Vector3d(0.0, -0.07, 0.1)};
+    const Eigen::Vector3d F1(2.0, 12.0, -3.0), F2(-6.0, 4.0, 5.0);
+    plant.setContact(c1, [&](double t, const Eigen::Vector3d&, const Eigen::Vector3d&) {
+      return t > 0.1 ? F1 : Eigen::Vector3d::Zero();
+    });
+    plant.setSecondContact(c2, [&](double t, const Eigen::Vector3d&, const Eigen::Vector3d&) {
+      return t > 0.1 ? F2 : Eigen::Vector3d::Zero();
+    });
+    ResidualObserverParams op = defaultsFor<ResidualObserverParams>(7);
+    op.gain = Eigen::VectorXd::Constant(7, 200.0);
+    op.tare_time = 0.0;
+    ResidualObserver obs(7, op, 1e-3);
+    auto s = obs.makeState();
+    for (int k = 0; k < 600; ++k) {
+      const auto& r = plant.readings();
+      computeDynamics(model, data, r.q, r.dq);
+      obs.update(s, data.p, r.tau_msr, data.CTdq - r.g_robot);
+      plant.step(data.M * (-400.0 * (r.q - q0) - 40.0 * r.dq) + data.Cdq);
+    }
+    EXPECT_EQ(plant.truth().contact_force, F1);
+    EXPECT_EQ(plant.truth().second_force, F2);
+    computeDynamics(model, data, plant.truth().q, Eigen::VectorXd::Zero(7));
+    computeContactKinematics(model, data, c1);
+    Eigen::VectorXd expected = data.J_c.transpose() * F1;
+    computeContactKinematics(model, data, c2);
+    expected += data.J_c.transpose() * F2;
+    EXPECT_GT(expected.tail(3).norm(), 0.1);  // the link-6 push reaches the wrist; the link-4 one does not
+    EXPECT_LT((s.r - expected).norm(), 0.01 * expected.norm())
+        << "r = " << s.r.transpose() << "\nexpected " << expected.transpose();
+    // the point is where the plant says it is (world, Pinocchio's forward kinematics)
+    EXPECT_LT((plant.truth().second_point - data.x_c).norm(), 1e-6);
   }
-  EXPECT_EQ(plant.truth().contact_force, F1);
-  EXPECT_EQ(plant.truth().second_force, F2);
-  computeDynamics(model, data, plant.truth().q, Eigen::VectorXd::Zero(7));
-  computeContactKinematics(model, data, c1);
-  Eigen::VectorXd expected = data.J_c.transpose() * F1;
-  computeContactKinematics(model, data, c2);
-  expected += data.J_c.transpose() * F2;
-  EXPECT_GT(expected.tail(3).norm(), 0.1);  // the link-6 push reaches the wrist; the link-4 one does not
-  EXPECT_LT((s.r - expected).norm(), 0.01 * expected.norm()) << "r = " << s.r.transpose() << "\nexpected " << expected.transpose();
-  // the point is where the plant says it is (world, Pinocchio's forward kinematics)
-  EXPECT_LT((plant.truth().second_point - data.x_c).norm(), 1e-6);
 }
 
 // The shipped experiments integrate with MuJoCo's semi-implicit Euler at the control rate

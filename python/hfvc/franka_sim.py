@@ -61,6 +61,9 @@ class SimulatedPerson:
 
     def __init__(self, scenario, sim, robot, truth: Truth):
         import hfvc
+        if scenario.human2_link != 0:
+            raise ValueError(f"human2.link: must be 0 in franky-sim, which applies one hand (the second hand is "
+                             f"a fault of `hfvc run`) (got {scenario.human2_link})")
         self.human = hfvc.HumanPartner(scenario)
         self.sim, self.robot, self.truth = sim, robot, truth
         self.model, self.data = sim.model, sim.data

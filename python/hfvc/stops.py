@@ -26,15 +26,20 @@ def names():
 
 def true_force(log):
     """The largest true hand force [N] in each row: F_norm, or with a second hand (human2.link)
-    the larger of F_norm and F2_norm. The force cap holds for each hand."""
+    the larger of F_norm and F2_norm. The force cap holds for each hand. A NaN in F_norm stays
+    NaN; a NaN F2_norm (the Franka bridge's logs, which have no second hand) is ignored."""
     f = np.asarray(log["F_norm"], dtype=float)
-    cols = log.dtype.names if hasattr(log, "dtype") and log.dtype.names else log.keys()
-    if "F2_norm" in cols:
-        f = np.fmax(f, np.asarray(log["F2_norm"], dtype=float))
+    if "F2_norm" in _columns(log):
+        f2 = np.asarray(log["F2_norm"], dtype=float)
+        f = np.where(np.isnan(f2), f, np.maximum(f, f2))
     return f
 
 
-def mean_speed(log, window):
+def _columns(log):
+    return log.dtype.names if hasattr(log, "dtype") and log.dtype.names else log.keys()
+
+
+def mean_speed(log, window, prefix="xc_dot"):
     """|the contact velocity averaged over `window` samples centred on each sample| [m/s] (fewer
     at the ends of the log): its displacement over the window, divided by the window. A drift
     keeps its speed; a vibration about a point (a 9 Hz tremor over 100 ms: about 0.1 of its
@@ -44,7 +49,7 @@ def mean_speed(log, window):
     k = np.arange(n)
     lo, hi = np.maximum(0, k - half), np.minimum(n, k - half + window)
     out = np.zeros(n)
-    for axis in ("xc_dot_x", "xc_dot_y", "xc_dot_z"):
+    for axis in (f"{prefix}_x", f"{prefix}_y", f"{prefix}_z"):
         c = np.concatenate(([0.0], np.cumsum(np.asarray(log[axis], dtype=float))))
         out += ((c[hi] - c[lo]) / (hi - lo)) ** 2
     return np.sqrt(out)
@@ -53,12 +58,20 @@ def mean_speed(log, window):
 def stops(log):
     """Every entry into stopping or fault: {t, reason, rest}, rest being the time [s] until the
     contact point's mean speed over REST_DWELL stays below REST_SPEED, and its raw speed below
-    REST_PEAK, for REST_DWELL (inf: never, within the log)."""
+    REST_PEAK, for REST_DWELL (inf: never, within the log). With a second hand (xc2_dot_*, not
+    all NaN: the Franka bridge leaves them NaN), its point must come to rest too."""
     reasons = names()["stop_reason"]
     t, state = log["t"], log["state"].astype(int)
     dwell = max(1, int(round(REST_DWELL / float(t[1] - t[0]))))
-    raw = np.sqrt(log["xc_dot_x"] ** 2 + log["xc_dot_y"] ** 2 + log["xc_dot_z"] ** 2)
-    slow = (mean_speed(log, dwell) < REST_SPEED) & (raw < REST_PEAK)
+    slow = np.ones(len(t), dtype=bool)
+    # the contact point, and with a second hand (human2.*) its point too: both must come to rest
+    for prefix in ("xc_dot", "xc2_dot"):
+        if f"{prefix}_x" not in _columns(log):
+            continue
+        raw = np.sqrt(log[f"{prefix}_x"] ** 2 + log[f"{prefix}_y"] ** 2 + log[f"{prefix}_z"] ** 2)
+        if prefix != "xc_dot" and np.isnan(raw).all():
+            continue
+        slow &= (mean_speed(log, dwell, prefix) < REST_SPEED) & (raw < REST_PEAK)
     stopping = np.isin(state, (2, 4))
     starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
     out = []

@@ -483,7 +483,7 @@ def evaluate(result, scenario, spec):
             if s["rest"] is not None and s["rest"] > REST_LIMIT:
                 failed.append(f"safety.rest: not at rest {s['rest']:.3f} s after the {s['reason']} stop at {s['t']:.2f} s")
     if "finite" in spec["safety"]:
-        for k in ("tau1", "F_norm", "Fhat_norm", "q1"):
+        for k in ("tau1", "F_norm", "F2_norm", "Fhat_norm", "q1"):
             if k in log and not np.all(np.isfinite(log[k])):
                 failed.append(f"safety.finite: {k} has a non-finite value")
     row["safety_ok"] = not failed

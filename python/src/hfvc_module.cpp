@@ -712,6 +712,8 @@ void bindScenario(nb::module_& m) {
       .def_prop_ro("armature", [](const sim::Scenario& s) { return Vec(s.armature); })
       .def_prop_ro("q0", [](const sim::Scenario& s) { return Vec(s.q0); }, "initial joint positions [rad]")
       .def_prop_ro("touch_link", [](const sim::Scenario& s) { return s.touch.link; }, "human.link (the simulated hand's; ground truth)")
+      .def_prop_ro("human2_link", [](const sim::Scenario& s) { return s.human2.touch.link; },
+                   "human2.link: the second hand's link (0: no second hand; `hfvc run` only)")
       .def_prop_ro("touch_point", [](const sim::Scenario& s) { return Eigen::Vector3d(s.touch.p_link); },
                    "human.point [m, link frame] (ground truth)")
       .def_prop_ro("touch_direction", [](const sim::Scenario& s) { return Eigen::Vector3d(s.human.direction.normalized()); },

@@ -124,6 +124,8 @@ void MujocoPlant::reset(const Eigen::VectorXd& q0) {
   mj_forward(m_, d_);  // also leaves what mj_step1 computes, which stepEuler() relies on
   first_measure_ = true;
   truth_.t = 0.0;
+  truth_.contact_force.setZero();
+  truth_.second_force.setZero();
   tau_sum_.setZero();
   measure();
 }
@@ -240,6 +242,7 @@ void MujocoPlant::measure() {
     Eigen::Vector3d x, xd;
     contactKinematics(second_, x, xd);
     truth_.second_point = x;
+    truth_.second_velocity = xd;
   }
   // encoders
   for (int i = 0; i < n_; ++i) {

@@ -102,6 +102,7 @@ std::vector<Column> columns(int n) {
   add("Fhat_norm", [](const Sample& s) { return s.out.force.norm(); });
   add("F_norm", [](const Sample& s) { return s.tr.contact_force.norm(); });
   add("F2_norm", [](const Sample& s) { return s.tr.second_force.norm(); });  // the second hand (0 without one)
+  xyz("xc2_dot", [](const Sample& s) { return s.tr.second_velocity; });      // its point's velocity (0 without one)
   add("F_d", [](const Sample& s) { return s.out.F_d; });
   xyz("u", [](const Sample& s) { return Eigen::Vector3d(s.out.R.col(0)); });
   xyz("v", [](const Sample& s) { return Eigen::Vector3d(s.out.R.col(1)); });

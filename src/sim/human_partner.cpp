@@ -8,32 +8,32 @@
 
 namespace hfvc::sim {
 
-void HumanParams::validate() const {
+void HumanParams::validate(const std::string& prefix) const {
   if (!direction.allFinite() || direction.norm() < 1e-9)
-    throw ConfigError("human.direction: must be a finite, non-zero 3-vector (got norm " + std::to_string(direction.norm()) + ")");
-  requireRange("human.stiffness", stiffness, 50.0, 1e4, false, "N/m");
-  requireRange("human.damping", damping, 0.0, 200.0, false, "N s/m");
-  requireRange("human.tangential_stiffness", tangential_stiffness, 0.0, 1e4, false, "N/m");
-  requireRange("human.friction", friction, 0.0, 2.0, false);
-  requireRange("human.tangential_lag", tangential_lag, 0.0, 10.0, true, "s");
-  requireRange("human.t_approach", t_approach, 0.0, 1e4, false, "s");
-  requireRange("human.approach_time", approach_time, 0.0, 100.0, true, "s");
-  requireRange("human.approach_gap", approach_gap, 0.0, 1.0, true, "m");
-  requireRange("human.push_force", push_force, 0.0, 200.0, true, "N");
-  requireRange("human.push_time", push_time, 0.0, 100.0, true, "s");
-  requireRange("human.t_extra_push", t_extra_push, t_approach + approach_time + push_time, 1e4, false, "s");
-  requireRange("human.extra_push_depth", extra_push_depth, 0.0, 0.2, false, "m");
-  requireRange("human.extra_push_time", extra_push_time, 0.0, 100.0, true, "s");
+    throw ConfigError(prefix + "direction: must be a finite, non-zero 3-vector (got norm " + std::to_string(direction.norm()) + ")");
+  requireRange(prefix + "stiffness", stiffness, 50.0, 1e4, false, "N/m");
+  requireRange(prefix + "damping", damping, 0.0, 200.0, false, "N s/m");
+  requireRange(prefix + "tangential_stiffness", tangential_stiffness, 0.0, 1e4, false, "N/m");
+  requireRange(prefix + "friction", friction, 0.0, 2.0, false);
+  requireRange(prefix + "tangential_lag", tangential_lag, 0.0, 10.0, true, "s");
+  requireRange(prefix + "t_approach", t_approach, 0.0, 1e4, false, "s");
+  requireRange(prefix + "approach_time", approach_time, 0.0, 100.0, true, "s");
+  requireRange(prefix + "approach_gap", approach_gap, 0.0, 1.0, true, "m");
+  requireRange(prefix + "push_force", push_force, 0.0, 200.0, true, "N");
+  requireRange(prefix + "push_time", push_time, 0.0, 100.0, true, "s");
+  requireRange(prefix + "t_extra_push", t_extra_push, t_approach + approach_time + push_time, 1e4, false, "s");
+  requireRange(prefix + "extra_push_depth", extra_push_depth, 0.0, 0.2, false, "m");
+  requireRange(prefix + "extra_push_time", extra_push_time, 0.0, 100.0, true, "s");
   if (extra_pushes < 1 || extra_pushes > 10)
-    throw ConfigError("human.extra_pushes: must be an integer in [1, 10] (got " + std::to_string(extra_pushes) + ")");
-  requireRange("human.extra_push_interval", extra_push_interval, 0.0, 100.0, true, "s");
-  requireRange("human.t_release", t_release, t_extra_push, 1e4, true, "s");
-  requireRange("human.release_time", release_time, 0.0, 100.0, true, "s");
-  requireRange("human.release_distance", release_distance, 0.0, 1.0, true, "m");
-  requireRange("human.direction_wander", direction_wander, 0.0, 30.0, false, "deg");
-  requireRange("human.wander_frequency", wander_frequency, 0.0, 100.0, false, "Hz");
-  requireRange("human.tremor_amplitude", tremor_amplitude, 0.0, 0.01, false, "m");
-  requireRange("human.tremor_frequency", tremor_frequency, 0.0, 100.0, false, "Hz");
+    throw ConfigError(prefix + "extra_pushes: must be an integer in [1, 10] (got " + std::to_string(extra_pushes) + ")");
+  requireRange(prefix + "extra_push_interval", extra_push_interval, 0.0, 100.0, true, "s");
+  requireRange(prefix + "t_release", t_release, t_extra_push, 1e4, true, "s");
+  requireRange(prefix + "release_time", release_time, 0.0, 100.0, true, "s");
+  requireRange(prefix + "release_distance", release_distance, 0.0, 1.0, true, "m");
+  requireRange(prefix + "direction_wander", direction_wander, 0.0, 30.0, false, "deg");
+  requireRange(prefix + "wander_frequency", wander_frequency, 0.0, 100.0, false, "Hz");
+  requireRange(prefix + "tremor_amplitude", tremor_amplitude, 0.0, 0.01, false, "m");
+  requireRange(prefix + "tremor_frequency", tremor_frequency, 0.0, 100.0, false, "Hz");
 }
 
 HumanPartner::HumanPartner(HumanParams params) : p_(std::move(params)) {
@@ -50,6 +50,8 @@ void HumanPartner::reset(const Eigen::Vector3d& x0) {
   x0_ = x0;
   tangential_ = x0;
   started_ = false;
+  anchored_ = pushing_ = false;
+  push_start_force_ = 0.0;
   t_last_ = 0.0;
   hand_n_ = -p_.approach_gap;
 }
@@ -79,6 +81,13 @@ Eigen::Vector3d HumanPartner::force(double t, const Eigen::Vector3d& x, const Ei
   const double dt = started_ ? std::max(t - t_last_, 0.0) : 0.0;
   started_ = true;
   t_last_ = t;
+  if (p_.arrives_late) {
+    if (t < p_.t_approach) return Eigen::Vector3d::Zero();  // not there yet
+    if (!anchored_) {  // placed where the point is now, approach_gap away
+      x0_ = tangential_ = x;
+      anchored_ = true;
+    }
+  }
   const Eigen::Vector3d d = direction(t);
   // the hand's tangential position follows the contact point with a first-order lag
   tangential_ += (1.0 - std::exp(-dt / p_.tangential_lag)) * (x - tangential_);
@@ -88,7 +97,12 @@ Eigen::Vector3d HumanPartner::force(double t, const Eigen::Vector3d& x, const Ei
   if (t < t_push) {  // approach: close the gap
     hand_n_ = -p_.approach_gap * (1.0 - smoothstep((t - p_.t_approach) / p_.approach_time));
   } else if (t < t_push + p_.push_time) {  // push: press until push_force is felt
-    const double f_target = p_.push_force * smoothstep((t - t_push) / p_.push_time);
+    if (p_.arrives_late && !pushing_) {  // a moving point may already be in the hand: ramp from there
+      push_start_force_ = std::max(0.0, p_.stiffness * (hand_n_ - x_n));
+      pushing_ = true;
+    }
+    const double f0 = p_.arrives_late ? push_start_force_ : 0.0;
+    const double f_target = f0 + (p_.push_force - f0) * smoothstep((t - t_push) / p_.push_time);
     hand_n_ = x_n + f_target / p_.stiffness;
   }  // afterwards the hand holds hand_n_
   const double tremor = p_.tremor_amplitude * std::sin(2.0 * M_PI * p_.tremor_frequency * t);

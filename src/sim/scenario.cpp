@@ -433,6 +433,7 @@ HumanParams SecondHand::params(const HumanParams& first) const {
   p.t_approach = t_approach;
   p.extra_push_depth = 0.0;
   p.seed = first.seed + 1;
+  p.arrives_late = true;
   return p;
 }
 
@@ -544,6 +545,10 @@ void checkKnown(const std::map<std::string, YAML::Node>& values) {
 
 }
 
+// Two hands closer than this on one link act as one push (the proprioceptive localizer's own
+// ambiguity_distance default: nearer alternatives are the same contact).
+constexpr double kMinHandDistance = 0.04;  // [m]
+
 // Checks that need the robot or several keys (the library's own rules: validateParams).
 void crossChecks(const Scenario& s, const RobotModel& model) {
   const int n = model.n();
@@ -566,23 +571,6 @@ void crossChecks(const Scenario& s, const RobotModel& model) {
       throw ConfigError(std::string("human.slide: the end of the slide is off the link: ") + e.what());
     }
   }
-  if (s.human2.touch.link > 0) {
-    if (s.human2.touch.link > n)
-      throw ConfigError("human2.link: must be in [0, " + std::to_string(n) + "] (got " + std::to_string(s.human2.touch.link) + ")");
-    try {
-      model.validateContact(s.human2.touch, 0.01);
-    } catch (const std::invalid_argument& e) {
-      throw ConfigError(std::string("human2.point: ") + e.what());
-    }
-    if (!s.human2.direction.allFinite() || s.human2.direction.norm() < 1e-9)
-      throw ConfigError("human2.direction: must be a finite, non-zero 3-vector (got norm " +
-                        std::to_string(s.human2.direction.norm()) + ")");
-    const auto& h = s.human;
-    if (s.human2.t_approach + h.approach_time + h.push_time > h.t_extra_push)
-      throw ConfigError("human2.t_approach: the second hand's push must end by human.t_extra_push = " + std::to_string(h.t_extra_push) +
-                        " s, so at most " + std::to_string(h.t_extra_push - h.approach_time - h.push_time) + " s (got " +
-                        std::to_string(s.human2.t_approach) + ")");
-  }
   if (s.franka.handle.link > 0) {
     if (s.franka.handle.link > n)
       throw ConfigError("franka.handle_link: must be in [1, " + std::to_string(n) + "] (got " +
@@ -604,6 +592,33 @@ void crossChecks(const Scenario& s, const RobotModel& model) {
     throw ConfigError("human.extra_pushes: the last extra push starts at " +
                       std::to_string(h.t_extra_push + (h.extra_pushes - 1) * h.extra_push_interval) +
                       " s, after human.t_release = " + std::to_string(h.t_release) + " s");
+  // the second hand, after the first hand's timeline is known to be valid
+  const SecondHand unset;
+  if (s.human2.touch.link == 0 && (s.human2.touch.p_link != unset.touch.p_link || s.human2.direction != unset.direction ||
+                                   s.human2.push_force != unset.push_force || s.human2.t_approach != unset.t_approach))
+    throw ConfigError("human2.link: must be in [1, " + std::to_string(n) +
+                      "] when another human2 key is set (got 0, which means no second hand)");
+  if (s.human2.touch.link > 0) {
+    if (s.human2.touch.link > n)
+      throw ConfigError("human2.link: must be in [0, " + std::to_string(n) + "] (got " + std::to_string(s.human2.touch.link) + ")");
+    try {
+      model.validateContact(s.human2.touch, 0.01);
+    } catch (const std::invalid_argument& e) {
+      throw ConfigError(std::string("human2.point: ") + e.what());
+    }
+    if (s.human2.touch.link == s.touch.link && (s.human2.touch.p_link - s.touch.p_link).norm() < kMinHandDistance)
+      throw ConfigError("human2.point: must be at least " + std::to_string(kMinHandDistance) +
+                        " m from human.point on the same link, else the two hands are one push (got " +
+                        std::to_string((s.human2.touch.p_link - s.touch.p_link).norm()) + " m)");
+    const Eigen::Vector3d& d2 = s.human2.direction;
+    if (!d2.allFinite() || d2.norm() < 1e-9)
+      throw ConfigError("human2.direction: must be a finite, non-zero 3-vector (got [" + std::to_string(d2.x()) + ", " +
+                        std::to_string(d2.y()) + ", " + std::to_string(d2.z()) + "])");
+    if (s.human2.t_approach + h.approach_time + h.push_time > h.t_extra_push)
+      throw ConfigError("human2.t_approach: the second hand's push must end by human.t_extra_push = " + std::to_string(h.t_extra_push) +
+                        " s, so at most " + std::to_string(h.t_extra_push - h.approach_time - h.push_time) + " s (got " +
+                        std::to_string(s.human2.t_approach) + ")");
+  }
   if (s.reference.F_d > s.controller.max_desired_force)
     throw ConfigError("reference.F_d: must be in (0, " + std::to_string(s.controller.max_desired_force) +
                       "] N, the cap controller.max_desired_force (got " + std::to_string(s.reference.F_d) + ")");
@@ -647,7 +662,7 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   // the stages' own checks (same ranges; names are the stage keys)
   s.plant.validate(n);
   s.human.validate();
-  if (s.human2.touch.link > 0) s.human2.params(s.human).validate();
+  if (s.human2.touch.link > 0) s.human2.params(s.human).validate("human2.");
   s.camera.validate();
   s.localization.validate(n);
   if (s.controller.localization.source != ContactSource::kCamera)

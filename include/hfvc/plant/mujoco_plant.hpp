@@ -70,6 +70,7 @@ struct PlantTruth {
   /// A second contact (setSecondContact; a fault: two hands at once), zero without one.
   Eigen::Vector3d second_force = Eigen::Vector3d::Zero();  ///< on the robot, world [N]
   Eigen::Vector3d second_point = Eigen::Vector3d::Zero();  ///< world [m]
+  Eigen::Vector3d second_velocity = Eigen::Vector3d::Zero();  ///< world [m/s]
   bool torque_clipped = false;  ///< tau_cmd + g_robot exceeded a torque limit this period
 };
 
@@ -95,7 +96,8 @@ class MujocoPlant {
   /// Moves the contact point on its link (link frame [m]); the law stays. No validation, no allocation.
   void moveContact(const Eigen::Vector3d& p_link) { contact_.p_link = p_link; }
   /// A second point where another hand acts, at the same time as the first (a fault: the
-  /// localization assumes one contact). Its force is in truth().second_force.
+  /// localization assumes one contact). Its force is in truth().second_force. Call it before
+  /// reset(), which sets truth().second_point.
   void setSecondContact(const ContactPoint& c, ContactForceLaw law);
   /// Applies tau_cmd [N m] (without gravity: the plant adds g_robot) for one control period.
   void step(const Eigen::VectorXd& tau_cmd);

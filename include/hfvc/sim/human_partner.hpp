@@ -15,6 +15,7 @@
 #include <Eigen/Core>
 
 #include <random>
+#include <string>
 
 namespace hfvc::sim {
 
@@ -43,7 +44,13 @@ struct HumanParams {
   double tremor_amplitude = 3e-4;    ///< [m] physiological tremor along d, [0, 0.01]
   double tremor_frequency = 9.0;     ///< [Hz]
   unsigned seed = 2;
-  void validate() const;  ///< throws ConfigError
+  /// A hand that arrives on a robot that may be moving (the second hand, Scenario::human2): it
+  /// exerts no force before t_approach, is placed relative to where the point is at t_approach
+  /// (not at t = 0), and its push ramps from the force it already feels at the end of the
+  /// approach. Off for the first hand, which arrives on an arm held at rest.
+  bool arrives_late = false;
+  /// Throws ConfigError; `prefix` names the keys ("human." or "human2.").
+  void validate(const std::string& prefix = "human.") const;
 };
 
 class HumanPartner {
@@ -71,6 +78,9 @@ class HumanPartner {
   Eigen::Vector3d h_ = Eigen::Vector3d::Zero();
   double t_last_ = 0.0, phase_ = 0.0;
   bool started_ = false;
+  bool anchored_ = false;  ///< arrives_late: x0_ was set at t_approach
+  double push_start_force_ = 0.0;  ///< arrives_late: the force felt when the push began [N]
+  bool pushing_ = false;
   double hand_n_ = 0.0;   ///< hand surface position along d0, relative to x0 [m]
 };
 
