@@ -74,11 +74,33 @@ rows:
     scenario: exp1_link6_line_proprio
     set: {human.slide: "[0.0, 0.0, 0.02]", human.slide_start: 1.0, human.slide_time: 0.8}
     short: true
+  - name: contact on link 4
+    scenario: exp1_link6_line
+    set: {human.link: 4, human.point: "[0.0, -0.07, 0.1]"}
+  - name: contact on link 5
+    scenario: exp1_link6_line
+    set: {human.link: 5, human.point: "[0.0, -0.06, 0.1]"}
+  - name: push beyond the safety threshold
+    scenario: exp1_link6_line
+    set: {human.extra_push_depth: 0.2}
+    over_threshold: true
+    short: true
+  - name: NaN in dq for one cycle
+    scenario: exp1_link6_line
+    set: {faults.nan_dq_at: 4.0}
+    short: true
+  - name: friction-biased estimate, slow withdrawal
+    # the torque signal includes joint friction (commanded torque, 3x the plant's Coulomb
+    # friction, no friction model): |F_hat| is biased by several N, and the 1 s withdrawal leaves it
+    # above the release level; the force answer (docs/safety.md#no-answer) must stop the arm
+    scenario: exp1_link6_line
+    set: {controller.observer.torque: commanded, plant.coulomb: "[2.4, 2.4, 1.5, 1.5, 0.9, 0.6, 0.3]", human.release_time: 1.0}
+    short: true
   # Two hands at once (human2.*): the localization, camera or proprioceptive, assumes one contact.
   # The residual has at most 2 equations to spare (7 joints, 5 unknowns per push), so a second
   # push is often explained by a single one elsewhere (docs/method.md#proprioceptive-limits):
   # the arm then engages on that explanation and regulates the wrong force. `limit:` rows may
-  # miss the realistic tolerances for that reason; every safety check still applies, to both hands.
+  # miss the task's accuracy bounds for that reason; every other bound and safety check still applies, to both hands.
   - name: two hands, links 6 and 4
     # the camera sees the first hand; the estimate at its point takes the second push in too
     scenario: exp1_link6_line
@@ -104,25 +126,3 @@ rows:
     set: {human2.link: 4, human2.point: "[0.0, -0.07, 0.1]", human2.direction: "[0.05, 1.0, -0.05]",
           human2.t_approach: 3.0}
     limit: one push on link 5 explains both, and the arm stays engaged on it
-  - name: contact on link 4
-    scenario: exp1_link6_line
-    set: {human.link: 4, human.point: "[0.0, -0.07, 0.1]"}
-  - name: contact on link 5
-    scenario: exp1_link6_line
-    set: {human.link: 5, human.point: "[0.0, -0.06, 0.1]"}
-  - name: push beyond the safety threshold
-    scenario: exp1_link6_line
-    set: {human.extra_push_depth: 0.2}
-    over_threshold: true
-    short: true
-  - name: NaN in dq for one cycle
-    scenario: exp1_link6_line
-    set: {faults.nan_dq_at: 4.0}
-    short: true
-  - name: friction-biased estimate, slow withdrawal
-    # the torque signal includes joint friction (commanded torque, 3x the plant's Coulomb
-    # friction, no friction model): |F_hat| is biased by several N, and the 1 s withdrawal leaves it
-    # above the release level; the force answer (docs/safety.md#no-answer) must stop the arm
-    scenario: exp1_link6_line
-    set: {controller.observer.torque: commanded, plant.coulomb: "[2.4, 2.4, 1.5, 1.5, 0.9, 0.6, 0.3]", human.release_time: 1.0}
-    short: true

@@ -136,9 +136,9 @@ def combine(per_seed):
         why = first_bad["why"]
     elif len(outcomes) == 1:
         why = per_seed[0]["why"]
-    else:  # every seed passed, with different outcomes: each with its count and first reason
-        why = "; ".join(f"{o} × {sum(r['outcome'] == o for r in per_seed)}: "
-                        f"{next(r['why'] for r in per_seed if r['outcome'] == o)}" for o in outcomes)
+    else:  # every seed passed, with different outcomes: each (outcome, reason) with its count
+        groups = sorted({(r["outcome"], r["why"]) for r in per_seed})
+        why = " \\| ".join(f"{o} × {sum((r['outcome'], r['why']) == (o, w) for r in per_seed)}: {w}" for o, w in groups)
     delays = [r["yield_delay"] for r in per_seed if r["yield_delay"] is not None]
     return {
         "ok": all(r["ok"] for r in per_seed),
@@ -301,8 +301,9 @@ Each row is one shipped scenario with one fault injected (`--set` keys: `camera.
 
 and end either *completed* (the realistic bounds of `experiments/acceptance.yaml`) or in a
 *safe stop* (a stop before the release, or a refusal to engage, with its reason). A row with
-`limit:` is a case the arm cannot tell from a good one (two hands that one push explains,
-docs/method.md#proprioceptive-limits): it may also end *out of tolerance* on the task's accuracy
+`limit:` is a case the arm cannot tell from a good one (two hands: one push explains both, or the
+estimate at the camera's point takes both in; docs/method.md#proprioceptive-limits): it may also
+end *out of tolerance* on the task's accuracy
 bounds (force, estimate, velocity, path), never on another bound or a check above, and its
 verdict says "safe, a known limit" with the reason.
 

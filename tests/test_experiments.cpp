@@ -72,8 +72,10 @@ TEST(Scenario, ErrorsNameTheKeyAndTheAllowedRange) {
   EXPECT_EQ(loadError("human2:\n  link: 4\n  point: [0.5, 0, 0]\n").rfind("human2.point:", 0), 0u);
   EXPECT_EQ(loadError("human2:\n  link: 4\n  point: [0.0, -0.07, 0.1]\n  direction: [0, 0, 0]\n").rfind("human2.direction: must be a finite, non-zero 3-vector (got [0.0", 0), 0u);
   EXPECT_EQ(loadError("human2:\n  link: 4\n  point: [0.0, -0.07, 0.1]\n  t_approach: 9.5\n").rfind("human2.t_approach: the second hand's push must end by human.t_extra_push", 0), 0u);
-  EXPECT_EQ(loadError("human2:\n  point: [0.0, -0.07, 0.1]\n"),  // a second hand without a link is a mistake, not ignored
-            "human2.link: must be in [1, 7] when another human2 key is set (got 0, which means no second hand)");
+  // a second hand without a link is a mistake, not ignored; an explicit link 0 turns it off
+  EXPECT_EQ(loadError("human2:\n  point: [0.0, -0.07, 0.1]\n"),
+            "human2.point: is set, but human2.link is not: give human2.link in [1, 7] (or 0: no second hand)");
+  EXPECT_EQ(loadError("human2:\n  link: 0\n  point: [0.0, -0.07, 0.1]\n"), "");
   EXPECT_EQ(loadError("human2:\n  link: 6\n  point: [0.0, -0.065, 0.05]\n").rfind("human2.point: must be at least 0.04", 0), 0u);
   // a bad first-hand timeline is blamed on the first hand's key, not on human2's
   EXPECT_EQ(loadError("human:\n  t_extra_push: 0.5\n", {{"human2.link", "4"}, {"human2.point", "[0.0, -0.07, 0.1]"}}).rfind("human.t_extra_push:", 0), 0u);
@@ -274,8 +276,6 @@ TEST(Scenario, SetReachesAnyKeyIncludingLists) {
   EXPECT_DOUBLE_EQ(s.reference.F_d, 12.0);
 }
 
-// Experiment 1, ideal variant, shortened: engages at once, tracks the line with slope 2,
-// regulates the force, and stops when the person lets go — within the ideal (10x) bounds.
 // The second hand arrives on an arm that may be moving (HumanParams::arrives_late). Here the
 // point moves at 5 cm/s along -d (into where a hand would be) until 1.5 s, then stops. A hand
 // placed at t = 0 would already be a wall 3 cm away and be pushed before it arrives, and its
@@ -318,6 +318,8 @@ TEST(Human, ALateHandIsNotThereBeforeItArrivesAndPushesOnWithoutAJump) {
   EXPECT_NEAR(last, p.push_force, 1e-4);  // then it holds what it pressed with (the ramp ends 1 ms short of 1)
 }
 
+// Experiment 1, ideal variant, shortened: engages at once, tracks the line with slope 2,
+// regulates the force, and stops when the person lets go — within the ideal (10x) bounds.
 TEST(Experiment, IdealExperimentOneMeetsItsBounds) {
   const Scenario s = loadScenario(kRoot + "/experiments/exp1_link6_line_ideal.yaml",
                                   {{"human.t_extra_push", "4.0"}, {"human.t_release", "4.5"}, {"duration", "5.5"}}, kRoot);

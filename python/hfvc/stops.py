@@ -66,7 +66,7 @@ def stops(log):
     slow = np.ones(len(t), dtype=bool)
     # the contact point, and with a second hand (human2.*) its point too: both must come to rest
     for prefix in ("xc_dot", "xc2_dot"):
-        if f"{prefix}_x" not in _columns(log):
+        if prefix != "xc_dot" and f"{prefix}_x" not in _columns(log):
             continue
         raw = np.sqrt(log[f"{prefix}_x"] ** 2 + log[f"{prefix}_y"] ** 2 + log[f"{prefix}_z"] ** 2)
         if prefix != "xc_dot" and np.isnan(raw).all():

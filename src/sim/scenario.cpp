@@ -310,10 +310,10 @@ void humanKeys(Schema& S) {
   field(S, "human.tremor_frequency", {"", "Hz", within(0, 100), "tremor frequency"}, HFVC_REF(double, s.human.tremor_frequency));
   field(S, "human.seed", {"", "", within(0, 4294967295.0), "seed of the wander phase"}, HFVC_REF(unsigned, s.human.seed));
   field(S, "human2.link", {"", "", within(0, 1000), "a second hand at the same time (fault injection; the camera sees the first only): its link (0: none)"}, HFVC_REF(int, s.human2.touch.link));
-  field(S, "human2.point", {"", "m", within(-2, 2), "the second hand's point in its link's frame (on its surface)"}, HFVC_REF(V3, s.human2.touch.p_link));
+  field(S, "human2.point", {"", "m", within(-2, 2), "the second hand's point in its link's frame (on its surface; at least 0.04 m from human.point on the same link, a fixed distance)"}, HFVC_REF(V3, s.human2.touch.p_link));
   field(S, "human2.direction", {"", "", within(-1e3, 1e3), "the second hand's push direction (force on the robot), world; normalized"}, HFVC_REF(V3, s.human2.direction));
   field(S, "human2.push_force", {"", "N", above(0, 200), "force the second hand presses with"}, HFVC_REF(double, s.human2.push_force));
-  field(S, "human2.t_approach", {"", "s", within(0, inf), "the second hand starts approaching; otherwise its timeline, stiffness and tremor are human's (no extra push, seed human.seed + 1)"}, HFVC_REF(double, s.human2.t_approach));
+  field(S, "human2.t_approach", {"", "s", within(0, inf), "the second hand starts approaching (its own default, not human.t_approach); its other timeline, stiffness and tremor are human's (no extra push, seed human.seed + 1)"}, HFVC_REF(double, s.human2.t_approach));
 }
 
 // the depth camera
@@ -593,11 +593,6 @@ void crossChecks(const Scenario& s, const RobotModel& model) {
                       std::to_string(h.t_extra_push + (h.extra_pushes - 1) * h.extra_push_interval) +
                       " s, after human.t_release = " + std::to_string(h.t_release) + " s");
   // the second hand, after the first hand's timeline is known to be valid
-  const SecondHand unset;
-  if (s.human2.touch.link == 0 && (s.human2.touch.p_link != unset.touch.p_link || s.human2.direction != unset.direction ||
-                                   s.human2.push_force != unset.push_force || s.human2.t_approach != unset.t_approach))
-    throw ConfigError("human2.link: must be in [1, " + std::to_string(n) +
-                      "] when another human2 key is set (got 0, which means no second hand)");
   if (s.human2.touch.link > 0) {
     if (s.human2.touch.link > n)
       throw ConfigError("human2.link: must be in [0, " + std::to_string(n) + "] (got " + std::to_string(s.human2.touch.link) + ")");
@@ -655,6 +650,13 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
     throw ConfigError("robot.q0: must be given, " + std::to_string(n) + " joint positions for this robot (" +
                       std::to_string(n) + " joints; the default posture is the 7-joint LWR4's)");
 
+  // a human2 key without human2.link is a mistake (the hand would silently not be there); an
+  // explicit human2.link: 0 turns the second hand off, with its other keys left in place
+  if (!values.count("human2.link"))
+    for (const auto& [key, value] : values)
+      if (key.rfind("human2.", 0) == 0)
+        throw ConfigError(key + ": is set, but human2.link is not: give human2.link in [1, " + std::to_string(n) +
+                          "] (or 0: no second hand)");
   crossChecks(s, model);
   s.model = std::make_shared<const RobotModel>(model.withArmature(s.armature));
   // the library's cross-field rules, under the YAML keys
