@@ -63,15 +63,13 @@ def stops(log):
     reasons = names()["stop_reason"]
     t, state = log["t"], log["state"].astype(int)
     dwell = max(1, int(round(REST_DWELL / float(t[1] - t[0]))))
+    points = ["xc_dot"]
+    if "xc2_dot_x" in _columns(log) and not np.isnan(np.asarray(log["xc2_dot_x"], dtype=float)).all():
+        points.append("xc2_dot")  # a second hand (human2.*): its point must come to rest too
     slow = np.ones(len(t), dtype=bool)
-    # the contact point, and with a second hand (human2.*) its point too: both must come to rest
-    for prefix in ("xc_dot", "xc2_dot"):
-        if prefix != "xc_dot" and f"{prefix}_x" not in _columns(log):
-            continue
-        raw = np.sqrt(log[f"{prefix}_x"] ** 2 + log[f"{prefix}_y"] ** 2 + log[f"{prefix}_z"] ** 2)
-        if prefix != "xc_dot" and np.isnan(raw).all():
-            continue
-        slow &= (mean_speed(log, dwell, prefix) < REST_SPEED) & (raw < REST_PEAK)
+    for p in points:
+        raw = np.sqrt(log[f"{p}_x"] ** 2 + log[f"{p}_y"] ** 2 + log[f"{p}_z"] ** 2)
+        slow &= (mean_speed(log, dwell, p) < REST_SPEED) & (raw < REST_PEAK)
     stopping = np.isin(state, (2, 4))
     starts = np.flatnonzero(stopping & ~np.concatenate(([False], stopping[:-1])))
     out = []

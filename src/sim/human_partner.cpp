@@ -10,7 +10,8 @@ namespace hfvc::sim {
 
 void HumanParams::validate(const std::string& prefix) const {
   if (!direction.allFinite() || direction.norm() < 1e-9)
-    throw ConfigError(prefix + "direction: must be a finite, non-zero 3-vector (got norm " + std::to_string(direction.norm()) + ")");
+    throw ConfigError(prefix + "direction: must be a finite, non-zero 3-vector (got [" + std::to_string(direction.x()) + ", " +
+                      std::to_string(direction.y()) + ", " + std::to_string(direction.z()) + "])");
   requireRange(prefix + "stiffness", stiffness, 50.0, 1e4, false, "N/m");
   requireRange(prefix + "damping", damping, 0.0, 200.0, false, "N s/m");
   requireRange(prefix + "tangential_stiffness", tangential_stiffness, 0.0, 1e4, false, "N/m");

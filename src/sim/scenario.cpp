@@ -545,10 +545,6 @@ void checkKnown(const std::map<std::string, YAML::Node>& values) {
 
 }
 
-// Two hands closer than this on one link act as one push (the proprioceptive localizer's own
-// ambiguity_distance default: nearer alternatives are the same contact).
-constexpr double kMinHandDistance = 0.04;  // [m]
-
 // Checks that need the robot or several keys (the library's own rules: validateParams).
 void crossChecks(const Scenario& s, const RobotModel& model) {
   const int n = model.n();
@@ -601,14 +597,13 @@ void crossChecks(const Scenario& s, const RobotModel& model) {
     } catch (const std::invalid_argument& e) {
       throw ConfigError(std::string("human2.point: ") + e.what());
     }
-    if (s.human2.touch.link == s.touch.link && (s.human2.touch.p_link - s.touch.p_link).norm() < kMinHandDistance)
-      throw ConfigError("human2.point: must be at least " + std::to_string(kMinHandDistance) +
+    // two hands closer than the localizer's default ambiguity_distance on one link act as one
+    // push (nearer alternatives are the same contact)
+    const double min_distance = ProprioceptiveLocalizerParams{}.ambiguity_distance;  // [m]
+    if (s.human2.touch.link == s.touch.link && (s.human2.touch.p_link - s.touch.p_link).norm() < min_distance)
+      throw ConfigError("human2.point: must be at least " + std::to_string(min_distance) +
                         " m from human.point on the same link, else the two hands are one push (got " +
                         std::to_string((s.human2.touch.p_link - s.touch.p_link).norm()) + " m)");
-    const Eigen::Vector3d& d2 = s.human2.direction;
-    if (!d2.allFinite() || d2.norm() < 1e-9)
-      throw ConfigError("human2.direction: must be a finite, non-zero 3-vector (got [" + std::to_string(d2.x()) + ", " +
-                        std::to_string(d2.y()) + ", " + std::to_string(d2.z()) + "])");
     if (s.human2.t_approach + h.approach_time + h.push_time > h.t_extra_push)
       throw ConfigError("human2.t_approach: the second hand's push must end by human.t_extra_push = " + std::to_string(h.t_extra_push) +
                         " s, so at most " + std::to_string(h.t_extra_push - h.approach_time - h.push_time) + " s (got " +
