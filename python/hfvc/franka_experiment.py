@@ -1,6 +1,6 @@
 """A full FR3 experiment on the simulator: server, bridge, ground truth, metrics.
 
-    python -m hfvc.franka_experiment SCENARIO.yaml --out DIR [--set key=value ...] [--kill-server-at T]
+    python -m hfvc.franka_experiment SCENARIO.yaml --out DIR [--set key=value ...] [--kill-server-at T] [--lockstep]
 
 Starts `python -m hfvc.franka_sim` (franky-sim + the simulated person) as a subprocess on a free
 loopback address, runs the bridge against it in this process (over libfranka's protocol, as on a
@@ -33,10 +33,12 @@ from . import franka as bridge
 class Server:
     """The simulator subprocess; stop() always kills it (also on an exception in `with`)."""
 
-    def __init__(self, scenario_path, sets, truth_path, startup_timeout=60.0, person=True):
+    def __init__(self, scenario_path, sets, truth_path, startup_timeout=60.0, person=True, lockstep=False):
         cmd = [sys.executable, "-m", "hfvc.franka_sim", str(scenario_path), "--truth", str(truth_path)]
         if not person:
             cmd.append("--no-person")
+        if lockstep:
+            cmd.append("--lockstep")
         for k, v in sets.items():
             cmd += ["--set", f"{k}={v}"]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -209,8 +211,10 @@ def _after_release(m, log, truth, scenario, c):
     return m
 
 
-def run(scenario_path, out, sets=None, kill_server_at=None, realtime="ignore"):
-    """Returns (exit code, folder written, summary dict)."""
+def run(scenario_path, out, sets=None, kill_server_at=None, realtime="ignore", lockstep=False):
+    """Returns (exit code, folder written, summary dict). lockstep: the simulator waits for the
+    bridge's command to each state (hfvc.franka_sim --lockstep), so the machine's load cannot delay
+    the commands."""
     import hfvc
     sets = dict(sets or {})
     scenario = hfvc.load(scenario_path, sets)
@@ -218,7 +222,7 @@ def run(scenario_path, out, sets=None, kill_server_at=None, realtime="ignore"):
     hfvc.ResultDir(os.fspath(out)).close()  # refuse a folder that is not ours before anything runs
     with tempfile.TemporaryDirectory(prefix="hfvc-franka-") as tmp:
         truth_path = Path(tmp) / "truth.csv"
-        with Server(scenario_path, sets, truth_path) as server:
+        with Server(scenario_path, sets, truth_path, lockstep=lockstep) as server:
             on_cycle = None
             if kill_server_at is not None:
                 def on_cycle(t, _out, _server=server):
@@ -228,6 +232,7 @@ def run(scenario_path, out, sets=None, kill_server_at=None, realtime="ignore"):
         truth = read_truth(truth_path)
         log = merge_truth(res.log, truth)
         summ = bridge.summary(res, scenario, server.address, realtime)
+        summ["lockstep"] = bool(lockstep)
         summ["metrics"] = metrics(log, truth, scenario)
         summ["server"] = server.lines[-20:]
         summ = bridge.json_safe(summ)
@@ -245,10 +250,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--kill-server-at", type=float, default=None, help="[s] kill the simulator then (failure test)")
+    ap.add_argument("--lockstep", action="store_true",
+                    help="the simulator waits for the bridge's command to each state (no wall-clock link)")
     args = ap.parse_args(argv)
     try:
         sets = bridge.parse_sets(args.set)
-        code, where, summ = run(args.scenario, args.out, sets, args.kill_server_at)
+        code, where, summ = run(args.scenario, args.out, sets, args.kill_server_at, lockstep=args.lockstep)
     except (ValueError, bridge.BridgeError, RuntimeError) as e:
         print(f"hfvc-franka-experiment: {e}", file=sys.stderr)
         return 2

@@ -1,6 +1,6 @@
 """A simulated FR3 with a simulated person, behind the real libfranka protocol.
 
-    python -m hfvc.franka_sim SCENARIO.yaml --truth truth.csv [--host 127.0.0.1] [--set k=v ...]
+    python -m hfvc.franka_sim SCENARIO.yaml --truth truth.csv [--host 127.0.0.1] [--lockstep] [--set k=v ...]
 
 Starts franky-sim (a libfranka-protocol FR3 simulator with MuJoCo physics at 1 kHz wall-clock,
 PyPI `franky-sim`, not ours) in this process, and applies hfvc's human-partner model (the same
@@ -15,11 +15,22 @@ after the scenario's duration + franka.settle_time + 10 s of torque control (600
 --no-person), when the client ends
 torque control, or on SIGTERM / SIGINT. The server must run in its own process: in the client's
 process the client's blocking connect holds the GIL and starves the server thread.
+
+--lockstep: during torque control, from the client's first torque command on (libfranka reads
+states without answering while the motion starts), the simulator waits (up to LOCKSTEP_TIMEOUT of
+wall-clock time) for the client's command to each state before it takes the next physics step. Every step then
+applies the command computed from the state before it: an ideal link with one cycle of delay,
+whatever the load of the machine. Without it (the default, as a real robot), franky-sim steps
+at 1 kHz wall-clock and keeps the last command it received, so a client slowed by the machine
+acts on the robot late. The tests use it: on a loaded 2-core machine the wall-clock link ran at
+a median of 1.5-1.8 ms per cycle (CI, 2026-12-18), and the stale commands, not the law, decided
+the outcome.
 """
 from __future__ import annotations
 
 import argparse
 import logging
+import select
 import signal
 import sys
 from pathlib import Path
@@ -30,6 +41,9 @@ import numpy as np
 TRUTH_COLUMNS = (["message_id", "t", "touching", "F_x", "F_y", "F_z", "x_x", "x_y", "x_z",
                   "xd_x", "xd_y", "xd_z", "hand_x", "hand_y", "hand_z"]
                  + [f"q{i}" for i in range(1, 8)] + [f"dq{i}" for i in range(1, 8)])
+
+
+LOCKSTEP_TIMEOUT = 1.0  # [s] wall-clock: a client silent for longer is left behind (it has gone)
 
 
 class Truth:
@@ -122,6 +136,16 @@ class SimulatedPerson:
                           *self.human.hand, *q, *dq])
 
 
+def wait_for_command(rs) -> bool:
+    """Blocks until the client's UDP command to the last state is readable (True), or for at most
+    LOCKSTEP_TIMEOUT (False). The command itself is read by the server's next run_once()."""
+    sock = rs._FrankaServer__udp_socket
+    if sock is None:
+        return False
+    readable, _, _ = select.select([sock], [], [], LOCKSTEP_TIMEOUT)
+    return bool(readable)
+
+
 def main(argv=None) -> int:
     import hfvc
     import franky_sim
@@ -133,6 +157,8 @@ def main(argv=None) -> int:
     ap.add_argument("--host", default=None, help="loopback address to bind (default: the first free 127.x.y.z)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--no-person", action="store_true", help="nobody touches the arm (friction identification)")
+    ap.add_argument("--lockstep", action="store_true",
+                    help="during torque control, wait for the command to each state before the next step")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
@@ -164,8 +190,13 @@ def main(argv=None) -> int:
             sim.register_post_step_callback(person.post_step)
             print(f"hfvc-franka-sim: listening on {robot.hostname}", flush=True)
             try:
+                answering = False  # lockstep: the client has sent a torque command since control began
                 while not stop["now"]:
+                    if args.lockstep and answering:
+                        wait_for_command(person.server)
                     server.run_once()
+                    answering = person.torque_control_active() and (
+                        answering or person.server._FrankaRobotServer__has_new_command)
                     if person.steps is not None:
                         if person.steps * 1e-3 > limit:
                             print("hfvc-franka-sim: time limit reached", flush=True)

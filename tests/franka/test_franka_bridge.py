@@ -27,46 +27,40 @@ SHORT = {"duration": "5.0", "human.t_extra_push": "3.5", "human.t_release": "4.0
 
 
 def run(tmp_path, name, sets, **kw):
-    code, where, summ = fx.run(LINE, tmp_path / name, {**SHORT, **sets}, **kw)
+    code, where, summ = fx.run(LINE, tmp_path / name, {**SHORT, **sets}, lockstep=True, **kw)
     return code, Path(where), summ
 
 
-# The link runs at 1 kHz wall-clock, and the simulator shares the machine. A stall of the
-# machine (a gap of more than 5 cycles between robot states) can stop or disengage the arm: in a
-# CI run on 2026-12-18, a 26 ms gap gave disengaged_in_window = 1 on the line; run alone, the
-# same test passed 6 of 6 times that day (with gaps up to 55 ms). A run that both stalled and
-# missed what the test checks says nothing about the law, so it is run again, up to RUNS runs in
-# all, and the last run is kept, whatever it shows. Every run is printed. (A CI run on 2026-12-18,
-# on an idle machine: the withdrawal test stalled twice, by 55 and 54 ms, and its second run
-# stopped on a cycle overrun; hence 3 runs, and an overrun counts as a miss there.)
-STALL_US = 5000
+# The simulator runs in lockstep (hfvc.franka_sim --lockstep): it waits for the bridge's command to
+# each state before its next physics step, so each step applies the command to the state before it,
+# however loaded the machine is. On the wall-clock link, a loaded 2-core machine decided these
+# tests: in a CI run on 2026-12-18 the link ran at a median 1.5-1.8 ms per cycle, the simulator kept
+# stale commands, and 3 of 3 runs of the line stopped on over_force. The bridge's own deadline
+# (franka.max_cycle_time, 5 overruns in a row) still applies in lockstep. An `overrun` stop is the
+# machine's verdict, not the law's, so such a run is run again, up to RUNS runs in all; the last
+# run is kept, whatever it shows, and every run is printed.
 RUNS = 3
 
 
-def stalled(s):
-    return ((s or {}).get("cycle_gap") or {}).get("max_us", 0.0) > STALL_US
-
-
-def run_again_if_stalled(tmp_path, name, sets, missed, **kw):
-    """run(), and again in tmp_path/again-<k> while the link stalled and missed(code, summary), at
-    most RUNS runs in all; the last run is kept."""
+def run_again_if_overrun(tmp_path, name, sets, **kw):
+    """run(), and again in tmp_path/again-<k> while the bridge stopped on its cycle deadline, at most
+    RUNS runs in all; the last run is kept."""
     code, where, s = run(tmp_path, name, sets, **kw)
-    print(json.dumps(s.get("metrics"), indent=1), s.get("stops"), s.get("cycle_gap"))
+    print(json.dumps(s.get("metrics"), indent=1), s.get("stops"), s.get("cycle_time"), s.get("cycle_gap"))
     for k in range(1, RUNS):
-        if not (stalled(s) and missed(code, s)):
+        if s.get("status") != "overrun":
             break
-        print("the link stalled:", s.get("status"), s.get("stops"), s["cycle_gap"], "; again")
+        print("the bridge overran its cycle deadline:", s.get("error"), "; again")
         again = tmp_path / f"again-{k}"
         again.mkdir()
         code, where, s = run(again, name, sets, **kw)
-        print(json.dumps(s.get("metrics"), indent=1), s.get("stops"), s.get("cycle_gap"))
+        print(json.dumps(s.get("metrics"), indent=1), s.get("stops"), s.get("cycle_time"), s.get("cycle_gap"))
     return code, where, s
 
 
 @pytest.fixture(scope="module")
 def line_run(tmp_path_factory):
-    return run_again_if_stalled(tmp_path_factory.mktemp("line"), "out", {}, lambda code, s: (
-        code != 0 or s["status"] != "ok" or s["metrics"].get("disengaged_in_window") != 0))
+    return run_again_if_overrun(tmp_path_factory.mktemp("line"), "out", {})
 
 
 def test_the_line_on_the_simulated_fr3_meets_its_bounds(line_run):
@@ -97,16 +91,22 @@ def test_the_run_folder_holds_the_log_the_truth_and_the_summary(line_run):
     assert np.isfinite(log["F_norm"][10:]).mean() > 0.99
 
 
+def test_in_lockstep_the_bridge_answers_every_state_of_the_simulator(line_run):
+    # the simulator waited for each command: the bridge read every state it sent, in order (on the
+    # wall-clock link a slowed bridge reads only the latest state and skips the others)
+    _, where, s = line_run
+    assert s["lockstep"] is True
+    ids = np.load(where / "log.npy")["message_id"]
+    assert ids.size > 4000 and np.all(np.diff(ids) == 1), np.unique(np.diff(ids), return_counts=True)
+
+
 def test_the_arm_stops_after_a_withdrawal_while_friction_holds_the_estimate_up(tmp_path):
     # No friction model in the residual: franky-sim's joint friction biases |F_hat| by ~4 N.
     # The hand withdraws slowly (1 s): |F_hat| stays above the release level, and the force
     # loop pushes on into nothing. The force-answer check must stop it.
     sets = {"controller.observer.friction.coulomb": "0", "controller.observer.friction.viscous": "0",
             "human.release_time": "1.0"}
-    # (a stall once gave an over-force stop at 3.5 s in a CI run; 5 runs alone all stopped on the
-    # force answer at 4.33 s)
-    code, where, s = run_again_if_stalled(tmp_path, "bias", sets, lambda code, s: (
-        code != 0 or not s["stops"] or s["stops"][0]["reason"] != "no_answer"))
+    code, where, s = run_again_if_overrun(tmp_path, "bias", sets)
     m = s["metrics"]
     assert code == 0, s["error"]
     assert m["rest_after_contact_lost"] <= 0.5
@@ -115,8 +115,7 @@ def test_the_arm_stops_after_a_withdrawal_while_friction_holds_the_estimate_up(t
 
 
 def test_a_server_killed_mid_run_gives_a_clear_error_and_keeps_the_log(tmp_path):
-    code, where, s = run_again_if_stalled(tmp_path, "killed", {}, lambda code, s: s["status"] != "libfranka_error",
-                                          kill_server_at=2.0)  # (missed: it stopped on its own before the kill)
+    code, where, s = run_again_if_overrun(tmp_path, "killed", {}, kill_server_at=2.0)
     assert code == 1 and s["status"] == "libfranka_error"
     assert "NetworkException" in s["error"] or "Timeout" in s["error"] or "Exception" in s["error"]
     assert where.name.startswith("killed-failed-") and (where / "log.npy").exists()
