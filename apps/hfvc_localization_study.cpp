@@ -11,9 +11,13 @@
 // error), the arm held by the Pipeline (never engaged) with localization.source proprioceptive.
 // The push ramps from 0 at t = 0.3 s to full at 0.4 s and holds until 0.7 s. One CSV row per
 // contact: the fix at the end, the time from |F| >= 5 N to the first fix on the right link within
-// 2 cm, and the Pipeline's update time. Torque cases: link_side (the scenario's, the LWR4's
-// link-side sensors); motor_side (the commanded torque: joint friction is in the residual);
-// motor_side_model (the same, with the plant's friction as the residual's friction model).
+// 2 cm, and the Pipeline's update time. Torque cases: link_side (the plant's link-side torque
+// sensors, as the LWR4's and the FR3's: the signal is after the joints' friction, so the residual
+// has no friction model); motor_side (the commanded torque: joint friction is in the residual, no
+// model); motor_side_model (the same, with the plant's friction as the residual's friction model).
+// The case sets controller.observer.friction unless a --set gives it: a scenario written for
+// franky-sim (experiments/fr3_*.yaml, whose tau_J is before the friction) carries a friction model
+// that, on the link-side signal, would count the friction twice.
 #include "hfvc/plant/mujoco_plant.hpp"
 #include "hfvc/sim/contact_sampler.hpp"
 #include "hfvc/sim/scenario.hpp"
@@ -36,6 +40,21 @@ int usage() {
   return 2;
 }
 
+// an integer flag's value, or an error that names the flag and the value given
+long parseInteger(const std::string& flag, const std::string& v, long lo, long hi) {
+  std::size_t end = 0;
+  long x = 0;
+  try {
+    x = std::stol(v, &end);
+  } catch (const std::exception&) {
+    end = 0;
+  }
+  if (end == 0 || end != v.size() || x < lo || x > hi)
+    throw std::invalid_argument(flag + ": must be an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) +
+                                "] (got '" + v + "')");
+  return x;
+}
+
 constexpr double kRampStart = 0.3, kRampTime = 0.1, kEnd = 0.7, kConvergedWithin = 0.02;
 
 }  // namespace
@@ -47,18 +66,18 @@ int main(int argc, char** argv) {
   unsigned seed = 1;
   std::string torque = "link_side";
   std::vector<std::pair<std::string, std::string>> extra;
-  for (int i = 3; i + 1 < argc; i += 2) {
-    const std::string k = argv[i], v = argv[i + 1];
-    if (k == "--set" && v.find('=') != std::string::npos) extra.push_back({v.substr(0, v.find('=')), v.substr(v.find('=') + 1)});
-    else if (k == "--link") link = std::stoi(v);
-    else if (k == "--contacts") contacts = std::stoi(v);
-    else if (k == "--seed") seed = static_cast<unsigned>(std::stoul(v));
-    else if (k == "--torque") torque = v;
-    else if (k == "--min-link") min_link = std::stoi(v);
-    else return usage();
-  }
-  if (torque != "link_side" && torque != "motor_side" && torque != "motor_side_model") return usage();
   try {
+    for (int i = 3; i + 1 < argc; i += 2) {
+      const std::string k = argv[i], v = argv[i + 1];
+      if (k == "--set" && v.find('=') != std::string::npos) extra.push_back({v.substr(0, v.find('=')), v.substr(v.find('=') + 1)});
+      else if (k == "--link") link = static_cast<int>(parseInteger(k, v, 1, 1000));
+      else if (k == "--contacts") contacts = static_cast<int>(parseInteger(k, v, 1, 100000000));
+      else if (k == "--seed") seed = static_cast<unsigned>(parseInteger(k, v, 0, 4294967295L));
+      else if (k == "--torque") torque = v;
+      else if (k == "--min-link") min_link = static_cast<int>(parseInteger(k, v, 1, 1000));
+      else return usage();
+    }
+    if (torque != "link_side" && torque != "motor_side" && torque != "motor_side_model") return usage();
     std::vector<std::pair<std::string, std::string>> sets = {{"localization.source", "proprioceptive"},
                                                              {"controller.supervisor.engage_force", "500"},
                                                              {"controller.supervisor.max_force", "1000"}};
@@ -68,9 +87,16 @@ int main(int argc, char** argv) {
     sim::Scenario s = sim::loadScenario(scenario, sets, HFVC_SOURCE_DIR);
     const RobotModel& model = *s.model;
     if (link < 1 || link > model.n()) throw std::invalid_argument("--link: must be in [1, " + std::to_string(model.n()) + "]");
-    if (torque == "motor_side_model") {
-      s.controller.observer.friction.coulomb = s.plant.coulomb;
-      s.controller.observer.friction.viscous = s.plant.viscous;
+    bool friction_given = false;
+    for (const auto& [k, v] : extra) friction_given |= k.rfind("controller.observer.friction", 0) == 0;
+    if (!friction_given) {
+      if (torque == "motor_side_model") {
+        s.controller.observer.friction.coulomb = s.plant.coulomb;
+        s.controller.observer.friction.viscous = s.plant.viscous;
+      } else {
+        s.controller.observer.friction.coulomb.setZero();
+        s.controller.observer.friction.viscous.setZero();
+      }
     }
     sim::MujocoPlant plant(s.urdf, model, s.plant, s.dt);
     Pipeline pipe(model, s.controller, s.dt);

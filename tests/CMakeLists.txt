@@ -73,7 +73,9 @@ add_test(NAME example_closed_loop COMMAND $<TARGET_FILE:example_closed_loop> ${P
 # The Python bindings (installed into .venv by scripts/setup.sh) against the CLI and the C++ stages.
 add_test(NAME pytest_bindings
          COMMAND ${HFVC_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/python)
-set_tests_properties(pytest_bindings PROPERTIES ENVIRONMENT "HFVC_CLI=$<TARGET_FILE:hfvc_cli>" TIMEOUT 600)
+set_tests_properties(pytest_bindings PROPERTIES
+                     ENVIRONMENT "HFVC_CLI=$<TARGET_FILE:hfvc_cli>;HFVC_LOCALIZATION_STUDY=$<TARGET_FILE:hfvc_localization_study>"
+                     TIMEOUT 600)
 
 # The video of a run (hfvc run --video, hfvc render): a short run of experiment 1 rendered offscreen
 # (MuJoCo on Mesa's EGL) and encoded (ffmpeg), then decoded and checked (tests/video/test_video.py).
@@ -89,9 +91,10 @@ add_test(NAME sweep
 set_tests_properties(sweep PROPERTIES ENVIRONMENT "HFVC_CLI=$<TARGET_FILE:hfvc_cli>" TIMEOUT 900)
 
 # The Franka bridge over libfranka (pylibfranka) against franky-sim, a libfranka-protocol FR3
-# simulator run as a subprocess on a loopback address (tests/franka/test_franka_bridge.py). Its
-# closed loops run at 1 kHz wall-clock, so the test runs alone (RUN_SERIAL): a second core busy
-# with other tests would show up as the link's jitter.
+# simulator run as a subprocess on a loopback address (tests/franka/test_franka_bridge.py). The
+# simulator runs in lockstep (it waits for each command), so the machine's load cannot decide the
+# outcome; the test still runs alone (RUN_SERIAL), since the bridge's own cycle deadline
+# (franka.max_cycle_time) is wall-clock.
 add_test(NAME franka_bridge
          COMMAND ${HFVC_PYTHON} -m pytest -q -s -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/franka)
 set_tests_properties(franka_bridge PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
