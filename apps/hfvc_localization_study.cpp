@@ -11,7 +11,8 @@
 // error), the arm held by the Pipeline (never engaged) with localization.source proprioceptive.
 // The push ramps from 0 at t = 0.3 s to full at 0.4 s and holds until 0.7 s. One CSV row per
 // contact: the fix at the end, the time from |F| >= 5 N to the first fix on the right link within
-// 2 cm, and the Pipeline's update time. Torque cases: link_side (the plant's link-side torque
+// 2 cm, the Pipeline's update time, and the localizer's status, fit, best alternative's fit and
+// |r|, 50 ms after |F| reached 5 N and at the end. Torque cases: link_side (the plant's link-side torque
 // sensors, as the LWR4's and the FR3's: the signal is after the joints' friction, so the residual
 // has no friction model); motor_side (the commanded torque: joint friction is in the residual, no
 // model); motor_side_model (the same, with the plant's friction as the residual's friction model).
@@ -55,7 +56,7 @@ long parseInteger(const std::string& flag, const std::string& v, long lo, long h
   return x;
 }
 
-constexpr double kRampStart = 0.3, kRampTime = 0.1, kEnd = 0.7, kConvergedWithin = 0.02;
+constexpr double kRampStart = 0.3, kRampTime = 0.1, kEnd = 0.7, kConvergedWithin = 0.02, kConvergedBy = 0.05;
 
 }  // namespace
 
@@ -107,7 +108,8 @@ int main(int argc, char** argv) {
     ref.F_d = s.reference.F_d;
     FILE* f = std::fopen(out_csv.c_str(), "w");
     if (!f) throw std::runtime_error("cannot write '" + out_csv + "'");
-    std::fprintf(f, "link,index,force,angle,status,est_link,error,converge_time,valid_share,update_us_mean,update_us_max\n");
+    std::fprintf(f, "link,index,force,angle,status,est_link,error,converge_time,valid_share,update_us_mean,update_us_max,"
+                    "status_50ms,fit_50ms,alternative_fit_50ms,residual_norm_50ms,fit,alternative_fit,residual_norm\n");
     const int steps = static_cast<int>(std::lround(kEnd / s.dt));
     for (int i = 0; i < contacts; ++i) {
       std::mt19937 rng(seed * 1000003u + static_cast<unsigned>(link) * 7919u + static_cast<unsigned>(i));
@@ -130,6 +132,8 @@ int main(int argc, char** argv) {
       });
       pipe.reset();
       double t5 = NAN, t_conv = NAN, us_sum = 0, us_max = 0;
+      ProprioceptiveFix at50;  // the localizer's answer 50 ms after |F| reached 5 N (why a fix is late)
+      bool have50 = false;
       int valid_steps = 0, hold_steps = 0;
       const PipelineOutput* out = nullptr;
       for (int k = 0; k <= steps; ++k) {
@@ -150,6 +154,10 @@ int main(int argc, char** argv) {
         const ProprioceptiveFix& fx = out->localization;
         const bool good = fx.valid() && fx.contact.link == link && (fx.point - tr.contact_point).norm() <= kConvergedWithin;
         if (!std::isnan(t5) && std::isnan(t_conv) && good) t_conv = t;
+        if (!std::isnan(t5) && !have50 && t >= t5 + kConvergedBy - 1e-9) {
+          at50 = fx;
+          have50 = true;
+        }
         if (t >= kRampStart + kRampTime) {
           ++hold_steps;
           valid_steps += fx.valid();
@@ -159,9 +167,12 @@ int main(int argc, char** argv) {
       const ProprioceptiveFix& fx = out->localization;
       const double err = fx.valid() ? (fx.point - plant.truth().contact_point).norm() : NAN;
       const double angle = std::acos(std::clamp(-F.normalized().dot(c.normal), -1.0, 1.0));
-      std::fprintf(f, "%d,%d,%.4f,%.4f,%s,%d,%.6g,%.6g,%.4f,%.3f,%.3f\n", link, i, F.norm(), angle,
-                   localizationStatusName(fx.status), fx.valid() ? fx.contact.link : 0, err, t_conv - t5,
-                   static_cast<double>(valid_steps) / std::max(hold_steps, 1), us_sum / (steps + 1), us_max);
+      std::fprintf(f, "%d,%d,%.4f,%.4f,%s,%d,%.6g,%.6g,%.4f,%.3f,%.3f,%s,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g\n", link, i, F.norm(),
+                   angle, localizationStatusName(fx.status), fx.valid() ? fx.contact.link : 0, err, t_conv - t5,
+                   static_cast<double>(valid_steps) / std::max(hold_steps, 1), us_sum / (steps + 1), us_max,
+                   have50 ? localizationStatusName(at50.status) : "none", have50 ? at50.fit : NAN,
+                   have50 ? at50.alternative_fit : NAN, have50 ? at50.residual_norm : NAN, fx.fit, fx.alternative_fit,
+                   fx.residual_norm);
     }
     std::fclose(f);
   } catch (const std::exception& e) {
