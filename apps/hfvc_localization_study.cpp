@@ -16,7 +16,8 @@
 // sensors, as the LWR4's and the FR3's: the signal is after the joints' friction, so the residual
 // has no friction model); motor_side (the commanded torque: joint friction is in the residual, no
 // model); motor_side_model (the same, with the plant's friction as the residual's friction model).
-// The case sets controller.observer.friction unless a --set gives it: a scenario written for
+// The case sets controller.observer.friction's coulomb and viscous terms, each unless a --set
+// gives it: a scenario written for
 // franky-sim (experiments/fr3_*.yaml, whose tau_J is before the friction) carries a friction model
 // that, on the link-side signal, would count the friction twice.
 #include "hfvc/plant/mujoco_plant.hpp"
@@ -75,7 +76,7 @@ int main(int argc, char** argv) {
       else if (k == "--contacts") contacts = static_cast<int>(parseInteger(k, v, 1, 100000000));
       else if (k == "--seed") seed = static_cast<unsigned>(parseInteger(k, v, 0, 4294967295L));
       else if (k == "--torque") torque = v;
-      else if (k == "--min-link") min_link = static_cast<int>(parseInteger(k, v, 1, 1000));
+      else if (k == "--min-link") min_link = static_cast<int>(parseInteger(k, v, 0, 1000));  // 0: the scenario's
       else return usage();
     }
     if (torque != "link_side" && torque != "motor_side" && torque != "motor_side_model") return usage();
@@ -88,16 +89,21 @@ int main(int argc, char** argv) {
     sim::Scenario s = sim::loadScenario(scenario, sets, HFVC_SOURCE_DIR);
     const RobotModel& model = *s.model;
     if (link < 1 || link > model.n()) throw std::invalid_argument("--link: must be in [1, " + std::to_string(model.n()) + "]");
-    bool friction_given = false;
-    for (const auto& [k, v] : extra) friction_given |= k.rfind("controller.observer.friction", 0) == 0;
-    if (!friction_given) {
-      if (torque == "motor_side_model") {
-        s.controller.observer.friction.coulomb = s.plant.coulomb;
-        s.controller.observer.friction.viscous = s.plant.viscous;
-      } else {
-        s.controller.observer.friction.coulomb.setZero();
-        s.controller.observer.friction.viscous.setZero();
-      }
+    // the residual's friction model: the case's, for each of the two terms a --set does not give
+    auto given = [&extra](const char* key) {
+      for (const auto& kv : extra)
+        if (kv.first == key) return true;
+      return false;
+    };
+    auto& fm = s.controller.observer.friction;
+    const bool plant_model = torque == "motor_side_model";
+    if (!given("controller.observer.friction.coulomb")) {
+      if (plant_model) fm.coulomb = s.plant.coulomb;
+      else fm.coulomb.setZero();
+    }
+    if (!given("controller.observer.friction.viscous")) {
+      if (plant_model) fm.viscous = s.plant.viscous;
+      else fm.viscous.setZero();
     }
     sim::MujocoPlant plant(s.urdf, model, s.plant, s.dt);
     Pipeline pipe(model, s.controller, s.dt);

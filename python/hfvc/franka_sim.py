@@ -38,7 +38,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-TRUTH_COLUMNS = (["message_id", "t", "touching", "F_x", "F_y", "F_z", "x_x", "x_y", "x_z",
+# message_id: the state sent after this step; command_id: the message id of the state that the
+# torque command applied in this step answered (message_id - 1 when the command is on time)
+TRUTH_COLUMNS = (["message_id", "command_id", "t", "touching", "F_x", "F_y", "F_z", "x_x", "x_y", "x_z",
                   "xd_x", "xd_y", "xd_z", "hand_x", "hand_y", "hand_z"]
                  + [f"q{i}" for i in range(1, 8)] + [f"dq{i}" for i in range(1, 8)])
 
@@ -132,17 +134,19 @@ class SimulatedPerson:
         q = [self.data.qpos[a] for a in self.qpos]
         dq = [self.data.qvel[a] for a in self.dofs]
         F = self.F
-        self.truth.write([message_id, self.steps * 1e-3, float(np.linalg.norm(F) > 0), *F, *x, *xd,
+        command_id = self.server._FrankaRobotServer__current_control_command.message_id
+        self.truth.write([message_id, command_id, self.steps * 1e-3, float(np.linalg.norm(F) > 0), *F, *x, *xd,
                           *self.human.hand, *q, *dq])
 
 
 def wait_for_command(rs) -> bool:
-    """Blocks until the client's UDP command to the last state is readable (True), or for at most
-    LOCKSTEP_TIMEOUT (False). The command itself is read by the server's next run_once()."""
-    sock = rs._FrankaServer__udp_socket
-    if sock is None:
+    """Blocks until the client's UDP command to the last state, or a TCP message (a stop, a
+    disconnection), is readable (True), or for at most LOCKSTEP_TIMEOUT (False). The server's next
+    run_once() reads it."""
+    socks = [x for x in (rs._FrankaServer__udp_socket, rs._tcp_socket) if x is not None]
+    if not socks:
         return False
-    readable, _, _ = select.select([sock], [], [], LOCKSTEP_TIMEOUT)
+    readable, _, _ = select.select(socks, [], [], LOCKSTEP_TIMEOUT)
     return bool(readable)
 
 
@@ -191,9 +195,13 @@ def main(argv=None) -> int:
             print(f"hfvc-franka-sim: listening on {robot.hostname}", flush=True)
             try:
                 answering = False  # lockstep: the client has sent a torque command since control began
+                timeouts = 0
                 while not stop["now"]:
-                    if args.lockstep and answering:
-                        wait_for_command(person.server)
+                    if args.lockstep and answering and not wait_for_command(person.server):
+                        timeouts += 1
+                        if timeouts == 1:
+                            print(f"hfvc-franka-sim: lockstep: no command within {LOCKSTEP_TIMEOUT} s; "
+                                  f"stepping on (this step applies an older command)", flush=True)
                     server.run_once()
                     answering = person.torque_control_active() and (
                         answering or person.server._FrankaRobotServer__has_new_command)
@@ -206,6 +214,8 @@ def main(argv=None) -> int:
                             break
             finally:
                 truth.close()
+                if args.lockstep:
+                    print(f"hfvc-franka-sim: lockstep: {timeouts} waits timed out", flush=True)
     return 0
 
 

@@ -91,12 +91,20 @@ def test_the_run_folder_holds_the_log_the_truth_and_the_summary(line_run):
     assert np.isfinite(log["F_norm"][10:]).mean() > 0.99
 
 
-def test_in_lockstep_the_bridge_answers_every_state_of_the_simulator(line_run):
-    # the simulator waited for each command: the bridge read every state it sent, in order (on the
-    # wall-clock link a slowed bridge reads only the latest state and skips the others)
+def test_in_lockstep_every_step_applies_the_command_to_the_state_before_it(line_run):
+    # the simulator's truth: the command applied in each step answered the state sent just before
+    # it (on the wall-clock link a late command leaves an older one applied). Lockstep starts at
+    # the bridge's first command; the last rows are after its finish command, which is not kept.
     _, where, s = line_run
-    assert s["lockstep"] is True
+    tr = np.genfromtxt(where / "truth.csv", delimiter=",", names=True)
+    on_time = tr["command_id"] == tr["message_id"] - 1
+    first = int(np.argmax(on_time))
+    assert on_time.any() and first < 20, first
+    late = np.nonzero(~on_time[first:-2])[0]
+    assert late.size == 0, (late[:10] + first, tr["message_id"][first + late[:10]], tr["command_id"][first + late[:10]])
+    # and the bridge read every state from then on, in order
     ids = np.load(where / "log.npy")["message_id"]
+    ids = ids[ids >= tr["message_id"][first]]
     assert ids.size > 4000 and np.all(np.diff(ids) == 1), np.unique(np.diff(ids), return_counts=True)
 
 
