@@ -143,6 +143,7 @@ if(HFVC_BUILD_PYTHON)
   find_package(nanobind CONFIG REQUIRED)
   nanobind_add_module(_hfvc python/src/hfvc_module.cpp)
   target_link_libraries(_hfvc PRIVATE hfvc_sim)
+  target_compile_definitions(_hfvc PRIVATE HFVC_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
   # libmujoco and Pinocchio's shared libraries stay in the environment's packages
   get_filename_component(_hfvc_pin_lib "${_hfvc_purelib}/cmeel.prefix/lib" ABSOLUTE)
   set_target_properties(_hfvc PROPERTIES INSTALL_RPATH "${HFVC_MUJOCO_DIR};${_hfvc_pin_lib}")

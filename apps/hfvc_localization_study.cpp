@@ -28,6 +28,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <iostream>
 #include <random>
 #include <string>
@@ -37,8 +38,9 @@ using namespace hfvc;
 namespace {
 
 int usage() {
-  std::cerr << "usage: hfvc_localization_study SCENARIO.yaml OUT.csv --link K --contacts N [--seed S]\n"
-               "       [--torque link_side|motor_side|motor_side_model] [--min-link M] [--set key=value ...]\n";
+  std::cerr << "usage: hfvc_localization_study SCENARIO.yaml OUT.csv [--link K (7)] [--contacts N (100)] [--seed S (1)]\n"
+               "       [--torque link_side|motor_side|motor_side_model] [--min-link M] [--set key=value ...]\n"
+               "OUT.csv must not exist.\n";
   return 2;
 }
 
@@ -69,6 +71,7 @@ int main(int argc, char** argv) {
   std::string torque = "link_side";
   std::vector<std::pair<std::string, std::string>> extra;
   try {
+    if ((argc - 3) % 2 != 0) throw std::invalid_argument(std::string(argv[argc - 1]) + ": a flag needs a value");
     for (int i = 3; i + 1 < argc; i += 2) {
       const std::string k = argv[i], v = argv[i + 1];
       if (k == "--set" && v.find('=') != std::string::npos) extra.push_back({v.substr(0, v.find('=')), v.substr(v.find('=') + 1)});
@@ -79,7 +82,8 @@ int main(int argc, char** argv) {
       else if (k == "--min-link") min_link = static_cast<int>(parseInteger(k, v, 0, 1000));  // 0: the scenario's
       else return usage();
     }
-    if (torque != "link_side" && torque != "motor_side" && torque != "motor_side_model") return usage();
+    if (torque != "link_side" && torque != "motor_side" && torque != "motor_side_model")
+      throw std::invalid_argument("--torque: must be link_side | motor_side | motor_side_model (got '" + torque + "')");
     std::vector<std::pair<std::string, std::string>> sets = {{"localization.source", "proprioceptive"},
                                                              {"controller.supervisor.engage_force", "500"},
                                                              {"controller.supervisor.max_force", "1000"}};
@@ -88,7 +92,8 @@ int main(int argc, char** argv) {
     sets.insert(sets.end(), extra.begin(), extra.end());
     sim::Scenario s = sim::loadScenario(scenario, sets, HFVC_SOURCE_DIR);
     const RobotModel& model = *s.model;
-    if (link < 1 || link > model.n()) throw std::invalid_argument("--link: must be in [1, " + std::to_string(model.n()) + "]");
+    if (link < 1 || link > model.n())
+      throw std::invalid_argument("--link: must be in [1, " + std::to_string(model.n()) + "] (got " + std::to_string(link) + ")");
     // the residual's friction model: the case's, for each of the two terms a --set does not give
     auto given = [&extra](const char* key) {
       for (const auto& kv : extra)
@@ -112,13 +117,19 @@ int main(int argc, char** argv) {
     meas.resize(model.n());
     ControlReference ref;
     ref.F_d = s.reference.F_d;
-    FILE* f = std::fopen(out_csv.c_str(), "w");
-    if (!f) throw std::runtime_error("cannot write '" + out_csv + "'");
+    FILE* f = std::fopen(out_csv.c_str(), "wx");  // never overwrites a file (it may be the user's)
+    if (!f)
+      throw std::runtime_error("OUT.csv: cannot create '" + out_csv + "'" +
+                               (std::filesystem::exists(out_csv) ? ": the file exists (choose a new name)" : ""));
     std::fprintf(f, "link,index,force,angle,status,est_link,error,converge_time,valid_share,update_us_mean,update_us_max,"
                     "status_50ms,fit_50ms,alternative_fit_50ms,residual_norm_50ms,fit,alternative_fit,residual_norm\n");
     const int steps = static_cast<int>(std::lround(kEnd / s.dt));
+    constexpr int kMaxDraws = 1000;  // postures tried per contact before giving up
+    int draw = 0;                    // postures tried for this contact
     for (int i = 0; i < contacts; ++i) {
-      std::mt19937 rng(seed * 1000003u + static_cast<unsigned>(link) * 7919u + static_cast<unsigned>(i));
+      // the first draw of contact i is the one it always had; a failed draw tries another posture
+      std::mt19937 rng(seed * 1000003u + static_cast<unsigned>(link) * 7919u + static_cast<unsigned>(i) +
+                       static_cast<unsigned>(draw) * 2654435761u);
       Eigen::VectorXd q(model.n());
       std::uniform_real_distribution<double> u(0.0, 1.0);
       for (int j = 0; j < model.n(); ++j) {
@@ -128,9 +139,13 @@ int main(int argc, char** argv) {
       computeDynamics(model, data, q, Eigen::VectorXd::Zero(model.n()));
       sim::ContactSample c;
       if (!sim::sampleContact(model, data, link, {}, rng, c)) {
+        if (++draw >= kMaxDraws)
+          throw std::runtime_error("--link " + std::to_string(link) + ": no touchable point found in " +
+                                   std::to_string(kMaxDraws) + " random postures (contact " + std::to_string(i) + ")");
         --i;
         continue;
       }
+      draw = 0;
       const Eigen::Vector3d F = c.force;
       plant.reset(q);
       plant.setContact(c.contact, [F](double t, const Eigen::Vector3d&, const Eigen::Vector3d&) {

@@ -99,8 +99,10 @@ rows:
   # Two hands at once (human2.*): the localization, camera or proprioceptive, assumes one contact.
   # The residual has at most 2 equations to spare (7 joints, 5 unknowns per push), so a second
   # push is often explained by a single one elsewhere (docs/method.md#proprioceptive-limits):
-  # the arm then engages on that explanation and regulates the wrong force. `limit:` rows may
-  # miss the task's accuracy bounds for that reason; every other bound and safety check still applies, to both hands.
+  # the arm then engages on that explanation and regulates the wrong force. When the explanation
+  # moves (a hand arrives, a push changes), supervisor.max_contact_jump stops it (contact_jump).
+  # `limit:` rows may miss the task's accuracy bounds for that reason; every other bound and
+  # safety check still applies, to both hands.
   - name: two hands, links 6 and 4
     # the camera sees the first hand; the estimate at its point takes the second push in too
     scenario: exp1_link6_line
@@ -109,7 +111,8 @@ rows:
   - name: two hands, links 6 and 4, no camera
     scenario: exp1_link6_line_proprio
     set: {human2.link: 4, human2.point: "[0.0, -0.07, 0.1]", human2.direction: "[0.05, 1.0, -0.05]"}
-    limit: one push on link 5 explains both (link 5 has no equation to spare)
+    # one push on link 5 explains both (link 5 has no equation to spare): the arm engages on it,
+    # and stops on contact_jump when the extra push at 7.5 s moves the explanation (docs/safety.md#contact-jump)
     short: true
   - name: two hands, links 6 and 7, no camera
     scenario: exp1_link6_line_proprio
@@ -119,10 +122,10 @@ rows:
     scenario: exp1_link6_line_proprio
     set: {human2.link: 7, human2.point: "[-0.0217, -0.0394, 0.0468]", human2.direction: "[-0.58, 0.8, 0.19]",
           human2.t_approach: 3.0}
-    limit: the fixes follow the second hand, and the arm regulates the force there
+    # the fixes follow the second hand: contact_jump stops the arm
     short: true
   - name: a second hand on link 4 while engaged, no camera
     scenario: exp1_link6_line_proprio
     set: {human2.link: 4, human2.point: "[0.0, -0.07, 0.1]", human2.direction: "[0.05, 1.0, -0.05]",
           human2.t_approach: 3.0}
-    limit: one push on link 5 explains both, and the arm stays engaged on it
+    # one push on link 5 explains both: contact_jump stops the arm when the fixes move there

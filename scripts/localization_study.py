@@ -43,6 +43,7 @@ def run(job):
     scenario, out, case, link, n = job
     csv = out / f"{case}_link{link}.csv"
     tmp = csv.with_suffix(".csv.part")
+    tmp.unlink(missing_ok=True)  # an interrupted study's (the folder is this study's: its marker)
     cmd = [str(BINARY), str(scenario), str(tmp), "--link", str(link), "--contacts", str(n), "--torque", case]
     if link < 5:
         cmd += ["--min-link", str(link)]
@@ -99,6 +100,9 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scenario", default=str(ROOT / "experiments" / "exp1_link6_line.yaml"))
     a = ap.parse_args()
+    for flag, v in (("--contacts", a.contacts), ("--friction-contacts", a.friction_contacts), ("--workers", a.workers)):
+        if v < 1:
+            sys.exit(f"localization_study: {flag} must be >= 1 (got {v})")
     if not BINARY.exists():
         sys.exit(f"localization_study: {BINARY} is missing; run ./scripts/setup.sh")
     out = out_dir(a.out)

@@ -303,6 +303,8 @@ Mode Pipeline::supervise(const Measurements& meas, const ControlReference& ref) 
   in.joint_margin = margin;
   in.joint_speed_ratio = speed_ratio;
   in.contact_age = contact_age_;
+  // a proprioceptive fix this cycle, against the contact in use (its kinematics: estimateForce)
+  in.contact_jump = out_.localization_used && out_.contact_available ? (out_.localization.point - data_.x_c).norm() : 0.0;
   // into the person is along -w (w: the force on the robot); no frame, no travel
   if (out_.contact_available && out_.frame_status != FrameStatus::kNoFrame) {
     const double along_w = out_.R.col(2).dot(data_.xdot_c);

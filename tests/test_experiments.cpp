@@ -161,6 +161,25 @@ TEST(Scenario, DuplicateAndConflictingKeysAreErrorsWithTheirLines) {
   EXPECT_EQ(loadError("robot:\n  urdf: [1]\n"), "robot.urdf: must be a file name (got [1])");
 }
 
+// An empty map is no key only where it names a section (`human: {}`); for a value, or an unknown
+// key, it is an error (it used to be dropped silently: `duration: {}` ran the default 12 s).
+TEST(Scenario, AnEmptyMapIsAValueUnlessItNamesASection) {
+  EXPECT_EQ(loadError("duration: {}\n"), "duration: must be a number (got {})");
+  EXPECT_EQ(loadError("name: a\n", {{"controller.control.k_f", "{}"}}), "controller.control.k_f: must be a number (got {})");
+  EXPECT_EQ(loadError("humann: {}\n").rfind("humann: unknown key", 0), 0u) << loadError("humann: {}\n");
+  EXPECT_EQ(loadError("name: a\n", {{"controller", "{}"}}), "");
+  EXPECT_EQ(loadError("human: {}\nhuman.link: 6\n"), "");
+}
+
+TEST(Scenario, AFolderIsNotAScenario) {
+  try {
+    loadScenario(kRoot + "/experiments", {}, kRoot);
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(std::string(e.what()), "scenario: '" + kRoot + "/experiments' is a folder, not a scenario file");
+  }
+}
+
 TEST(Scenario, AnEmptyFileIsAnError) {
   for (const char* text : {"", "\n", "# only a comment\n", "{}\n", "~\n"})
     EXPECT_NE(loadError(text).find("is empty"), std::string::npos) << "'" << text << "': " << loadError(text);

@@ -302,3 +302,32 @@ TEST(SupervisorParams, RejectsBadThresholds) {
 }
 
 }  // namespace
+
+// A camera-free fix far from the contact in use (docs/safety.md#contact-jump): one hand slides,
+// it does not jump; a second hand, or a push now explained elsewhere, stops the arm. Below the
+// threshold, or when off, it never does; not engaged, it does not matter.
+TEST_F(SupervisorTest, AFixFarFromTheContactInUseStopsTheEngagedArm) {
+  SupervisorInput in = input(15.0);
+  in.contact_jump = 0.2;  // idle, before engagement: nothing to jump from
+  for (int k = 0; k < 2; ++k) sup.step(s, in);
+  EXPECT_EQ(s.mode, Mode::kIdle);
+  in.contact_jump = 0.0;
+  run(in, 100);
+  ASSERT_EQ(s.mode, Mode::kEngaged);
+  in.contact_jump = 0.0599;
+  run(in, 100);
+  EXPECT_EQ(s.mode, Mode::kEngaged);
+  in.contact_jump = 0.06;
+  sup.step(s, in);
+  EXPECT_EQ(s.mode, Mode::kStopping);
+  EXPECT_EQ(s.stop_reason, StopReason::kContactJump);
+  EXPECT_STREQ(toString(s.stop_reason), "contact_jump");
+
+  SupervisorParams off;
+  off.max_contact_jump = 0.0;
+  Supervisor never(off, 1e-3);
+  SupervisorState t;
+  in.contact_jump = 1.0;
+  for (int k = 0; k < 200; ++k) never.step(t, in);
+  EXPECT_EQ(t.mode, Mode::kEngaged);
+}

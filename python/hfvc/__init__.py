@@ -49,20 +49,46 @@ from ._hfvc import (  # noqa: F401
     load_scenario,
     run_scenario,
     sample_contact,
+    source_dir,
 )
 
 MODES = ["idle", "engaged", "stopping", "hold", "fault"]
 
 
 def repo_root_of(path):
-    """The folder that scenario paths are relative to: the parent of its experiments/ folder."""
+    """The folder that a scenario's relative robot.urdf is looked up in after the scenario's own
+    folder: the parent of its experiments/ folder if that holds models/, else the hfvc source tree
+    this package was built from (as the CLI's), else the scenario's folder."""
     p = Path(path).resolve()
-    return str(p.parent.parent if p.parent.name == "experiments" else p.parent)
+    guess = p.parent.parent if p.parent.name == "experiments" else p.parent
+    if (guess / "models").is_dir():
+        return str(guess)
+    src = Path(source_dir)
+    return str(src if (src / "models").is_dir() else p.parent)
 
 
 def load(path, sets=None):
     """Loads a scenario file; `sets` maps keys to values as the CLI's --set key=value."""
-    return load_scenario(str(path), {k: str(v) for k, v in (sets or {}).items()}, repo_root_of(path))
+    if sets is not None and not hasattr(sets, "items"):
+        raise TypeError(f"sets: must be a mapping of keys to values, as {{'duration': 5}} (got {type(sets).__name__})")
+    return load_scenario(str(path), {str(k): _set_text(v) for k, v in (sets or {}).items()}, repo_root_of(path))
+
+
+def _set_text(v):
+    """A --set value as text: a string as written; a number, a bool, or a list, tuple or NumPy
+    array of them as YAML (so np.array([1., 2.]) is [1.0, 2.0], not '[1. 2.]')."""
+    import numbers
+    if isinstance(v, str):
+        return v
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if hasattr(v, "tolist"):  # a NumPy array or scalar
+        v = v.tolist()
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_set_text(x) for x in v) + "]"
+    if isinstance(v, numbers.Real):
+        return repr(float(v)) if not isinstance(v, numbers.Integral) else str(int(v))
+    return str(v)
 
 
 def run(path, sets=None):

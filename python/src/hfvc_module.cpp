@@ -978,6 +978,8 @@ void bindPipelineClass(nb::module_& m) {
 }  // namespace
 
 NB_MODULE(_hfvc, m) {
+  // the source tree this module was built from: the CLI's repository root (robot.urdf's models/)
+  m.attr("source_dir") = HFVC_SOURCE_DIR;
   m.doc() = "hfvc: hybrid force/velocity control for physical human-robot collaboration (C++ core)";
   nb::register_exception_translator([](const std::exception_ptr& p, void*) {
     try {

@@ -203,7 +203,7 @@ void scenarioKeys(Schema& S) {
   field(S, "duration", {"", "s", above(0, 3600), "simulated time"}, HFVC_REF(double, s.duration));
   field(S, "dt", {"", "s", within(1e-5, 0.1), "control period, handed to the Pipeline, the plant and the localizer (the paper: 0.005)"},
         HFVC_REF(double, s.dt));
-  S.add({"robot.urdf", "string", "", "", "an existing file", "robot description (relative to the repository)"},
+  S.add({"robot.urdf", "string", "", "", "an existing file", "robot description; a relative path is looked up beside the scenario file, then in the repository (models/...)"},
         [](const YAML::Node& v, Scenario& s, int, const std::string& root) {
           if (!v.IsScalar() || v.Scalar().empty()) throw ConfigError("robot.urdf: must be a file name (got " + yamlText(v) + ")");
           std::filesystem::path p(v.Scalar());
@@ -373,7 +373,10 @@ struct Found {
 // Flattens nested maps to dotted keys. A key given twice, literally (two `duration:`) or as a
 // nested and a dotted spelling (`reference: {nu_d: ...}` and `reference.nu_d:`), is an error
 // naming the key and both lines: YAML itself would keep only one of them, silently.
-void flatten(const YAML::Node& node, const std::string& prefix, std::map<std::string, Found>& out) {
+// An empty map ({}) is no key, and is listed in `empty` (collectValues keeps it as a value unless
+// it names a section, so `duration: {}` or `humann: {}` is an error, and `human: {}` is not).
+void flatten(const YAML::Node& node, const std::string& prefix, std::map<std::string, Found>& out,
+             std::map<std::string, YAML::Node>& empty) {
   if (node.IsMap()) {
     std::map<std::string, int> here;  // keys of this map and their lines: a section given twice too
     for (const auto& kv : node) {
@@ -390,7 +393,8 @@ void flatten(const YAML::Node& node, const std::string& prefix, std::map<std::st
       const std::string key = prefix.empty() ? k : prefix + "." + k;
       const int line = kv.first.Mark().line + 1;
       if (kv.second.IsMap()) {
-        flatten(kv.second, key, out);
+        if (kv.second.size() == 0) empty[key] = kv.second;
+        flatten(kv.second, key, out, empty);
         continue;
       }
       if (const auto it = out.find(key); it != out.end())
@@ -468,6 +472,9 @@ namespace {
 // on broken input).
 YAML::Node readDocument(const std::string& yaml_path) {
   YAML::Node root;
+  std::error_code ec;
+  if (std::filesystem::is_directory(yaml_path, ec))
+    throw ConfigError("scenario: '" + yaml_path + "' is a folder, not a scenario file");
   try {
     root = YAML::LoadFile(yaml_path);
     std::ifstream in(yaml_path);
@@ -491,6 +498,10 @@ YAML::Node readDocument(const std::string& yaml_path) {
     throw ConfigError("scenario: cannot open '" + yaml_path + "'");
   } catch (const YAML::Exception& e) {
     throw ConfigError("scenario: '" + yaml_path + "' is not valid YAML: " + e.what());
+  } catch (const ConfigError&) {
+    throw;
+  } catch (const std::exception& e) {  // an unreadable file (a device, an I/O error)
+    throw ConfigError("scenario: cannot read '" + yaml_path + "': " + e.what());
   }
   if (!root || root.IsNull() || (root.IsMap() && root.size() == 0))
     throw ConfigError("scenario: '" + yaml_path + "' is empty; a scenario names at least its robot and its task "
@@ -499,11 +510,19 @@ YAML::Node readDocument(const std::string& yaml_path) {
   return root;
 }
 
+// A key under which the schema has keys (controller, controller.observer, ...).
+bool isSection(const std::string& key) {
+  for (const auto& e : schema().entries)
+    if (e.spec.key.rfind(key + ".", 0) == 0) return true;
+  return false;
+}
+
 // Dotted key -> value: the file's keys, then the --set overrides on top.
 std::map<std::string, YAML::Node> collectValues(const YAML::Node& root,
                                                 const std::vector<std::pair<std::string, std::string>>& overrides) {
   std::map<std::string, Found> found;
-  flatten(root, "", found);
+  std::map<std::string, YAML::Node> empty;
+  flatten(root, "", found, empty);
   std::map<std::string, YAML::Node> values;
   for (const auto& [key, f] : found) values[key] = f.node;
   for (const auto& [key, text] : overrides) {
@@ -513,14 +532,19 @@ std::map<std::string, YAML::Node> collectValues(const YAML::Node& root,
     } catch (const YAML::Exception& e) {
       throw ConfigError(key + ": --set value is not valid YAML ('" + text + "')");
     }
-    if (node.IsMap()) {  // a section: --set controller.observer={gain: 40} sets controller.observer.gain
+    if (node.IsMap() && node.size() == 0) {  // {}: no key if it names a section, else a value
+      if (!isSection(key)) values[key] = node;
+    } else if (node.IsMap()) {  // a section: --set controller.observer={gain: 40} sets controller.observer.gain
       std::map<std::string, Found> nested;
-      flatten(node, key, nested);
+      flatten(node, key, nested, empty);
       for (const auto& [k, f] : nested) values[k] = f.node;
     } else {
       values[key] = node;
     }
   }
+  // an empty map that is not a section is a value ({}): its key's checks name it
+  for (const auto& [key, node] : empty)
+    if (!isSection(key) && !values.count(key)) values[key] = node;
   return values;
 }
 
@@ -631,6 +655,14 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
                       const std::string& repo_root) {
   std::map<std::string, YAML::Node> values = collectValues(readDocument(yaml_path), overrides);
   checkKnown(values);
+  // a relative robot.urdf beside the scenario file is that file (a user's own robot); otherwise
+  // it is the repository's (models/...), as for every entry point
+  if (const auto it = values.find("robot.urdf"); it != values.end() && it->second.IsScalar() && !it->second.Scalar().empty()) {
+    std::error_code ec;
+    const std::filesystem::path p(it->second.Scalar());
+    const std::filesystem::path beside = std::filesystem::path(yaml_path).parent_path() / p;
+    if (p.is_relative() && std::filesystem::is_regular_file(beside, ec)) it->second = YAML::Node(beside.string());
+  }
   // the robot first: the defaults of per-joint vectors depend on its n
   Scenario s;
   s.urdf = (std::filesystem::path(repo_root) / "models/lwr4.urdf").string();

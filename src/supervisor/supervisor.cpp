@@ -32,6 +32,7 @@ const char* toString(StopReason r) {
     case StopReason::kNonFiniteTorque: return "non_finite_torque";
     case StopReason::kInvalidReference: return "invalid_reference";
     case StopReason::kNoAnswer: return "no_answer";
+    case StopReason::kContactJump: return "contact_jump";
   }
   return "unknown";
 }
@@ -125,6 +126,10 @@ Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
       }
       if (!(in.contact_age <= p.camera_timeout)) {
         enter(s, Mode::kStopping, StopReason::kCameraTimeout);
+        break;
+      }
+      if (p.max_contact_jump > 0.0 && in.contact_jump >= p.max_contact_jump) {
+        enter(s, Mode::kStopping, StopReason::kContactJump);
         break;
       }
       if (p.answer_travel > 0.0 && std::isfinite(in.penetration_rate) && std::isfinite(in.slide_speed)) {

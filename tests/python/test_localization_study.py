@@ -55,7 +55,7 @@ def test_link_side_torque_on_the_fr3_has_no_friction_model_in_the_residual(tmp_p
 
 def test_bad_flags_are_named_errors(tmp_path):
     for args, message in [(["--link", "abc"], "--link: must be an integer in [1, 1000] (got 'abc')"),
-                          (["--link", "9"], "--link: must be in [1, 7]"),
+                          (["--link", "9"], "--link: must be in [1, 7] (got 9)"),
                           (["--contacts", "0"], "--contacts: must be an integer"),
                           (["--contacts", "5x"], "got '5x'"),
                           (["--min-link", "-1"], "--min-link: must be an integer in [0, 1000]")]:

@@ -5,6 +5,7 @@
 //   kEngaged ──law unusable (singular contact, contact lost): stop()───────────────► kStopping
 //   kEngaged ──|x_c'| > max_contact_speed, or |F_hat| > max_force──────────────────► kStopping
 //   kEngaged ──the point moved answer_travel into the person with no force answer──► kStopping
+//   kEngaged ──a camera-free fix farther than max_contact_jump from the contact in use──► kStopping
 //   kEngaged ──a joint within min_joint_margin of a limit, or faster than
 //              max_joint_speed_ratio of its limit; or no camera fix for camera_timeout──► kStopping
 //   kStopping ──contact and joints at rest for rest_time, or after max_brake_time──► kHold
@@ -54,6 +55,7 @@ enum class StopReason {
   kNonFiniteTorque = 10,  ///< the computed torque was not finite (kFault; zero torque commanded)
   kInvalidReference = 11, ///< ControlReference::F_d <= 0 (kFault)
   kNoAnswer = 12,         ///< the point moved answer_travel into the person and |F_hat| did not answer
+  kContactJump = 13,      ///< the localizer placed the push max_contact_jump or more from the contact in use
 };
 const char* toString(StopReason r);
 
@@ -78,6 +80,7 @@ struct SupervisorParams {
   double answer_travel = 0.03;    ///< [m] (0: off)
   double answer_stiffness = 100.0;///< [N/m]
   double answer_tilt = 0.1;       ///< sin of the frame tilt allowed while sliding
+  double max_contact_jump = 0.06; ///< [m] (0: off)
 
   template <class V>
   static void describe(V& v) {
@@ -102,6 +105,7 @@ struct SupervisorParams {
     v(&P::answer_travel, {"answer_travel", "m", within(0, 1), "while engaged, stop once the contact point has moved this far into the person (along -w, from its farthest-back point) while |F_hat| rose by less than answer_stiffness times that: nothing answers the push (0: off)"});
     v(&P::answer_stiffness, {"answer_stiffness", "N/m", within(0, 1e5), "the softest contact that counts as an answer: below a hand's stiffness (hands: 200-5000 N/m)"});
     v(&P::answer_tilt, {"answer_tilt", "", within(0, 1), "while the point slides at speed s, up to answer_tilt * s of its speed along w is the task frame's tilt from the contact normal, not travel into the person"});
+    v(&P::max_contact_jump, {"max_contact_jump", "m", within(0, 10), "while engaged, a proprioceptive fix this far or farther from the contact in use stops the arm: one hand does not jump, so a second hand arrived or a push is explained elsewhere (docs/safety.md#contact-jump; 0: off)"});
     v.rule("max_force", [](const P& p, const std::string& at) {
       return p.max_force > p.engage_force ? std::string()
                                           : "must exceed " + at + "engage_force (got " + detail::str(p.max_force) +
@@ -146,6 +150,7 @@ struct SupervisorInput {
   double contact_age = 0.0;    ///< [s] since the camera last located the contact
   double penetration_rate = 0.0;  ///< -w . x_c' [m/s]: the point's speed into the person
   double slide_speed = 0.0;       ///< |x_c' - (w . x_c') w| [m/s]: its speed across w
+  double contact_jump = 0.0;      ///< [m] this cycle's proprioceptive fix from the contact in use (0: none)
 };
 
 struct SupervisorState {
