@@ -5,7 +5,9 @@
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
+#include <fstream>
 #include <random>
+#include <sstream>
 
 using namespace hfvc;
 
@@ -232,4 +234,47 @@ TEST_F(ModelTest, LoadGravityRegressorIsTheGravityOfAPointLoad) {
   }
   EXPECT_LT(worst, 1e-12);
   RecordProperty("worst_relative_error", std::to_string(worst));
+}
+
+namespace {
+
+// The LWR4's URDF with its first occurrence of `from` replaced by `to`, in a temporary file.
+std::string editedUrdf(const std::string& from, const std::string& to) {
+  std::ifstream in(test::lwr4Urdf());
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string text = ss.str();
+  const auto at = text.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  text.replace(at, from.size(), to);
+  const std::string path = ::testing::TempDir() + "hfvc_edited_" + std::to_string(std::hash<std::string>{}(to)) + ".urdf";
+  std::ofstream(path) << text;
+  return path;
+}
+
+std::string loadError(const std::string& path) {
+  try {
+    RobotModel::fromUrdf(path);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+// Physical parameters that load but compute nonsense are errors naming the link and the value
+// (found in review: mass="-2.7" loaded, and g reached 1e30).
+TEST(ModelPhysics, BadInertiasAndLimitsAreNamedErrors) {
+  EXPECT_NE(loadError(editedUrdf("<mass value=\"2.7\"/>", "<mass value=\"-2.7\"/>")).find("mass must be finite and >= 0 kg (got -2.7)"),
+            std::string::npos);
+  EXPECT_NE(loadError(editedUrdf("lower=\"-2.094395\" upper=\"2.094395\"", "lower=\"2.1\" upper=\"-2.1\""))
+                .find("lower position limit must be below the upper (got [2.1, -2.1])"),
+            std::string::npos);
+  EXPECT_NE(loadError(editedUrdf("effort=\"176\"", "effort=\"0\"")).find("effort limit must be > 0 (got 0)"), std::string::npos);
+  EXPECT_NE(loadError(editedUrdf("velocity=\"1.919862\"", "velocity=\"0\"")).find("velocity limit must be > 0 (got 0)"),
+            std::string::npos);
+  EXPECT_NE(loadError(editedUrdf("ixx=\"0.0123075\"", "ixx=\"-0.0123075\"")).find("inertia must be positive semi-definite"),
+            std::string::npos);
+  EXPECT_EQ(loadError(test::lwr4Urdf()), "");
 }

@@ -1,5 +1,7 @@
 #include "hfvc/model/robot_model.hpp"
 
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
@@ -84,6 +86,50 @@ RobotModel RobotModel::withArmature(const Eigen::VectorXd& armature) const {
   return RobotModel(std::move(model), geometry_);
 }
 
+// The chain's physical parameters, as the URDF gives them: a NaN, a negative mass, an inertia
+// that is not positive semi-definite, limits out of order or not positive would give a model
+// that loads and then computes nonsense (found in review: mass="-2.7" gave g ~ 1e30).
+void RobotModel::checkPhysics() const {
+  const int n = static_cast<int>(model_.nv);
+  auto where = [&](int k) {
+    return "robot model: link " + std::to_string(k) + " (joint " + model_.names[static_cast<size_t>(k)] + "): ";
+  };
+  auto num = [](double x) {
+    std::ostringstream os;
+    os << x;
+    return os.str();
+  };
+  for (int k = 1; k <= n; ++k) {
+    const auto& I = model_.inertias[static_cast<size_t>(k)];
+    if (!std::isfinite(I.mass()) || I.mass() < 0.0)
+      throw std::invalid_argument(where(k) + "mass must be finite and >= 0 kg (got " + num(I.mass()) + ")");
+    if (!I.lever().allFinite()) throw std::invalid_argument(where(k) + "centre of mass must be finite");
+    const Eigen::Matrix3d J = I.inertia().matrix();
+    if (!J.allFinite()) throw std::invalid_argument(where(k) + "inertia must be finite");
+    const double smallest = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(J, Eigen::EigenvaluesOnly).eigenvalues()[0];
+    if (smallest < -1e-9 * std::max(1.0, J.norm()))
+      throw std::invalid_argument(where(k) + "inertia must be positive semi-definite (smallest eigenvalue " + num(smallest) +
+                                  " kg m^2)");
+    const auto i = static_cast<Eigen::Index>(k - 1);
+    const double lo = model_.lowerPositionLimit[i], hi = model_.upperPositionLimit[i];
+    if (std::isnan(lo) || std::isnan(hi) || !(lo < hi))
+      throw std::invalid_argument(where(k) + "lower position limit must be below the upper (got [" + num(lo) + ", " + num(hi) + "])");
+    if (!(model_.velocityLimit[i] > 0.0))
+      throw std::invalid_argument(where(k) + "velocity limit must be > 0 (got " + num(model_.velocityLimit[i]) + ")");
+    if (!(model_.effortLimit[i] > 0.0))
+      throw std::invalid_argument(where(k) + "effort limit must be > 0 (got " + num(model_.effortLimit[i]) + ")");
+  }
+  // and the chain as a whole: a positive-definite mass matrix, here at q = 0 clamped into the limits
+  pinocchio::Data data(model_);
+  const Eigen::VectorXd q = Eigen::VectorXd::Zero(n).cwiseMax(model_.lowerPositionLimit).cwiseMin(model_.upperPositionLimit);
+  pinocchio::crba(model_, data, q);
+  data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  Eigen::LLT<Eigen::MatrixXd> llt(data.M);
+  if (!data.M.allFinite() || llt.info() != Eigen::Success)
+    throw std::invalid_argument("robot model: the URDF's inertias give a mass matrix that is not positive definite "
+                                "(a link without mass or inertia beyond a joint, or a zero joint axis)");
+}
+
 RobotModel::RobotModel(pinocchio::Model model, std::vector<std::vector<LinkCylinder>> geometry)
     : model_(std::move(model)), geometry_(std::move(geometry)) {
   const int n = static_cast<int>(model_.nv);
@@ -116,6 +162,7 @@ RobotModel::RobotModel(pinocchio::Model model, std::vector<std::vector<LinkCylin
   for (int k = 1; k <= n; ++k)
     if (link_names_[static_cast<size_t>(k - 1)].empty()) link_names_[static_cast<size_t>(k - 1)] = "link" + std::to_string(k);
 
+  checkPhysics();
   model_no_gravity_ = model_;
   model_no_gravity_.gravity.setZero();
   q_min_ = model_.lowerPositionLimit;

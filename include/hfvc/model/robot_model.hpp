@@ -88,6 +88,7 @@ class RobotModel {
   void validateContact(const ContactPoint& c, double max_distance = 0.05) const;
 
  private:
+  void checkPhysics() const;  ///< throws std::invalid_argument naming the link and the value
   pinocchio::Model model_;
   pinocchio::Model model_no_gravity_;
   std::vector<std::vector<LinkCylinder>> geometry_;
