@@ -272,8 +272,7 @@ TEST(ModelPhysics, BadInertiasAndLimitsAreNamedErrors) {
                 .find("lower position limit must be below the upper (got [2.1, -2.1])"),
             std::string::npos);
   EXPECT_NE(loadError(editedUrdf("effort=\"176\"", "effort=\"0\"")).find("effort limit must be > 0 (got 0)"), std::string::npos);
-  EXPECT_NE(loadError(editedUrdf("velocity=\"1.919862\"", "velocity=\"0\"")).find("velocity limit must be > 0 (got 0)"),
-            std::string::npos);
+  EXPECT_EQ(loadError(editedUrdf("velocity=\"1.919862\"", "velocity=\"0\"")), "");  // not given: no speed cap
   EXPECT_NE(loadError(editedUrdf("ixx=\"0.0123075\"", "ixx=\"-0.0123075\"")).find("inertia must be positive semi-definite"),
             std::string::npos);
   EXPECT_EQ(loadError(test::lwr4Urdf()), "");

@@ -16,6 +16,7 @@ its nested structs: the attributes are the YAML keys' struct paths) and the scen
 
 Units and frames as in docs/conventions.md. Invalid input raises ValueError naming the key.
 """
+import os
 from pathlib import Path
 
 from ._hfvc import (  # noqa: F401
@@ -59,7 +60,7 @@ def repo_root_of(path):
     """The folder that a scenario's relative robot.urdf is looked up in after the scenario's own
     folder: the parent of its experiments/ folder if that holds models/, else the hfvc source tree
     this package was built from (as the CLI's), else the scenario's folder."""
-    p = Path(path).resolve()
+    p = Path(os.path.abspath(path))  # as given (a symlink is not followed), as the C++ loader does
     guess = p.parent.parent if p.parent.name == "experiments" else p.parent
     if (guess / "models").is_dir():
         return str(guess)
@@ -80,10 +81,10 @@ def _set_text(v):
     import numbers
     if isinstance(v, str):
         return v
+    if hasattr(v, "tolist"):  # a NumPy array or scalar (np.True_ becomes True)
+        v = v.tolist()
     if isinstance(v, bool):
         return "true" if v else "false"
-    if hasattr(v, "tolist"):  # a NumPy array or scalar
-        v = v.tolist()
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_set_text(x) for x in v) + "]"
     if isinstance(v, numbers.Real):

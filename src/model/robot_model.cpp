@@ -114,8 +114,10 @@ void RobotModel::checkPhysics() const {
     const double lo = model_.lowerPositionLimit[i], hi = model_.upperPositionLimit[i];
     if (std::isnan(lo) || std::isnan(hi) || !(lo < hi))
       throw std::invalid_argument(where(k) + "lower position limit must be below the upper (got [" + num(lo) + ", " + num(hi) + "])");
-    if (!(model_.velocityLimit[i] > 0.0))
-      throw std::invalid_argument(where(k) + "velocity limit must be > 0 (got " + num(model_.velocityLimit[i]) + ")");
+    // velocity 0: not given (no speed cap, no plausibility bound; supervisor and InputBounds);
+    // effort 0 would clip every command to zero torque, so it must be given
+    if (!(model_.velocityLimit[i] >= 0.0))
+      throw std::invalid_argument(where(k) + "velocity limit must be >= 0 (0: not given) (got " + num(model_.velocityLimit[i]) + ")");
     if (!(model_.effortLimit[i] > 0.0))
       throw std::invalid_argument(where(k) + "effort limit must be > 0 (got " + num(model_.effortLimit[i]) + ")");
   }

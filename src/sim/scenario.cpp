@@ -661,7 +661,8 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
     std::error_code ec;
     const std::filesystem::path p(it->second.Scalar());
     const std::filesystem::path beside = std::filesystem::path(yaml_path).parent_path() / p;
-    if (p.is_relative() && std::filesystem::is_regular_file(beside, ec)) it->second = YAML::Node(beside.string());
+    if (p.is_relative() && std::filesystem::is_regular_file(beside, ec))
+      it->second = YAML::Node(std::filesystem::absolute(beside, ec).lexically_normal().string());
   }
   // the robot first: the defaults of per-joint vectors depend on its n
   Scenario s;

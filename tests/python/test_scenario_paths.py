@@ -16,7 +16,7 @@ import pytest
 import hfvc
 
 ROOT = Path(__file__).resolve().parents[2]
-CLI = os.environ.get("HFVC_CLI", str(ROOT / "build" / "hfvc"))
+CLI = os.path.abspath(os.environ.get("HFVC_CLI", str(ROOT / "build" / "hfvc")))
 EXP1 = ROOT / "experiments" / "exp1_link6_line.yaml"
 
 
@@ -34,6 +34,16 @@ def test_a_urdf_beside_the_scenario_is_found_by_both(tmp_path):
     assert p.returncode == 0, p.stderr
 
 
+def test_a_relative_scenario_path_finds_the_urdf_beside_it(tmp_path, monkeypatch):
+    (tmp_path / "a").mkdir()
+    shutil.copy(ROOT / "models" / "lwr4.urdf", tmp_path / "a" / "mine.urdf")
+    (tmp_path / "a" / "s.yaml").write_text(EXP1.read_text().replace("models/lwr4.urdf", "mine.urdf"))
+    monkeypatch.chdir(tmp_path)
+    assert Path(hfvc.load("a/s.yaml").urdf) == tmp_path / "a" / "mine.urdf"
+    p = subprocess.run([CLI, "validate", "a/s.yaml"], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+
+
 def test_a_copy_of_a_shipped_experiment_elsewhere_finds_the_repositorys_model(tmp_path):
     shutil.copy(EXP1, tmp_path / "copy.yaml")
     assert Path(hfvc.load(tmp_path / "copy.yaml").urdf).resolve() == (ROOT / "models" / "lwr4.urdf").resolve()
@@ -45,6 +55,7 @@ def test_sets_values_are_written_as_yaml():
     s = hfvc.load(EXP1, {"reference.nu_d": np.array([0.01, 0.02]), "duration": np.float64(9.0),
                          "controller.control.K_nu": (50, 50)})
     assert s.duration == 9.0 and list(s.reference_nu_d) == [0.01, 0.02]
+    assert hfvc.load(EXP1, {"controller.robot_compensates_gravity": np.True_}) is not None
     with pytest.raises(TypeError, match=r"sets: must be a mapping"):
         hfvc.load(EXP1, ["duration=3"])
 
