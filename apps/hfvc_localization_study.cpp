@@ -17,9 +17,8 @@
 // has no friction model); motor_side (the commanded torque: joint friction is in the residual, no
 // model); motor_side_model (the same, with the plant's friction as the residual's friction model).
 // The case sets controller.observer.friction's coulomb and viscous terms, each unless a --set
-// gives it: a scenario written for
-// franky-sim (experiments/fr3_*.yaml, whose tau_J is before the friction) carries a friction model
-// that, on the link-side signal, would count the friction twice.
+// gives it: a scenario written for franky-sim (experiments/fr3_*.yaml, whose tau_J is before the
+// friction) carries a friction model that, on the link-side signal, would count the friction twice.
 #include "hfvc/plant/mujoco_plant.hpp"
 #include "hfvc/sim/contact_sampler.hpp"
 #include "hfvc/sim/scenario.hpp"

@@ -1,5 +1,7 @@
 #include "hfvc/model/robot_model.hpp"
 
+#include "hfvc/common/validation.hpp"
+
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <pinocchio/algorithm/crba.hpp>
@@ -94,32 +96,27 @@ void RobotModel::checkPhysics() const {
   auto where = [&](int k) {
     return "robot model: link " + std::to_string(k) + " (joint " + model_.names[static_cast<size_t>(k)] + "): ";
   };
-  auto num = [](double x) {
-    std::ostringstream os;
-    os << x;
-    return os.str();
-  };
   for (int k = 1; k <= n; ++k) {
     const auto& I = model_.inertias[static_cast<size_t>(k)];
     if (!std::isfinite(I.mass()) || I.mass() < 0.0)
-      throw std::invalid_argument(where(k) + "mass must be finite and >= 0 kg (got " + num(I.mass()) + ")");
+      throw std::invalid_argument(where(k) + "mass must be finite and >= 0 kg (got " + detail::str(I.mass()) + ")");
     if (!I.lever().allFinite()) throw std::invalid_argument(where(k) + "centre of mass must be finite");
     const Eigen::Matrix3d J = I.inertia().matrix();
     if (!J.allFinite()) throw std::invalid_argument(where(k) + "inertia must be finite");
     const double smallest = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(J, Eigen::EigenvaluesOnly).eigenvalues()[0];
     if (smallest < -1e-9 * std::max(1.0, J.norm()))
-      throw std::invalid_argument(where(k) + "inertia must be positive semi-definite (smallest eigenvalue " + num(smallest) +
+      throw std::invalid_argument(where(k) + "inertia must be positive semi-definite (smallest eigenvalue " + detail::str(smallest) +
                                   " kg m^2)");
     const auto i = static_cast<Eigen::Index>(k - 1);
     const double lo = model_.lowerPositionLimit[i], hi = model_.upperPositionLimit[i];
     if (std::isnan(lo) || std::isnan(hi) || !(lo < hi))
-      throw std::invalid_argument(where(k) + "lower position limit must be below the upper (got [" + num(lo) + ", " + num(hi) + "])");
+      throw std::invalid_argument(where(k) + "lower position limit must be below the upper (got [" + detail::str(lo) + ", " + detail::str(hi) + "])");
     // velocity 0: not given (no speed cap, no plausibility bound; supervisor and InputBounds);
     // effort 0 would clip every command to zero torque, so it must be given
     if (!(model_.velocityLimit[i] >= 0.0))
-      throw std::invalid_argument(where(k) + "velocity limit must be >= 0 (0: not given) (got " + num(model_.velocityLimit[i]) + ")");
+      throw std::invalid_argument(where(k) + "velocity limit must be >= 0 (0: not given) (got " + detail::str(model_.velocityLimit[i]) + ")");
     if (!(model_.effortLimit[i] > 0.0))
-      throw std::invalid_argument(where(k) + "effort limit must be > 0 (got " + num(model_.effortLimit[i]) + ")");
+      throw std::invalid_argument(where(k) + "effort limit must be > 0 (got " + detail::str(model_.effortLimit[i]) + ")");
   }
   // and the chain as a whole: a positive-definite mass matrix, here at q = 0 clamped into the limits
   pinocchio::Data data(model_);
