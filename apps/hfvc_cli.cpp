@@ -48,14 +48,14 @@ using namespace hfvc;
 
 namespace {
 
-int usage() {
-  std::cerr << "usage: hfvc run SCENARIO.yaml --out DIR [--set key=value ...] [--log npy|csv|both] [--no-plots]\n"
+int usage(std::ostream& os = std::cerr, int code = 2) {
+  os << "usage: hfvc run SCENARIO.yaml --out DIR [--set key=value ...] [--log npy|csv|both] [--no-plots]\n"
                "                [--video [--views 1|2]]\n"
                "       hfvc render DIR [--views 1|2]\n"
                "       hfvc sweep SWEEP.yaml --out DIR [--address ADDR] [--workers N] [--set key=value ...] [--no-report]\n"
                "       hfvc validate SCENARIO.yaml [--set key=value ...]\n"
                "       hfvc params\n";
-  return 2;
+  return code;
 }
 
 struct Args {
@@ -225,8 +225,24 @@ int main(int argc, char** argv) {
               << " (run scripts/setup.sh)\n";
     return 1;
   }
+  if (argc == 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h" || std::string(argv[1]) == "help"))
+    return usage(std::cout, 0);
   Args a;
   if (!parse(argc, argv, a)) return usage();
+  if (a.cmd != "run" && a.cmd != "validate" && a.cmd != "render" && a.cmd != "params") {
+    std::cerr << "hfvc: unknown command '" << a.cmd << "' (one of run, render, sweep, validate, params)\n";
+    return usage();
+  }
+  // options another command would take are refused, not silently ignored
+  const bool run_options = !a.out.empty() || a.log_given || !a.plots || a.video || !a.views.empty();
+  if (a.cmd == "params" && (run_options || !a.scenario.empty() || !a.sets.empty())) {
+    std::cerr << "hfvc: params takes no arguments\n";
+    return usage();
+  }
+  if (a.cmd == "validate" && run_options) {
+    std::cerr << "hfvc: validate takes a scenario and --set only (--out, --log, --no-plots, --video, --views are run's)\n";
+    return usage();
+  }
   if (a.cmd == "params") {
     printParams();
     return 0;

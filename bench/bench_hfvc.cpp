@@ -2,8 +2,10 @@
 // timed. Run them through scripts/bench.sh, which prints one table (docs/performance.md).
 //
 //   BM_Update/<link>/<cd>   one engaged Pipeline::update() on the LWR4, contact on link 6 or 7;
-//                           cd = 1: the central-difference residual (one more Coriolis pass)
+//                           cd = 1: the central-difference residual (one more RNEA pass)
 //   BM_Floor/<link>         the Pinocchio computations no cycle can avoid, same state
+//   BM_CentralCoriolis/<v>  the central-difference residual's extra pass: v = 0 the Coriolis
+//                           matrix, v = 1 C dq by RNEA (what the residual uses)
 //   BM_UpdateExtensions/<v> BM_Update/7/1 with the extensions on (experiment 2's residual):
 //                           v = 1 the gravity fit (load and scale: Pinocchio's torque regressor
 //                           every cycle), 2 K_PN 5 and K_JL 100 through the kinematic projector,
@@ -14,6 +16,7 @@
 //   BM_FloorChain/<n>       the floor on the same chain
 //   BM_ProprioceptiveLocalize/<k>  one camera-free localization update, a push on link k (LWR4);
 //                           k = 0: nobody touches (r = 0: the grid is scored, nothing refined)
+//   BM_PlantStep            one period of experiment 2's MuJoCo plant alone (step and readings)
 //   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included (npy, csv)
 //
 // The engaged state is static and self-consistent: the arm is at rest at q, a force F acts at
@@ -22,6 +25,7 @@
 // (model, observer, estimator, frame, hybrid law, supervisor) in Mode::kEngaged.
 #include "hfvc/localization/proprioceptive_localizer.hpp"
 #include "hfvc/pipeline.hpp"
+#include "hfvc/plant/mujoco_plant.hpp"
 #include "hfvc/sim/contact_sampler.hpp"
 #include "hfvc/sim/experiment.hpp"
 
@@ -199,6 +203,47 @@ void BM_FloorGravityPass(benchmark::State& state) {
         pinocchio::computeGeneralizedGravity(rig->model.pinocchio(), rig->floor_data.pin, rig->q).data());
 }
 BENCHMARK(BM_FloorGravityPass)->Unit(benchmark::kMicrosecond);
+
+// The central-difference residual's Coriolis term at sample k-1, the one Pinocchio pass it adds
+// to a cycle: v = 0 the Coriolis matrix (computeCoriolis, C^T dq directly; before 2026-12-20),
+// v = 1 C dq alone by RNEA (computeCoriolisProduct; the observer takes C^T dq from M' = C + C^T).
+void BM_CentralCoriolis(benchmark::State& state) {
+  const RobotModel model = RobotModel::fromUrdf(kRoot + "/models/lwr4.urdf");
+  RobotData data(model);
+  const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.2, 0.6, -0.3, -1.2, 0.4, 0.8, 0.1).finished();
+  const Eigen::VectorXd dq = (Eigen::VectorXd(7) << 0.5, -0.4, 0.3, 0.6, -0.7, 0.9, 1.1).finished();
+  Eigen::VectorXd cdq = Eigen::VectorXd::Zero(7);
+  for (auto _ : state) {
+    if (state.range(0) == 0) {
+      computeCoriolis(model, data, q, dq);
+      benchmark::DoNotOptimize(data.CTdq.data());
+    } else {
+      computeCoriolisProduct(model, data, q, dq, cdq);
+      benchmark::DoNotOptimize(cdq.data());
+    }
+  }
+}
+BENCHMARK(BM_CentralCoriolis)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+
+// One period of experiment 2's plant alone: MuJoCo's semi-implicit Euler step with the joint
+// friction (its constraint solver) and the robot's readings (encoders, torque sensors, the
+// robot's own gravity model). The arm holds q0 on a PD command (the plant adds gravity); no hand.
+// With BM_Update/7/1 this is the floor of a simulated millisecond (docs/performance.md).
+void BM_PlantStep(benchmark::State& state) {
+  const sim::Scenario s = sim::loadScenario(kRoot + "/experiments/exp2_link7_circle.yaml", {}, kRoot);
+  sim::MujocoPlant plant(s.urdf, *s.model, s.plant, s.dt);
+  plant.reset(s.q0);
+  Eigen::VectorXd tau = Eigen::VectorXd::Zero(s.model->n());
+  for (auto _ : state) {
+    const auto& r = plant.readings();
+    tau = 200.0 * (s.q0 - r.q) - 20.0 * r.dq;
+    plant.step(tau);
+    benchmark::DoNotOptimize(plant.readings().q.data());
+  }
+  if (!(plant.readings().q - s.q0).allFinite() || (plant.readings().q - s.q0).norm() > 0.1)
+    state.SkipWithError("the plant left q0");
+}
+BENCHMARK(BM_PlantStep)->Unit(benchmark::kMicrosecond);
 
 // Times 10^5 update() calls and 10^5 floor calls, each on its own and interleaved (update,
 // floor, update, ...), so both see the same machine state; a slow phase of the shared VM hits

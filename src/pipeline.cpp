@@ -44,7 +44,7 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params, double dt)
     localizer_.emplace(model, params_.localization.proprioceptive);
   const int n = model.n();
   out_.tau = Eigen::VectorXd::Zero(n);
-  tau_in_ = beta_ = g_used_ = g_residual_ = q_hold_ = q_brake_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
+  tau_in_ = beta_ = cdq_delayed_ = g_used_ = g_residual_ = q_hold_ = q_brake_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
   // >= 0: the rule hold.brake_gain <= hold.damping (validated above)
   brake_lead_ = ((params_.hold.damping.array() - params_.hold.brake_gain) / params_.hold.stiffness.array()).matrix();
   fix_mean_ = Eigen::Matrix3Xd::Zero(3, n);
@@ -151,11 +151,11 @@ const PipelineOutput& Pipeline::fault(StopReason why) noexcept {
 
 void Pipeline::updateResidual(const Measurements& meas) noexcept {
   const auto& q = meas.q;
-  // Central-difference residual: C^T dq at sample k-1 first, into the same workspace (the
-  // request below leaves C and C^T dq alone, so they stay those of k-1; one Pinocchio data).
+  // Central-difference residual: C dq at sample k-1 first (one Pinocchio workspace, which the
+  // cycle's computeDynamics then overwrites); the observer forms C^T dq from it and M.
   const bool central = params_.observer.velocity == ObserverVelocity::kCentralDifference;
   if (central && observer_.delayedPoint(obs_state_, q))
-    computeCoriolis(model_, data_, obs_state_.delayed.q1, obs_state_.delayed.dq_c);
+    computeCoriolisProduct(model_, data_, obs_state_.delayed.q1, obs_state_.delayed.dq_c, cdq_delayed_);
   computeDynamics(model_, data_, q, meas.dq, dynamics_);
 
   g_used_ = params_.observer.use_robot_gravity ? meas.g_robot : data_.g;
@@ -172,7 +172,7 @@ void Pipeline::updateResidual(const Measurements& meas) noexcept {
   else
     tau_in_ = tau_applied_prev_;
   if (central) {
-    observer_.updateDelayed(obs_state_, q, data_.M, tau_in_, g_residual_, data_.CTdq);
+    observer_.updateDelayed(obs_state_, q, data_.M, tau_in_, g_residual_, cdq_delayed_);
   } else {
     beta_ = data_.CTdq - g_residual_;
     observer_.subtractFriction(meas.dq, beta_);

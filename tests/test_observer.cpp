@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 
 using namespace hfvc;
 
@@ -280,6 +281,68 @@ TEST_F(ObserverTest, TheFrictionModelRemovesTheJointFrictionFromTheResidual) {
   }
   EXPECT_GT(worst_without, 0.8 * 2.0);          // the 2 N m Coulomb friction of joints 1-2 is in r
   EXPECT_LT(worst_with, 0.05 * worst_friction) << worst_with << " of " << worst_friction;
+}
+
+// The central-difference residual (docs/method.md#residual) takes C^T dq_c from the
+// Christoffel identity M' = C + C^T, with M' = (M(q_k) - M(q_{k-2})) / 2dt and C dq_c by RNEA
+// (computeCoriolisProduct), instead of Pinocchio's Coriolis matrix. Along the excited motion
+// (joint speeds up to ~2 rad/s) the two agree to second order in dt, and the residual without
+// contact stays at the quadrature error's level.
+struct CentralRun {
+  double worst_identity = 0.0;  ///< max_k |C^T dq_c (identity) - C^T dq_c (matrix)|_inf [N m]
+  double scale = 0.0;           ///< max_k |C^T dq_c (matrix)|_inf [N m]
+  double worst_r = 0.0;         ///< max_k |r|_inf, no contact [N m]
+};
+
+TEST_F(ObserverTest, TheCentralDifferenceResidualsCoriolisTermIsSecondOrderAndMatchesTheMatrix) {
+  auto run = [&](double dt) {
+    ResidualObserverParams p = gains(Eigen::VectorXd::Constant(7, 50.0));
+    p.velocity = ObserverVelocity::kCentralDifference;
+    const ResidualObserver obs(7, p, dt);
+    auto s = obs.makeState();
+    RobotData side(model);  // the matrix reference, in its own workspace
+    Eigen::VectorXd cdq(7), M2dq(7);
+    Eigen::MatrixXd M_prev2 = Eigen::MatrixXd::Zero(7, 7), M_prev = M_prev2;
+    plant.q = q0;
+    plant.dq.setZero();
+    Eigen::VectorXd tau = Eigen::VectorXd::Zero(7);
+    CentralRun out;
+    const int steps = static_cast<int>(std::lround(10.0 / dt));
+    for (int k = 0; k <= steps; ++k) {
+      if (k > 0) {
+        tau = trackingTorque((k - 1) * dt);
+        plant.step(tau, dt, 4);
+      }
+      const bool delayed = obs.delayedPoint(s, plant.q);
+      if (delayed) {
+        computeCoriolisProduct(model, data, s.delayed.q1, s.delayed.dq_c, cdq);
+        computeCoriolis(model, side, s.delayed.q1, s.delayed.dq_c);
+      }
+      computeDynamics(model, data, plant.q, plant.dq);
+      if (delayed) {
+        const Eigen::VectorXd identity = (data.M - M_prev2) * s.delayed.dq_c / (2.0 * dt) - cdq;
+        out.worst_identity = std::max(out.worst_identity, (identity - side.CTdq).cwiseAbs().maxCoeff());
+        out.scale = std::max(out.scale, side.CTdq.cwiseAbs().maxCoeff());
+      }
+      M_prev2 = M_prev;
+      M_prev = data.M;
+      // tau over (t_{k-1}, t_k]; gravity at q_k
+      EXPECT_TRUE(obs.updateDelayed(s, plant.q, data.M, tau, data.g, cdq));
+      if (k > 2) out.worst_r = std::max(out.worst_r, s.r.cwiseAbs().maxCoeff());
+    }
+    return out;
+  };
+  const CentralRun r1 = run(1e-3), r2 = run(2e-3);
+  EXPECT_GT(r1.scale, 1.0) << "the motion is not excited enough to test anything";
+  EXPECT_LT(r1.worst_identity, 1e-4 * r1.scale) << "1 kHz: " << r1.worst_identity << " of " << r1.scale << " N m";
+  EXPECT_NEAR(r2.worst_identity / r1.worst_identity, 4.0, 0.8)
+      << "e(2 ms) = " << r2.worst_identity << ", e(1 ms) = " << r1.worst_identity;
+  EXPECT_LT(r1.worst_r, 1e-3) << "max |r_i| over 10 s at 1 kHz, no contact [N m]";
+  RecordProperty("central_identity_error_1kHz_Nm", std::to_string(r1.worst_identity));
+  RecordProperty("central_identity_scale_Nm", std::to_string(r1.scale));
+  RecordProperty("central_residual_1kHz_Nm", std::to_string(r1.worst_r));
+  std::printf("identity error %.3g N m of %.3g (2 ms: %.3g); residual %.3g N m\n", r1.worst_identity, r1.scale,
+              r2.worst_identity, r1.worst_r);
 }
 
 TEST(ObserverParams, RejectsBadGainsAndPeriods) {

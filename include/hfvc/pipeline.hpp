@@ -282,6 +282,7 @@ class Pipeline {
   PipelineOutput out_;
   ControlReference ref_;  ///< the reference after the F_d cap
   Eigen::VectorXd tau_in_, beta_, g_used_, q_hold_, acc_, tau_applied_prev_;
+  Eigen::VectorXd cdq_delayed_;  ///< C(q_{k-1}, dq_c) dq_c, for the central-difference residual
   Eigen::VectorXd g_residual_;  ///< g_used + dg(q) - dg(q0): the residual's gravity
   Eigen::VectorXd q_brake_;     ///< the brake's target: where the stop came to rest [rad]
   Eigen::VectorXd brake_lead_;  ///< (damping - brake_gain) / stiffness per joint, >= 0 by the rule [s]

@@ -418,6 +418,13 @@ void bindModel(nb::module_& m) {
         requireData(*model, d);
         const Vec qv = vecArg("q", q, model->n()), dqv = vecArg("dq", dq, model->n());
         computeDynamics(*model, d, qv, dqv);
+        // finite but absurd states (|dq| ~ 1e155 squares past the double range) overflow
+        if (!d.M.allFinite() || !d.Cdq.allFinite() || !d.CTdq.allFinite() || !d.g.allFinite() || !d.p.allFinite()) {
+          d.kinematics_ready = false;
+          argError("compute_dynamics: the dynamics overflow at this state (max |q| = " +
+                   detail::str(qv.cwiseAbs().maxCoeff()) + " rad, max |dq| = " + detail::str(dqv.cwiseAbs().maxCoeff()) +
+                   " rad/s): give a physical q and dq");
+        }
       },
       "model"_a, "data"_a, "q"_a, "dq"_a, "M, C, g, C dq, C^T dq, p at (q [rad], dq [rad/s]) into data.");
   m.def(
@@ -427,7 +434,13 @@ void bindModel(nb::module_& m) {
         requireLink("link", link, model->n());
         const ContactPoint c{link, vecArg("p_link", p_link, 3)};
         model->validateContact(c, 1.0);
+        if (!d.kinematics_ready)
+          argError("compute_contact_kinematics: call compute_dynamics(model, data, q, dq) first: it computes the "
+                   "kinematics this reads");
         computeContactKinematics(*model, d, c);
+        if (!d.J_c.allFinite() || !d.x_c.allFinite() || !d.xdot_c.allFinite() || !d.dJc_dq.allFinite())
+          argError("compute_contact_kinematics: the point's velocity or acceleration overflows at the state of "
+                   "compute_dynamics: give it a physical q and dq");
       },
       "model"_a, "data"_a, "link"_a, "p_link"_a, "x_c, xdot_c, J_c, J_c' dq of a point of link k (1..n), after compute_dynamics.");
   m.def(
@@ -676,6 +689,13 @@ void bindSupervisor(nb::module_& m) {
                                           {"joint_margin", joint_margin}, {"joint_speed_ratio", joint_speed_ratio},
                                           {"contact_age", contact_age}})
               finiteArg(name, x);
+            // the physical ranges (a negative speed or singular value is a caller's bug, not an input)
+            if (rank < 0 || rank > 3)
+              argError("rank: must be an integer in [0, 3] (got " + std::to_string(rank) + ")");
+            for (const auto& [name, x] : {std::pair{"force", force}, {"F_d", F_d}, {"sigma_min", sigma_min},
+                                          {"contact_speed", contact_speed}, {"joint_speed", joint_speed},
+                                          {"joint_speed_ratio", joint_speed_ratio}, {"contact_age", contact_age}})
+              if (x < 0.0) argError(std::string(name) + ": must be >= 0 (got " + detail::str(x) + ")");
             // in this order: the mode first, then the stop reason the same step set
             const std::string mode = toString(s.sup.step(s.state, in));
             const std::string reason = toString(s.state.stop_reason);
@@ -800,7 +820,13 @@ void bindScenario(nb::module_& m) {
             const Vec xv = vecArg("x", x, 3), xdv = vecArg("xd", xd, 3);
             if (!std::isfinite(t) || !xv.allFinite() || !xdv.allFinite())
               argError("HumanPartner.force: t, x and xd must be finite");
-            return Eigen::Vector3d(h.force(t, Eigen::Vector3d(xv), Eigen::Vector3d(xdv)));
+            const Eigen::Vector3d f = h.force(t, Eigen::Vector3d(xv), Eigen::Vector3d(xdv));
+            // finite but absurd inputs (|x| ~ 1e308 times the stiffness) overflow
+            if (!f.allFinite())
+              argError("HumanPartner.force: the force overflows at t = " + detail::str(t) + " s, max |x| = " +
+                       detail::str(xv.cwiseAbs().maxCoeff()) + " m, max |xd| = " + detail::str(xdv.cwiseAbs().maxCoeff()) +
+                       " m/s: give a physical time and point");
+            return f;
           },
           "t"_a, "x"_a, "xd"_a,
           "force on the robot [N, world] at time t [s] (non-decreasing) for the point at x [m] moving at xd [m/s]")

@@ -17,12 +17,6 @@ constexpr int kMaxRefineIterations = 12;
 constexpr int kMaxSeeds = 3;  ///< grid candidates refined as starting points
 constexpr Eigen::Index kUnderdeterminedLinks = 3;  ///< links 1..3: at most 3 equations for a push's 5 unknowns
 
-Eigen::Matrix3d skew(const Eigen::Vector3d& p) {
-  Eigen::Matrix3d S;
-  S << 0, -p.z(), p.y(), p.z(), 0, -p.x(), -p.y(), p.x(), 0;
-  return S;
-}
-
 }  // namespace
 
 const char* localizationStatusName(LocalizationStatus s) {

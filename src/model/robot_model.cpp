@@ -251,6 +251,7 @@ void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<
   }
   // (after the copy: the gravity pass overwrites a_gf)
   if (request.gravity) data.g = pinocchio::computeGeneralizedGravity(pm, pd, q);
+  data.kinematics_ready = true;
 }
 
 void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
@@ -259,6 +260,13 @@ void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<
   data.C = data.pin.C;
   data.Cdq.noalias() = data.C * dq;
   data.CTdq.noalias() = data.C.transpose() * dq;
+}
+
+void computeCoriolisProduct(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+                            const Eigen::Ref<const Eigen::VectorXd>& dq, Eigen::Ref<Eigen::VectorXd> Cdq) {
+  assert(q.size() == model.n() && dq.size() == model.n() && Cdq.size() == model.n());
+  Cdq = pinocchio::rnea(model.pinocchioNoGravity(), data.pin, q, dq, data.zero_n);
+  data.kinematics_ready = false;
 }
 
 void computeLoadGravityRegressor(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q) {
@@ -274,6 +282,7 @@ void computeContactKinematics(const RobotModel& model, RobotData& data, const Co
   pinocchio::Data& pd = data.pin;
   const auto joint = static_cast<pinocchio::JointIndex>(c.link);
   const pinocchio::SE3 placement(Eigen::Matrix3d::Identity(), c.p_link);
+  assert(data.kinematics_ready && "computeContactKinematics needs computeDynamics first");
 
   data.x_c = pd.oMi[joint].act(c.p_link);
   data.J6_work.setZero();

@@ -49,7 +49,7 @@ ResidualObserverState ResidualObserver::makeState() const {
   s.r = s.r_raw = s.bias = s.p_prev = s.beta_prev = s.beta_prev2 = s.delta = s.tare_sum = Eigen::VectorXd::Zero(n_);
   DelayedSample& d = s.delayed;
   d.q1 = d.q2 = d.tau1 = d.g1 = d.dq_c = d.p = d.beta = Eigen::VectorXd::Zero(n_);
-  d.M1 = Eigen::MatrixXd::Zero(n_, n_);
+  d.M1 = d.M2 = Eigen::MatrixXd::Zero(n_, n_);
   return s;
 }
 
@@ -132,7 +132,7 @@ bool ResidualObserver::delayedPoint(ResidualObserverState& s, const Eigen::Ref<c
 bool ResidualObserver::updateDelayed(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q,
                                      const Eigen::MatrixXd& M, const Eigen::Ref<const Eigen::VectorXd>& tau,
                                      const Eigen::Ref<const Eigen::VectorXd>& g,
-                                     const Eigen::Ref<const Eigen::VectorXd>& CTdq_delayed) const {
+                                     const Eigen::Ref<const Eigen::VectorXd>& Cdq_delayed) const {
   DelayedSample& d = s.delayed;
   if (q.size() != n_ || M.rows() != n_ || M.cols() != n_ || tau.size() != n_ || g.size() != n_) {
     clear(s);
@@ -141,15 +141,26 @@ bool ResidualObserver::updateDelayed(ResidualObserverState& s, const Eigen::Ref<
   bool ok = true;
   // Sample k-1, with the lag-free central difference (q_k - q_{k-2}) / 2dt, paired with the
   // torque that acted over (t_{k-2}, t_{k-1}] and the gravity at q_{k-1}. M(q_{k-1}) is the
-  // previous call's; only the Coriolis terms need the new velocity (the caller's CTdq_delayed).
+  // previous call's; only the Coriolis terms need the new velocity (the caller's Cdq_delayed).
+  // C^T dq_c = M' dq_c - C dq_c (M' = C + C^T), M' by the central difference of M over the
+  // samples of dq_c: (M(q_k) - M(q_{k-2})) / 2dt.
+  if (d.count >= 2 && (Cdq_delayed.size() != n_ || !Cdq_delayed.allFinite())) {
+    clear(s);
+    return false;
+  }
   if (d.count >= 2) {
     d.p.noalias() = d.M1 * d.dq_c;
-    d.beta = CTdq_delayed - d.g1;
+    d.M2 = M - d.M2;  // (the old M(q_{k-2}) is not needed after this)
+    d.beta.noalias() = d.M2 * d.dq_c;
+    d.beta *= 1.0 / (2.0 * dt_);
+    d.beta -= Cdq_delayed;
+    d.beta -= d.g1;
     subtractFriction(d.dq_c, d.beta);
     ok = update(s, d.p, d.tau1, d.beta);
   }
   d.q2 = d.q1;
   d.q1 = q;
+  d.M2 = d.M1;
   d.M1 = M;
   d.tau1 = tau;
   d.g1 = g;

@@ -70,6 +70,10 @@ void NpyLogWriter::begin(const std::vector<std::string>& names) {
   rows_ = 0;
   f_ = std::fopen(path_.c_str(), "wb");
   if (!f_) throw std::runtime_error("log: cannot write '" + path_ + "'");
+  // stdio's default (the file system's block, 4 KiB) made a write(2) every ~6 rows: 7 % of a
+  // run of experiment 2 was in the kernel's write path (docs/performance.md)
+  buffer_.resize(std::size_t{1} << 20);
+  std::setvbuf(f_, buffer_.data(), _IOFBF, buffer_.size());
   const std::string h = header(0);
   ok_ = std::fwrite(h.data(), 1, h.size(), f_) == h.size();
 }

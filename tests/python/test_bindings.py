@@ -77,6 +77,19 @@ def test_bad_input_raises_value_error_naming_it():
         pipe.update(np.zeros(6), np.zeros(7), np.zeros(7), np.zeros(7))
     with pytest.raises(ValueError, match=r"^link: must be in \[1, 7\]"):
         hfvc.compute_contact_kinematics(model, hfvc.RobotData(model), 9, np.zeros(3))
+    # the call order: the contact kinematics reads the state compute_dynamics left
+    fresh = hfvc.RobotData(model)
+    with pytest.raises(ValueError, match=r"^compute_contact_kinematics: call compute_dynamics\(model, data, q, dq\) first"):
+        hfvc.compute_contact_kinematics(model, fresh, 6, np.array([0.0, -0.065, 0.04]))
+    # a finite but absurd velocity overflows the dynamics: an error, not NaNs in data
+    with pytest.raises(ValueError, match=r"^compute_dynamics: the dynamics overflow at this state \(max \|q\| = .* max \|dq\| = 1e\+155 rad/s\)"):
+        hfvc.compute_dynamics(model, fresh, Q0, np.full(7, 1e155))
+    with pytest.raises(ValueError, match=r"^compute_contact_kinematics: call compute_dynamics"):
+        hfvc.compute_contact_kinematics(model, fresh, 6, np.array([0.0, -0.065, 0.04]))
+    # (straight up, the same velocity gives finite joint terms, but the point's acceleration overflows)
+    hfvc.compute_dynamics(model, fresh, np.zeros(7), np.full(7, 1e155))
+    with pytest.raises(ValueError, match=r"^compute_contact_kinematics: the point's velocity or acceleration overflows"):
+        hfvc.compute_contact_kinematics(model, fresh, 6, np.array([0.0, -0.065, 0.04]))
     # a NaN is not an exception: the pipeline goes to its fault state, with a zero torque
     out = pipe.update(np.full(7, np.nan), np.zeros(7), np.zeros(7), np.zeros(7))
     assert out.mode == "fault" and not np.any(out.tau)
@@ -261,6 +274,16 @@ def test_python_parameter_mistakes_are_errors_not_silent():
             make()
     with pytest.raises(ValueError, match=r"^reason: must be one of released"):
         hfvc.Supervisor(dt=1e-3).stop("none")
+    # the supervisor's inputs have physical ranges: a negative rank, singular value or speed is refused
+    sup = hfvc.Supervisor(dt=1e-3)
+    for kw, msg in (({"rank": -1}, r"^rank: must be an integer in \[0, 3\] \(got -1\)"),
+                    ({"rank": 4}, r"^rank: must be an integer in \[0, 3\] \(got 4\)"),
+                    ({"sigma_min": -0.1}, r"^sigma_min: must be >= 0 \(got -0.1\)"),
+                    ({"force": -2.0}, r"^force: must be >= 0 \(got -2\)"),
+                    ({"contact_age": -1.0}, r"^contact_age: must be >= 0")):
+        with pytest.raises(ValueError, match=msg):
+            sup.step(force=kw.pop("force", 12.0), **kw)
+    assert sup.mode == "idle"
 
 
 def test_set_takes_a_section_and_names_a_section_given_as_a_value(tmp_path):
@@ -316,3 +339,18 @@ def test_the_gravity_fit_is_reported_and_a_configuration_it_cannot_serve_is_refu
                                          r"the command: observer\.use_robot_gravity and robot_compensates_gravity both "
                                          r"true or both false \(got false and true\)"):
         hfvc.Pipeline(model, p, dt=1e-3)
+
+
+def test_the_human_partner_refuses_a_force_that_overflows():
+    h = hfvc.HumanPartner(hfvc.load(EXP1))
+    x0 = np.array([0.4, 0.0, 0.6])
+    h.reset(x0)
+    assert np.all(np.isfinite(h.force(0.5, x0, np.zeros(3))))
+    with pytest.raises(ValueError, match=r"^HumanPartner\.force: the force overflows at t = 0\.6 s, max \|x\| = 1e\+308 m"):
+        h.force(0.6, np.full(3, -1e308), np.zeros(3))  # (into the hand: +1e308 is away from it, no force)
+    with pytest.raises(ValueError, match=r"^HumanPartner\.force: the force overflows at t = 1e\+308 s"):
+        h.force(1e308, x0, np.zeros(3))
+    with pytest.raises(ValueError, match=r"^x: must be finite \(got nan at flat index 0\)"):
+        h.force(0.7, np.full(3, np.nan), np.zeros(3))
+    with pytest.raises(ValueError, match=r"^HumanPartner\.force: t, x and xd must be finite"):
+        h.force(np.inf, x0, np.zeros(3))

@@ -162,3 +162,25 @@ def test_a_log_that_would_not_fit_on_the_disk_is_refused_before_the_run(home):
         assert list(small.iterdir()) == []
     finally:
         subprocess.run(["umount", str(small)])
+
+
+def cli(*args):
+    return subprocess.run([CLI, *args], capture_output=True, text=True)
+
+
+@pytest.mark.parametrize("flag", ["--help", "-h", "help"])
+def test_help_prints_the_usage_and_succeeds(flag):
+    p = cli(flag)
+    assert p.returncode == 0 and p.stdout.startswith("usage: hfvc run") and p.stderr == "", (p.returncode, p.stderr)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["runn", EXP1], "unknown command 'runn'"),
+    (["validate", EXP1, "--out", "somewhere"], "validate takes a scenario and --set only"),
+    (["validate", EXP1, "--no-plots"], "validate takes a scenario and --set only"),
+    (["params", EXP1], "params takes no arguments"),
+])
+def test_options_of_another_command_are_refused_not_ignored(home, args, message):
+    p = cli(*args)
+    assert p.returncode == 2 and message in p.stderr and "usage:" in p.stderr, p.stderr
+    assert not (Path.cwd() / "somewhere").exists()

@@ -114,6 +114,9 @@ struct RobotData {
                                        ///< (request.coriolis_matrix; also computeCoriolis)
   Eigen::VectorXd CTdq;                ///< C^T dq [N m], for the residual (as C)
   Eigen::VectorXd g;                   ///< n gravity torques [N m] (request.gravity)
+  /// Pinocchio's kinematics block holds the state of the last computeDynamics call, which
+  /// computeContactKinematics reads (computeCoriolisProduct clears it: it leaves another state).
+  bool kinematics_ready = false;
 
   // ---- filled by computeContactKinematics(contact), after computeDynamics ----
   Eigen::Vector3d x_c = Eigen::Vector3d::Zero();       ///< contact point, world [m]
@@ -150,10 +153,16 @@ void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<
 
 /// Fills only C, C dq and C^T dq at (q [rad], dq [rad/s]), one Pinocchio pass; M, p, g and the
 /// kinematics block are left as they were. For the velocity-dependent terms at a second
-/// velocity where M(q) is already known (the pipeline's central-difference residual).
-/// computeDynamics calls it. Does not allocate.
+/// velocity where M(q) is already known. computeDynamics calls it. Does not allocate.
 void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                      const Eigen::Ref<const Eigen::VectorXd>& dq);
+
+/// C dq alone at (q [rad], dq [rad/s]) into Cdq [N m]: RNEA on the gravity-free model with
+/// ddq = 0, about half the cost of computeCoriolis' matrix. Leaves RobotData's fields alone but
+/// overwrites Pinocchio's kinematics workspace, so call it before the cycle's computeDynamics
+/// (the central-difference residual's C dq at sample k-1). Does not allocate.
+void computeCoriolisProduct(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+                            const Eigen::Ref<const Eigen::VectorXd>& dq, Eigen::Ref<Eigen::VectorXd> Cdq);
 
 /// Fills Y_load at q [rad]: the columns of Pinocchio's joint-torque regressor, at zero velocity
 /// and acceleration, for the mass and the first mass moment of the last link's body. Uses its own
@@ -163,7 +172,8 @@ void computeLoadGravityRegressor(const RobotModel& model, RobotData& data, const
 
 /// Fills x_c, xdot_c, J_c and J_c' dq for the point `c`, at the state of the last
 /// computeDynamics call. The last n-k columns of J_c are zero. Does not allocate.
-/// Precondition: 1 <= c.link <= n (checked by RobotModel::validateContact at the boundary).
+/// Preconditions: 1 <= c.link <= n (checked by RobotModel::validateContact at the boundary) and
+/// data.kinematics_ready (checked in debug builds, and by the Python binding).
 void computeContactKinematics(const RobotModel& model, RobotData& data, const ContactPoint& c);
 
 }  // namespace hfvc

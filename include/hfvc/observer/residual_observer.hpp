@@ -25,9 +25,12 @@
 // See docs/method.md for which bias this removes.
 //
 // Central-difference momentum (ObserverVelocity::kCentralDifference, docs/method.md#residual):
-// the state keeps sample k-1 (q, M, torque, gravity) and q_{k-2}; the caller computes
-// C^T dq at (q_{k-1}, (q_k - q_{k-2}) / 2dt) between delayedPoint() and updateDelayed(), and the
-// residual runs one sample late with a lag-free velocity.
+// the state keeps sample k-1 (q, M, torque, gravity) and q_{k-2}, M(q_{k-2}); the caller
+// computes C dq at (q_{k-1}, dq_c = (q_k - q_{k-2}) / 2dt) between delayedPoint() and
+// updateDelayed(), and the residual runs one sample late with a lag-free velocity. C^T dq_c
+// comes from the Christoffel identity M' = C + C^T: M' dq_c - C dq_c, with
+// M' = (M(q_k) - M(q_{k-2})) / 2dt, the central difference over the same samples as dq_c
+// (second order: 2.5e-5 N m of 3.3 N m at 1 kHz in tests/test_observer.cpp).
 #pragma once
 
 #include "hfvc/common/params.hpp"
@@ -121,10 +124,10 @@ struct ResidualObserverParams {
 /// Sample k-1 of the central-difference residual, and q_{k-2} (ObserverVelocity::kCentralDifference).
 struct DelayedSample {
   Eigen::VectorXd q1, q2;   ///< q_{k-1}, q_{k-2} [rad]
-  Eigen::MatrixXd M1;       ///< M(q_{k-1})
+  Eigen::MatrixXd M1, M2;   ///< M(q_{k-1}), M(q_{k-2})
   Eigen::VectorXd tau1, g1; ///< torque over (t_{k-2}, t_{k-1}], gravity at q_{k-1} [N m]
   Eigen::VectorXd dq_c;     ///< (q_k - q_{k-2}) / 2dt [rad/s], written by delayedPoint()
-  Eigen::VectorXd p, beta;  ///< workspace: M1 dq_c, C^T dq - g1
+  Eigen::VectorXd p, beta;  ///< workspace: M1 dq_c, C^T dq_c - g1
   int count = 0;            ///< samples held (0..2)
 };
 
@@ -177,14 +180,16 @@ class ResidualObserver {
               const Eigen::Ref<const Eigen::VectorXd>& tau, const Eigen::Ref<const Eigen::VectorXd>& beta) const;
 
   /// Central difference, step 1 of 2, with q_k: true once two earlier samples are held; then
-  /// s.delayed.q1 and s.delayed.dq_c are the point at which the caller computes C^T dq.
+  /// s.delayed.q1 and s.delayed.dq_c are the point at which the caller computes C dq
+  /// (computeCoriolisProduct).
   bool delayedPoint(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const;
-  /// Step 2: updates the residual at sample k-1 (if delayedPoint() was true) with CTdq_delayed
-  /// = C^T dq at that point, and stores sample k (q, M, tau over (t_{k-1}, t_k], gravity g).
+  /// Step 2: updates the residual at sample k-1 (if delayedPoint() was true) with Cdq_delayed
+  /// = C(q_{k-1}, dq_c) dq_c, and stores sample k (q, M = M(q_k), tau over (t_{k-1}, t_k],
+  /// gravity g). C^T dq_c = (M - M(q_{k-2})) dq_c / 2dt - Cdq_delayed (see the file comment).
   /// Returns false if the update refused its sample (as update()). No allocation.
   bool updateDelayed(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::MatrixXd& M,
                      const Eigen::Ref<const Eigen::VectorXd>& tau, const Eigen::Ref<const Eigen::VectorXd>& g,
-                     const Eigen::Ref<const Eigen::VectorXd>& CTdq_delayed) const;
+                     const Eigen::Ref<const Eigen::VectorXd>& Cdq_delayed) const;
 
   /// beta -= tau_f(dq), the friction model (FrictionModelParams); a no-op when it is all zero.
   /// Sizes must be n (the caller's). No allocation.

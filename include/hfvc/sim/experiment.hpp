@@ -59,6 +59,7 @@ class NpyLogWriter : public LogSink {
   std::string header(std::uint64_t rows) const;
   std::string path_;
   std::vector<std::string> names_;
+  std::vector<char> buffer_;  ///< the stream's buffer (1 MiB: one write(2) per ~1600 rows)
   std::FILE* f_ = nullptr;
   std::uint64_t rows_ = 0;
   bool ok_ = true;
