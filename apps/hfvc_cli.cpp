@@ -20,6 +20,7 @@
 #include "hfvc/sim/result_dir.hpp"
 
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -225,8 +226,11 @@ int main(int argc, char** argv) {
               << " (run scripts/setup.sh)\n";
     return 1;
   }
-  if (argc == 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h" || std::string(argv[1]) == "help"))
-    return usage(std::cout, 0);
+  // help, asked for anywhere (`hfvc run --help`, `hfvc help run`): the usage on stdout, success
+  for (int i = 1; i < argc; ++i) {
+    const std::string s = argv[i];
+    if (s == "--help" || s == "-h" || (i == 1 && s == "help")) return usage(std::cout, 0);
+  }
   Args a;
   if (!parse(argc, argv, a)) return usage();
   if (a.cmd != "run" && a.cmd != "validate" && a.cmd != "render" && a.cmd != "params") {
@@ -312,6 +316,12 @@ int main(int argc, char** argv) {
     std::cout << s.name << ": simulated " << s.duration << " s in " << r.wall_time << " s ("
               << s.duration / r.wall_time << "x real time); results in " << out->target().string() << "\n";
     for (const auto& [k, m] : r.metrics) std::cout << "  " << k << " = " << m.value << " " << m.unit << "\n";
+    // the window metrics are nan when nothing was logged in their window: say why, once
+    if (const auto w = r.metrics.find("window_samples"); w != r.metrics.end() && w->second.value == 0.0)
+      std::cout << "  (the window metrics are nan: no sample from engagement + 1 s to the extra push"
+                << (std::isnan(r.metrics.count("engage_delay") ? r.metrics.at("engage_delay").value : 0.0)
+                        ? "; the arm never engaged)\n"
+                        : "; the run is too short for it)\n");
   } catch (const std::exception& e) {
     std::cerr << "hfvc: run failed: " << e.what() << "\n";
     return 1;  // ~ResultDir removes the temporary folder; DIR is as it was

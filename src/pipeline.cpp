@@ -172,7 +172,7 @@ void Pipeline::updateResidual(const Measurements& meas) noexcept {
   else
     tau_in_ = tau_applied_prev_;
   if (central) {
-    observer_.updateDelayed(obs_state_, q, data_.M, tau_in_, g_residual_, cdq_delayed_);
+    observer_.updateCentral(obs_state_, q, data_.M, tau_in_, g_residual_, cdq_delayed_);
   } else {
     beta_ = data_.CTdq - g_residual_;
     observer_.subtractFriction(meas.dq, beta_);

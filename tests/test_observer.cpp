@@ -289,60 +289,78 @@ TEST_F(ObserverTest, TheFrictionModelRemovesTheJointFrictionFromTheResidual) {
 // (joint speeds up to ~2 rad/s) the two agree to second order in dt, and the residual without
 // contact stays at the quadrature error's level.
 struct CentralRun {
-  double worst_identity = 0.0;  ///< max_k |C^T dq_c (identity) - C^T dq_c (matrix)|_inf [N m]
+  double worst_identity = 0.0;  ///< max_k |observer's C^T dq_c - the matrix's C^T dq_c|_inf [N m]
   double scale = 0.0;           ///< max_k |C^T dq_c (matrix)|_inf [N m]
-  double worst_r = 0.0;         ///< max_k |r|_inf, no contact [N m]
+  double worst_r = 0.0;         ///< max_k |r|_inf, no contact [N m] (after a refusal: from 3 samples on)
+  int refused = 0;              ///< samples the observer refused
 };
 
-TEST_F(ObserverTest, TheCentralDifferenceResidualsCoriolisTermIsSecondOrderAndMatchesTheMatrix) {
-  auto run = [&](double dt) {
-    ResidualObserverParams p = gains(Eigen::VectorXd::Constant(7, 50.0));
-    p.velocity = ObserverVelocity::kCentralDifference;
-    const ResidualObserver obs(7, p, dt);
-    auto s = obs.makeState();
-    RobotData side(model);  // the matrix reference, in its own workspace
-    Eigen::VectorXd cdq(7), M2dq(7);
-    Eigen::MatrixXd M_prev2 = Eigen::MatrixXd::Zero(7, 7), M_prev = M_prev2;
-    plant.q = q0;
-    plant.dq.setZero();
-    Eigen::VectorXd tau = Eigen::VectorXd::Zero(7);
-    CentralRun out;
-    const int steps = static_cast<int>(std::lround(10.0 / dt));
-    for (int k = 0; k <= steps; ++k) {
-      if (k > 0) {
-        tau = trackingTorque((k - 1) * dt);
-        plant.step(tau, dt, 4);
-      }
-      const bool delayed = obs.delayedPoint(s, plant.q);
-      if (delayed) {
-        computeCoriolisProduct(model, data, s.delayed.q1, s.delayed.dq_c, cdq);
-        computeCoriolis(model, side, s.delayed.q1, s.delayed.dq_c);
-      }
-      computeDynamics(model, data, plant.q, plant.dq);
-      if (delayed) {
-        const Eigen::VectorXd identity = (data.M - M_prev2) * s.delayed.dq_c / (2.0 * dt) - cdq;
-        out.worst_identity = std::max(out.worst_identity, (identity - side.CTdq).cwiseAbs().maxCoeff());
-        out.scale = std::max(out.scale, side.CTdq.cwiseAbs().maxCoeff());
-      }
-      M_prev2 = M_prev;
-      M_prev = data.M;
-      // tau over (t_{k-1}, t_k]; gravity at q_k
-      EXPECT_TRUE(obs.updateDelayed(s, plant.q, data.M, tau, data.g, cdq));
-      if (k > 2) out.worst_r = std::max(out.worst_r, s.r.cwiseAbs().maxCoeff());
+// 10 s of the excited motion through the central-difference observer. The observer's own
+// beta = C^T dq_c - g(q_{k-1}) (its friction model is zero) is compared with Pinocchio's Coriolis
+// matrix at the same point. nan_at >= 0: that sample's torque is NaN (the observer refuses it,
+// clears, and restarts).
+CentralRun runCentral(ObserverTest& f, double dt, int nan_at = -1) {
+  ResidualObserverParams p = gains(Eigen::VectorXd::Constant(7, 50.0));
+  p.velocity = ObserverVelocity::kCentralDifference;
+  const ResidualObserver obs(7, p, dt);
+  auto s = obs.makeState();
+  RobotData side(f.model);  // the matrix reference, in its own workspace
+  Eigen::VectorXd cdq(7), g_prev = Eigen::VectorXd::Zero(7), tau_in(7);
+  f.plant.q = f.q0;
+  f.plant.dq.setZero();
+  Eigen::VectorXd tau = Eigen::VectorXd::Zero(7);
+  CentralRun out;
+  int since_refusal = 1000;
+  const int steps = static_cast<int>(std::lround(10.0 / dt));
+  for (int k = 0; k <= steps; ++k) {
+    if (k > 0) {
+      tau = f.trackingTorque((k - 1) * dt);
+      f.plant.step(tau, dt, 4);
     }
-    return out;
-  };
-  const CentralRun r1 = run(1e-3), r2 = run(2e-3);
+    const bool delayed = obs.delayedPoint(s, f.plant.q);
+    if (delayed) {
+      computeCoriolisProduct(f.model, f.data, s.delayed.q1, s.delayed.dq_c, cdq);
+      computeCoriolis(f.model, side, s.delayed.q1, s.delayed.dq_c);
+    }
+    computeDynamics(f.model, f.data, f.plant.q, f.plant.dq);
+    tau_in = tau;  // tau over (t_{k-1}, t_k]; gravity at q_k
+    if (k == nan_at) tau_in[2] = NAN;
+    if (!obs.updateCentral(s, f.plant.q, f.data.M, tau_in, f.data.g, cdq)) {
+      ++out.refused;
+      since_refusal = 0;
+    } else if (delayed && since_refusal > 2) {  // the update ran at k-1 with the observer's beta
+      out.worst_identity = std::max(out.worst_identity, (s.delayed.beta + g_prev - side.CTdq).cwiseAbs().maxCoeff());
+      out.scale = std::max(out.scale, side.CTdq.cwiseAbs().maxCoeff());
+    }
+    ++since_refusal;
+    g_prev = f.data.g;
+    if (k > 2 && since_refusal > 3) out.worst_r = std::max(out.worst_r, s.r.cwiseAbs().maxCoeff());
+  }
+  return out;
+}
+
+TEST_F(ObserverTest, TheCentralDifferenceResidualsCoriolisTermIsSecondOrderAndMatchesTheMatrix) {
+  const CentralRun r1 = runCentral(*this, 1e-3), r2 = runCentral(*this, 2e-3);
+  EXPECT_EQ(r1.refused, 0);
   EXPECT_GT(r1.scale, 1.0) << "the motion is not excited enough to test anything";
+  // measured 2.5e-5 N m of 3.3 N m (8e-6 relative); the bound leaves 13x for other machines' rounding
   EXPECT_LT(r1.worst_identity, 1e-4 * r1.scale) << "1 kHz: " << r1.worst_identity << " of " << r1.scale << " N m";
   EXPECT_NEAR(r2.worst_identity / r1.worst_identity, 4.0, 0.8)
       << "e(2 ms) = " << r2.worst_identity << ", e(1 ms) = " << r1.worst_identity;
-  EXPECT_LT(r1.worst_r, 1e-3) << "max |r_i| over 10 s at 1 kHz, no contact [N m]";
+  // measured 1.35e-4 N m (the quadrature's and the central difference's O(dt^2))
+  EXPECT_LT(r1.worst_r, 5e-4) << "max |r_i| over 10 s at 1 kHz, no contact [N m]";
   RecordProperty("central_identity_error_1kHz_Nm", std::to_string(r1.worst_identity));
   RecordProperty("central_identity_scale_Nm", std::to_string(r1.scale));
   RecordProperty("central_residual_1kHz_Nm", std::to_string(r1.worst_r));
-  std::printf("identity error %.3g N m of %.3g (2 ms: %.3g); residual %.3g N m\n", r1.worst_identity, r1.scale,
-              r2.worst_identity, r1.worst_r);
+}
+
+// A refused sample (a NaN torque at 5 s, mid-motion) clears the central-difference history; the
+// residual restarts from the next samples and stays at the quadrature level, as before it.
+TEST_F(ObserverTest, TheCentralDifferenceResidualRestartsCleanlyAfterARefusedSample) {
+  const CentralRun clean = runCentral(*this, 1e-3), broken = runCentral(*this, 1e-3, 5000);
+  EXPECT_EQ(broken.refused, 1);
+  EXPECT_LT(broken.worst_identity, 1e-4 * broken.scale);
+  EXPECT_LT(broken.worst_r, 5e-4) << "clean run: " << clean.worst_r << " N m";
 }
 
 TEST(ObserverParams, RejectsBadGainsAndPeriods) {

@@ -696,6 +696,7 @@ void bindSupervisor(nb::module_& m) {
                                           {"contact_speed", contact_speed}, {"joint_speed", joint_speed},
                                           {"joint_speed_ratio", joint_speed_ratio}, {"contact_age", contact_age}})
               if (x < 0.0) argError(std::string(name) + ": must be >= 0 (got " + detail::str(x) + ")");
+            if (!(F_d > 0.0)) argError("F_d: must be > 0 N (got " + detail::str(F_d) + ")");
             // in this order: the mode first, then the stop reason the same step set
             const std::string mode = toString(s.sup.step(s.state, in));
             const std::string reason = toString(s.state.stop_reason);
@@ -820,12 +821,15 @@ void bindScenario(nb::module_& m) {
             const Vec xv = vecArg("x", x, 3), xdv = vecArg("xd", xd, 3);
             if (!std::isfinite(t) || !xv.allFinite() || !xdv.allFinite())
               argError("HumanPartner.force: t, x and xd must be finite");
-            const Eigen::Vector3d f = h.force(t, Eigen::Vector3d(xv), Eigen::Vector3d(xdv));
+            // on a copy: force() advances the hand's state, which a refused call must leave as it was
+            sim::HumanPartner next = h;
+            const Eigen::Vector3d f = next.force(t, Eigen::Vector3d(xv), Eigen::Vector3d(xdv));
             // finite but absurd inputs (|x| ~ 1e308 times the stiffness) overflow
             if (!f.allFinite())
               argError("HumanPartner.force: the force overflows at t = " + detail::str(t) + " s, max |x| = " +
                        detail::str(xv.cwiseAbs().maxCoeff()) + " m, max |xd| = " + detail::str(xdv.cwiseAbs().maxCoeff()) +
                        " m/s: give a physical time and point");
+            h = next;
             return f;
           },
           "t"_a, "x"_a, "xd"_a,

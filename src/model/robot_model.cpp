@@ -257,6 +257,7 @@ void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<
 void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                      const Eigen::Ref<const Eigen::VectorXd>& dq) {
   pinocchio::computeCoriolisMatrix(model.pinocchio(), data.pin, q, dq);
+  data.kinematics_ready = false;  // its forward pass rewrote the placements and velocities at (q, dq)
   data.C = data.pin.C;
   data.Cdq.noalias() = data.C * dq;
   data.CTdq.noalias() = data.C.transpose() * dq;

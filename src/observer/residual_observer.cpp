@@ -129,7 +129,7 @@ bool ResidualObserver::delayedPoint(ResidualObserverState& s, const Eigen::Ref<c
   return true;
 }
 
-bool ResidualObserver::updateDelayed(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q,
+bool ResidualObserver::updateCentral(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q,
                                      const Eigen::MatrixXd& M, const Eigen::Ref<const Eigen::VectorXd>& tau,
                                      const Eigen::Ref<const Eigen::VectorXd>& g,
                                      const Eigen::Ref<const Eigen::VectorXd>& Cdq_delayed) const {

@@ -68,9 +68,13 @@ void NpyLogWriter::begin(const std::vector<std::string>& names) {
   if (*reinterpret_cast<const unsigned char*>(&probe) != 1) throw std::runtime_error("log: .npy needs a little-endian host");
   names_ = names;
   rows_ = 0;
+  if (f_) {  // begun again without end(): that log is abandoned (and its stream off the buffer first)
+    std::fclose(f_);
+    f_ = nullptr;
+  }
   f_ = std::fopen(path_.c_str(), "wb");
   if (!f_) throw std::runtime_error("log: cannot write '" + path_ + "'");
-  // stdio's default (the file system's block, 4 KiB) made a write(2) every ~6 rows: 7 % of a
+  // stdio's default (the file system's block, 4 KiB) made a write(2) every ~5 rows: 7 % of a
   // run of experiment 2 was in the kernel's write path (docs/performance.md)
   buffer_.resize(std::size_t{1} << 20);
   std::setvbuf(f_, buffer_.data(), _IOFBF, buffer_.size());

@@ -280,7 +280,8 @@ def test_python_parameter_mistakes_are_errors_not_silent():
                     ({"rank": 4}, r"^rank: must be an integer in \[0, 3\] \(got 4\)"),
                     ({"sigma_min": -0.1}, r"^sigma_min: must be >= 0 \(got -0.1\)"),
                     ({"force": -2.0}, r"^force: must be >= 0 \(got -2\)"),
-                    ({"contact_age": -1.0}, r"^contact_age: must be >= 0")):
+                    ({"contact_age": -1.0}, r"^contact_age: must be >= 0"),
+                    ({"F_d": 0.0}, r"^F_d: must be > 0 N \(got 0\)")):
         with pytest.raises(ValueError, match=msg):
             sup.step(force=kw.pop("force", 12.0), **kw)
     assert sup.mode == "idle"
@@ -350,6 +351,12 @@ def test_the_human_partner_refuses_a_force_that_overflows():
         h.force(0.6, np.full(3, -1e308), np.zeros(3))  # (into the hand: +1e308 is away from it, no force)
     with pytest.raises(ValueError, match=r"^HumanPartner\.force: the force overflows at t = 1e\+308 s"):
         h.force(1e308, x0, np.zeros(3))
+    # the refused calls left the partner as it was: it goes on as one that never saw them
+    twin = hfvc.HumanPartner(hfvc.load(EXP1))
+    twin.reset(x0)
+    twin.force(0.5, x0, np.zeros(3))
+    for t in (0.7, 1.0, 2.0):
+        np.testing.assert_array_equal(h.force(t, x0, np.zeros(3)), twin.force(t, x0, np.zeros(3)))
     with pytest.raises(ValueError, match=r"^x: must be finite \(got nan at flat index 0\)"):
         h.force(0.7, np.full(3, np.nan), np.zeros(3))
     with pytest.raises(ValueError, match=r"^HumanPartner\.force: t, x and xd must be finite"):

@@ -168,9 +168,10 @@ def cli(*args):
     return subprocess.run([CLI, *args], capture_output=True, text=True)
 
 
-@pytest.mark.parametrize("flag", ["--help", "-h", "help"])
+@pytest.mark.parametrize("flag", [["--help"], ["-h"], ["help"], ["help", "run"], ["run", "--help"],
+                                  ["validate", EXP1, "-h"], ["params", "--help"]])
 def test_help_prints_the_usage_and_succeeds(flag):
-    p = cli(flag)
+    p = cli(*flag)
     assert p.returncode == 0 and p.stdout.startswith("usage: hfvc run") and p.stderr == "", (p.returncode, p.stderr)
 
 
@@ -184,3 +185,10 @@ def test_options_of_another_command_are_refused_not_ignored(home, args, message)
     p = cli(*args)
     assert p.returncode == 2 and message in p.stderr and "usage:" in p.stderr, p.stderr
     assert not (Path.cwd() / "somewhere").exists()
+
+
+def test_a_run_too_short_for_the_metric_window_says_why_its_metrics_are_nan(home):
+    p = run(home / "short", "--set", "duration=1.3", "--set", "human.t_release=1.15", "--set", "human.t_extra_push=1.05")
+    assert p.returncode == 0, p.stderr
+    assert "rms_force_error = nan" in p.stdout and "window_samples = 0" in p.stdout
+    assert "(the window metrics are nan: no sample from engagement + 1 s to the extra push; the run is too short" in p.stdout

@@ -112,10 +112,11 @@ struct RobotData {
   Eigen::VectorXd p;                   ///< generalized momentum M dq [N m s]
   Eigen::MatrixXd C;                   ///< n x n Christoffel-consistent Coriolis matrix [kg m^2/s]
                                        ///< (request.coriolis_matrix; also computeCoriolis)
-  Eigen::VectorXd CTdq;                ///< C^T dq [N m], for the residual (as C)
+  Eigen::VectorXd CTdq;                ///< C^T dq [N m], for the residual on the measured dq (as C)
   Eigen::VectorXd g;                   ///< n gravity torques [N m] (request.gravity)
   /// Pinocchio's kinematics block holds the state of the last computeDynamics call, which
-  /// computeContactKinematics reads (computeCoriolisProduct clears it: it leaves another state).
+  /// computeContactKinematics reads (computeCoriolis and computeCoriolisProduct clear it: they
+  /// leave another state).
   bool kinematics_ready = false;
 
   // ---- filled by computeContactKinematics(contact), after computeDynamics ----
@@ -151,8 +152,9 @@ struct DynamicsRequest {
 void computeDynamics(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                      const Eigen::Ref<const Eigen::VectorXd>& dq, const DynamicsRequest& request = {});
 
-/// Fills only C, C dq and C^T dq at (q [rad], dq [rad/s]), one Pinocchio pass; M, p, g and the
-/// kinematics block are left as they were. For the velocity-dependent terms at a second
+/// Fills only C, C dq and C^T dq at (q [rad], dq [rad/s]), one Pinocchio pass; M, p and g are
+/// left as they were. Its pass rewrites Pinocchio's kinematics at (q, dq), so it clears
+/// kinematics_ready (computeDynamics sets it again). For the velocity-dependent terms at a second
 /// velocity where M(q) is already known. computeDynamics calls it. Does not allocate.
 void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                      const Eigen::Ref<const Eigen::VectorXd>& dq);

@@ -27,7 +27,7 @@
 // Central-difference momentum (ObserverVelocity::kCentralDifference, docs/method.md#residual):
 // the state keeps sample k-1 (q, M, torque, gravity) and q_{k-2}, M(q_{k-2}); the caller
 // computes C dq at (q_{k-1}, dq_c = (q_k - q_{k-2}) / 2dt) between delayedPoint() and
-// updateDelayed(), and the residual runs one sample late with a lag-free velocity. C^T dq_c
+// updateCentral(), and the residual runs one sample late with a lag-free velocity. C^T dq_c
 // comes from the Christoffel identity M' = C + C^T: M' dq_c - C dq_c, with
 // M' = (M(q_k) - M(q_{k-2})) / 2dt, the central difference over the same samples as dq_c
 // (second order: 2.5e-5 N m of 3.3 N m at 1 kHz in tests/test_observer.cpp).
@@ -183,11 +183,12 @@ class ResidualObserver {
   /// s.delayed.q1 and s.delayed.dq_c are the point at which the caller computes C dq
   /// (computeCoriolisProduct).
   bool delayedPoint(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const;
-  /// Step 2: updates the residual at sample k-1 (if delayedPoint() was true) with Cdq_delayed
+  /// Step 2 (before 2026-12-20 updateDelayed(), which took C^T dq where this takes C dq): updates
+  /// the residual at sample k-1 (if delayedPoint() was true) with Cdq_delayed
   /// = C(q_{k-1}, dq_c) dq_c, and stores sample k (q, M = M(q_k), tau over (t_{k-1}, t_k],
   /// gravity g). C^T dq_c = (M - M(q_{k-2})) dq_c / 2dt - Cdq_delayed (see the file comment).
   /// Returns false if the update refused its sample (as update()). No allocation.
-  bool updateDelayed(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::MatrixXd& M,
+  bool updateCentral(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::MatrixXd& M,
                      const Eigen::Ref<const Eigen::VectorXd>& tau, const Eigen::Ref<const Eigen::VectorXd>& g,
                      const Eigen::Ref<const Eigen::VectorXd>& Cdq_delayed) const;
 

@@ -51,6 +51,8 @@ class NpyLogWriter : public LogSink {
  public:
   explicit NpyLogWriter(std::string path) : path_(std::move(path)) {}
   ~NpyLogWriter() override;
+  NpyLogWriter(const NpyLogWriter&) = delete;  ///< one FILE and its buffer per writer
+  NpyLogWriter& operator=(const NpyLogWriter&) = delete;
   void begin(const std::vector<std::string>& names) override;
   void row(const std::vector<double>& values) override;
   void end() override;
@@ -59,7 +61,7 @@ class NpyLogWriter : public LogSink {
   std::string header(std::uint64_t rows) const;
   std::string path_;
   std::vector<std::string> names_;
-  std::vector<char> buffer_;  ///< the stream's buffer (1 MiB: one write(2) per ~1600 rows)
+  std::vector<char> buffer_;  ///< the stream's buffer (1 MiB: one write(2) per ~1400 rows of 94 columns)
   std::FILE* f_ = nullptr;
   std::uint64_t rows_ = 0;
   bool ok_ = true;
