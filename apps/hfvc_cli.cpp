@@ -227,8 +227,13 @@ int main(int argc, char** argv) {
     return 1;
   }
   // help, asked for anywhere (`hfvc run --help`, `hfvc help run`): the usage on stdout, success
+  // (not an option's value: `--out -h` is a folder named -h, left to the checks below)
   for (int i = 1; i < argc; ++i) {
     const std::string s = argv[i];
+    if (s == "--out" || s == "--set" || s == "--log" || s == "--views") {
+      ++i;
+      continue;
+    }
     if (s == "--help" || s == "-h" || (i == 1 && s == "help")) return usage(std::cout, 0);
   }
   Args a;
@@ -318,10 +323,11 @@ int main(int argc, char** argv) {
     for (const auto& [k, m] : r.metrics) std::cout << "  " << k << " = " << m.value << " " << m.unit << "\n";
     // the window metrics are nan when nothing was logged in their window: say why, once
     if (const auto w = r.metrics.find("window_samples"); w != r.metrics.end() && w->second.value == 0.0)
-      std::cout << "  (the window metrics are nan: no sample from engagement + 1 s to the extra push"
+      std::cout << "  (the window metrics are nan: no sample from engagement + 1 s to the extra push at "
+                << "human.t_extra_push = " << s.human.t_extra_push << " s"
                 << (std::isnan(r.metrics.count("engage_delay") ? r.metrics.at("engage_delay").value : 0.0)
                         ? "; the arm never engaged)\n"
-                        : "; the run is too short for it)\n");
+                        : ")\n");
   } catch (const std::exception& e) {
     std::cerr << "hfvc: run failed: " << e.what() << "\n";
     return 1;  // ~ResultDir removes the temporary folder; DIR is as it was

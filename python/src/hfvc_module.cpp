@@ -692,7 +692,7 @@ void bindSupervisor(nb::module_& m) {
             // the physical ranges (a negative speed or singular value is a caller's bug, not an input)
             if (rank < 0 || rank > 3)
               argError("rank: must be an integer in [0, 3] (got " + std::to_string(rank) + ")");
-            for (const auto& [name, x] : {std::pair{"force", force}, {"F_d", F_d}, {"sigma_min", sigma_min},
+            for (const auto& [name, x] : {std::pair{"force", force}, {"sigma_min", sigma_min},
                                           {"contact_speed", contact_speed}, {"joint_speed", joint_speed},
                                           {"joint_speed_ratio", joint_speed_ratio}, {"contact_age", contact_age}})
               if (x < 0.0) argError(std::string(name) + ": must be >= 0 (got " + detail::str(x) + ")");
@@ -821,6 +821,12 @@ void bindScenario(nb::module_& m) {
             const Vec xv = vecArg("x", x, 3), xdv = vecArg("xd", xd, 3);
             if (!std::isfinite(t) || !xv.allFinite() || !xdv.allFinite())
               argError("HumanPartner.force: t, x and xd must be finite");
+            // a finite but absurd point gives no force (it is away from the hand) yet moves the hand
+            // there: the calls after it would push with ~1e185 N
+            if (xv.cwiseAbs().maxCoeff() > 1e3 || xdv.cwiseAbs().maxCoeff() > 1e3 || std::abs(t) > 1e9)
+              argError("HumanPartner.force: |x| and |xd| must be <= 1e3 m and m/s, |t| <= 1e9 s (got max |x| = " +
+                       detail::str(xv.cwiseAbs().maxCoeff()) + ", max |xd| = " + detail::str(xdv.cwiseAbs().maxCoeff()) +
+                       ", t = " + detail::str(t) + ")");
             // on a copy: force() advances the hand's state, which a refused call must leave as it was
             sim::HumanPartner next = h;
             const Eigen::Vector3d f = next.force(t, Eigen::Vector3d(xv), Eigen::Vector3d(xdv));

@@ -342,15 +342,14 @@ def test_the_gravity_fit_is_reported_and_a_configuration_it_cannot_serve_is_refu
         hfvc.Pipeline(model, p, dt=1e-3)
 
 
-def test_the_human_partner_refuses_a_force_that_overflows():
+def test_the_human_partner_refuses_absurd_input_and_keeps_its_state():
     h = hfvc.HumanPartner(hfvc.load(EXP1))
     x0 = np.array([0.4, 0.0, 0.6])
     h.reset(x0)
     assert np.all(np.isfinite(h.force(0.5, x0, np.zeros(3))))
-    with pytest.raises(ValueError, match=r"^HumanPartner\.force: the force overflows at t = 0\.6 s, max \|x\| = 1e\+308 m"):
-        h.force(0.6, np.full(3, -1e308), np.zeros(3))  # (into the hand: +1e308 is away from it, no force)
-    with pytest.raises(ValueError, match=r"^HumanPartner\.force: the force overflows at t = 1e\+308 s"):
-        h.force(1e308, x0, np.zeros(3))
+    for x, t in ((np.full(3, -1e308), 0.6), (np.full(3, 1e200), 0.6), (x0, 1e308)):  # (1e200: away from the hand)
+        with pytest.raises(ValueError, match=r"^HumanPartner\.force: \|x\| and \|xd\| must be <= 1e3 m and m/s, \|t\| <= 1e9 s"):
+            h.force(t, x, np.zeros(3))
     # the refused calls left the partner as it was: it goes on as one that never saw them
     twin = hfvc.HumanPartner(hfvc.load(EXP1))
     twin.reset(x0)

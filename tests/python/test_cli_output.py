@@ -191,4 +191,10 @@ def test_a_run_too_short_for_the_metric_window_says_why_its_metrics_are_nan(home
     p = run(home / "short", "--set", "duration=1.3", "--set", "human.t_release=1.15", "--set", "human.t_extra_push=1.05")
     assert p.returncode == 0, p.stderr
     assert "rms_force_error = nan" in p.stdout and "window_samples = 0" in p.stdout
-    assert "(the window metrics are nan: no sample from engagement + 1 s to the extra push; the run is too short" in p.stdout
+    assert "(the window metrics are nan: no sample from engagement + 1 s to the extra push at human.t_extra_push = 1.05 s)" in p.stdout
+
+
+def test_an_option_value_that_looks_like_help_is_a_value_not_a_help_request(home):
+    p = run(home / "-h", "--set", "duration=1.3", "--set", "human.t_release=1.15", "--set", "human.t_extra_push=1.05")
+    assert p.returncode == 0 and "usage:" not in p.stdout, (p.returncode, p.stderr)
+    assert (home / "-h" / "summary.json").exists()

@@ -160,8 +160,9 @@ void computeCoriolis(const RobotModel& model, RobotData& data, const Eigen::Ref<
                      const Eigen::Ref<const Eigen::VectorXd>& dq);
 
 /// C dq alone at (q [rad], dq [rad/s]) into Cdq [N m]: RNEA on the gravity-free model with
-/// ddq = 0, about half the cost of computeCoriolis' matrix. Leaves RobotData's fields alone but
-/// overwrites Pinocchio's kinematics workspace, so call it before the cycle's computeDynamics
+/// ddq = 0, about half the cost of computeCoriolis' matrix. Leaves RobotData's other fields alone
+/// but overwrites Pinocchio's kinematics workspace (and clears kinematics_ready), so call it
+/// before the cycle's computeDynamics
 /// (the central-difference residual's C dq at sample k-1). Does not allocate.
 void computeCoriolisProduct(const RobotModel& model, RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                             const Eigen::Ref<const Eigen::VectorXd>& dq, Eigen::Ref<Eigen::VectorXd> Cdq);

@@ -183,7 +183,7 @@ class ResidualObserver {
   /// s.delayed.q1 and s.delayed.dq_c are the point at which the caller computes C dq
   /// (computeCoriolisProduct).
   bool delayedPoint(ResidualObserverState& s, const Eigen::Ref<const Eigen::VectorXd>& q) const;
-  /// Step 2 (before 2026-12-20 updateDelayed(), which took C^T dq where this takes C dq): updates
+  /// Step 2 (before commit fcae8db updateDelayed(), which took C^T dq where this takes C dq): updates
   /// the residual at sample k-1 (if delayedPoint() was true) with Cdq_delayed
   /// = C(q_{k-1}, dq_c) dq_c, and stores sample k (q, M = M(q_k), tau over (t_{k-1}, t_k],
   /// gravity g). C^T dq_c = (M - M(q_{k-2})) dq_c / 2dt - Cdq_delayed (see the file comment).
