@@ -60,6 +60,7 @@ int usage(std::ostream& os = std::cerr, int code = 2) {
 }
 
 struct Args {
+  bool help = false;        ///< --help / -h as a token of its own, or `help` as the command
   std::string cmd, scenario, out;
   std::vector<std::pair<std::string, std::string>> sets;
   bool plots = true;
@@ -72,9 +73,12 @@ struct Args {
 bool parse(int argc, char** argv, Args& a) {
   if (argc < 2) return false;
   a.cmd = argv[1];
+  a.help = a.cmd == "help" || a.cmd == "--help" || a.cmd == "-h";
   for (int i = 2; i < argc; ++i) {
     const std::string s = argv[i];
-    if (s == "--out" && i + 1 < argc) {
+    if (s == "--help" || s == "-h") {  // (an option's value is consumed with its option below)
+      a.help = true;
+    } else if (s == "--out" && i + 1 < argc) {
       a.out = argv[++i];
     } else if (s == "--set" && i + 1 < argc) {
       const std::string kv = argv[++i];
@@ -226,18 +230,11 @@ int main(int argc, char** argv) {
               << " (run scripts/setup.sh)\n";
     return 1;
   }
-  // help, asked for anywhere (`hfvc run --help`, `hfvc help run`): the usage on stdout, success
-  // (not an option's value: `--out -h` is a folder named -h, left to the checks below)
-  for (int i = 1; i < argc; ++i) {
-    const std::string s = argv[i];
-    if (s == "--out" || s == "--set" || s == "--log" || s == "--views") {
-      ++i;
-      continue;
-    }
-    if (s == "--help" || s == "-h" || (i == 1 && s == "help")) return usage(std::cout, 0);
-  }
   Args a;
-  if (!parse(argc, argv, a)) return usage();
+  const bool parsed = parse(argc, argv, a);
+  // help, asked for anywhere (`hfvc run --help`, `hfvc help run`): the usage on stdout, success
+  if (a.help) return usage(std::cout, 0);
+  if (!parsed) return usage();
   if (a.cmd != "run" && a.cmd != "validate" && a.cmd != "render" && a.cmd != "params") {
     std::cerr << "hfvc: unknown command '" << a.cmd << "' (one of run, render, sweep, validate, params)\n";
     return usage();
@@ -322,12 +319,11 @@ int main(int argc, char** argv) {
               << s.duration / r.wall_time << "x real time); results in " << out->target().string() << "\n";
     for (const auto& [k, m] : r.metrics) std::cout << "  " << k << " = " << m.value << " " << m.unit << "\n";
     // the window metrics are nan when nothing was logged in their window: say why, once
-    if (const auto w = r.metrics.find("window_samples"); w != r.metrics.end() && w->second.value == 0.0)
+    const auto w = r.metrics.find("window_samples"), e = r.metrics.find("engage_delay");
+    if (w != r.metrics.end() && w->second.value == 0.0)
       std::cout << "  (the window metrics are nan: no sample from engagement + 1 s to the extra push at "
                 << "human.t_extra_push = " << s.human.t_extra_push << " s"
-                << (std::isnan(r.metrics.count("engage_delay") ? r.metrics.at("engage_delay").value : 0.0)
-                        ? "; the arm never engaged)\n"
-                        : ")\n");
+                << (e != r.metrics.end() && std::isnan(e->second.value) ? "; the arm never engaged)\n" : ")\n");
   } catch (const std::exception& e) {
     std::cerr << "hfvc: run failed: " << e.what() << "\n";
     return 1;  // ~ResultDir removes the temporary folder; DIR is as it was

@@ -684,18 +684,22 @@ void bindSupervisor(nb::module_& m) {
             in.joint_margin = joint_margin;
             in.joint_speed_ratio = joint_speed_ratio;
             in.contact_age = contact_age;
-            for (const auto& [name, x] : {std::pair{"force", force}, {"F_d", F_d}, {"sigma_min", sigma_min},
-                                          {"contact_speed", contact_speed}, {"joint_speed", joint_speed},
-                                          {"joint_margin", joint_margin}, {"joint_speed_ratio", joint_speed_ratio},
-                                          {"contact_age", contact_age}})
-              finiteArg(name, x);
-            // the physical ranges (a negative speed or singular value is a caller's bug, not an input)
+            // finite, and the physical ranges (a negative speed or singular value is a caller's bug);
+            // joint_margin may be negative (beyond a limit)
+            struct Arg {
+              const char* name;
+              double x;
+              bool non_negative;
+            };
+            for (const Arg& a : {Arg{"force", force, true}, Arg{"F_d", F_d, false}, Arg{"sigma_min", sigma_min, true},
+                                 Arg{"contact_speed", contact_speed, true}, Arg{"joint_speed", joint_speed, true},
+                                 Arg{"joint_margin", joint_margin, false},
+                                 Arg{"joint_speed_ratio", joint_speed_ratio, true}, Arg{"contact_age", contact_age, true}}) {
+              finiteArg(a.name, a.x);
+              if (a.non_negative && a.x < 0.0) argError(std::string(a.name) + ": must be >= 0 (got " + detail::str(a.x) + ")");
+            }
             if (rank < 0 || rank > 3)
               argError("rank: must be an integer in [0, 3] (got " + std::to_string(rank) + ")");
-            for (const auto& [name, x] : {std::pair{"force", force}, {"sigma_min", sigma_min},
-                                          {"contact_speed", contact_speed}, {"joint_speed", joint_speed},
-                                          {"joint_speed_ratio", joint_speed_ratio}, {"contact_age", contact_age}})
-              if (x < 0.0) argError(std::string(name) + ": must be >= 0 (got " + detail::str(x) + ")");
             if (!(F_d > 0.0)) argError("F_d: must be > 0 N (got " + detail::str(F_d) + ")");
             // in this order: the mode first, then the stop reason the same step set
             const std::string mode = toString(s.sup.step(s.state, in));
