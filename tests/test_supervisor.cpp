@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 
 using namespace hfvc;
@@ -330,4 +331,70 @@ TEST_F(SupervisorTest, AFixFarFromTheContactInUseStopsTheEngagedArm) {
   in.contact_jump = 1.0;
   for (int k = 0; k < 200; ++k) never.step(t, in);
   EXPECT_EQ(t.mode, Mode::kEngaged);
+}
+
+// The misfit stop (docs/safety.md#misfit): s follows the share of cycles whose fit exceeds
+// max_misfit with time constant misfit_window, from 0 at engagement, and stops at s > 1/2 within
+// misfit_horizon of engagement. So a fit above throughout stops after tau ln 2 (173 cycles at the
+// defaults: 1 - (1 - 0.004)^n > 1/2 first at n = 173), a fit above on 40 % of the cycles never
+// does (s settles at 0.4, its ripple 0.004), 60 % does; not before engagement, not after the
+// horizon, not with no fit (misfit < 0 or NaN), not when off.
+TEST_F(SupervisorTest, AFitAboveMaxMisfitForMostOfTheWindowStopsEarlyInTheTouch) {
+  const SupervisorParams p;
+  ASSERT_DOUBLE_EQ(p.max_misfit, 0.07);
+  ASSERT_DOUBLE_EQ(p.misfit_window, 0.25);
+  const int expected = static_cast<int>(std::ceil(std::log(0.5) / std::log(1.0 - 1e-3 / p.misfit_window)));
+  ASSERT_EQ(expected, 173);
+  SupervisorInput in = input(15.0);
+  in.misfit = 1.0;  // idle: not counted
+  for (int k = 0; k < 100 && s.mode == Mode::kIdle; ++k) sup.step(s, in);
+  ASSERT_EQ(s.mode, Mode::kEngaged);  // (after the 3 ms dwell)
+  int cycles = 0;
+  while (s.mode == Mode::kEngaged && cycles < 1000) {
+    sup.step(s, in);
+    ++cycles;
+  }
+  EXPECT_EQ(cycles, expected);
+  EXPECT_EQ(s.stop_reason, StopReason::kMisfit);
+  EXPECT_STREQ(toString(s.stop_reason), "misfit");
+
+  // the share of cycles above: 40 % never stops within the horizon, 60 % does
+  auto share_run = [&](int above_of_5, double horizon) {
+    SupervisorParams q;
+    q.misfit_horizon = horizon;
+    Supervisor sv(q, 1e-3);
+    SupervisorState t;
+    SupervisorInput x = input(15.0);
+    x.misfit = 0.0;
+    for (int k = 0; k < 10; ++k) sv.step(t, x);
+    EXPECT_EQ(t.mode, Mode::kEngaged);
+    for (int k = 0; k < 3000 && t.mode == Mode::kEngaged; ++k) {
+      x.misfit = k % 5 < above_of_5 ? 0.0701 : 0.07;  // above, or at the threshold (not above)
+      sv.step(t, x);
+    }
+    return t;
+  };
+  SupervisorState t = share_run(2, 10.0);
+  EXPECT_EQ(t.mode, Mode::kEngaged);
+  EXPECT_NEAR(t.misfit_share, 0.4, 0.01);
+  t = share_run(3, 10.0);
+  EXPECT_EQ(t.mode, Mode::kStopping);
+  EXPECT_EQ(t.stop_reason, StopReason::kMisfit);
+  t = share_run(5, 0.1);  // the horizon ends before s reaches 1/2 (at 173 ms)
+  EXPECT_EQ(t.mode, Mode::kEngaged);
+
+  // no fit (no localizer, or not finite), or the test off: never
+  for (double none : {-1.0, std::nan("")}) {
+    SupervisorState u;
+    SupervisorInput x = input(15.0);
+    x.misfit = none;
+    for (int k = 0; k < 600; ++k) sup.step(u, x);
+    EXPECT_EQ(u.mode, Mode::kEngaged) << none;
+  }
+  SupervisorParams off;
+  off.max_misfit = 0.0;
+  Supervisor never(off, 1e-3);
+  SupervisorState u;
+  for (int k = 0; k < 600; ++k) never.step(u, in);
+  EXPECT_EQ(u.mode, Mode::kEngaged);
 }

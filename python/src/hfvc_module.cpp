@@ -674,7 +674,7 @@ void bindSupervisor(nb::module_& m) {
           "step",
           [](PySupervisor& s, double force, double F_d, bool observer_ready, bool contact_available, int rank,
              double sigma_min, bool frame_ok, double contact_speed, double joint_speed, double joint_margin,
-             double joint_speed_ratio, double contact_age) {
+             double joint_speed_ratio, double contact_age, double misfit) {
             SupervisorInput in;
             in.force = force;
             in.F_d = F_d;
@@ -684,6 +684,7 @@ void bindSupervisor(nb::module_& m) {
             in.joint_margin = joint_margin;
             in.joint_speed_ratio = joint_speed_ratio;
             in.contact_age = contact_age;
+            in.misfit = misfit;
             // finite, and the physical ranges (a negative speed or singular value is a caller's bug);
             // joint_margin may be negative (beyond a limit)
             struct Arg {
@@ -694,7 +695,8 @@ void bindSupervisor(nb::module_& m) {
             for (const Arg& a : {Arg{"force", force, true}, Arg{"F_d", F_d, false}, Arg{"sigma_min", sigma_min, true},
                                  Arg{"contact_speed", contact_speed, true}, Arg{"joint_speed", joint_speed, true},
                                  Arg{"joint_margin", joint_margin, false},
-                                 Arg{"joint_speed_ratio", joint_speed_ratio, true}, Arg{"contact_age", contact_age, true}}) {
+                                 Arg{"joint_speed_ratio", joint_speed_ratio, true}, Arg{"contact_age", contact_age, true},
+                                 Arg{"misfit", misfit, false}}) {
               finiteArg(a.name, a.x);
               if (a.non_negative && a.x < 0.0) argError(std::string(a.name) + ": must be >= 0 (got " + detail::str(a.x) + ")");
             }
@@ -708,9 +710,10 @@ void bindSupervisor(nb::module_& m) {
           },
           "force"_a, "F_d"_a = 15.0, "observer_ready"_a = true, "contact_available"_a = true, "rank"_a = 3,
           "sigma_min"_a = 1.0, "frame_ok"_a = true, "contact_speed"_a = 0.0, "joint_speed"_a = 0.0,
-          "joint_margin"_a = 1e9, "joint_speed_ratio"_a = 0.0, "contact_age"_a = 0.0,
+          "joint_margin"_a = 1e9, "joint_speed_ratio"_a = 0.0, "contact_age"_a = 0.0, "misfit"_a = -1.0,
           "One period (dt). The engage conditions (observer_ready ... frame_ok, contact_age, joint_margin) are "
-          "checked in one place; engage_blocker says which failed. Returns (mode, stop_reason).")
+          "checked in one place; engage_blocker says which failed. misfit [N m]: the camera-free localizer's fit "
+          "this cycle (< 0: none). Returns (mode, stop_reason).")
       .def(
           "stop", [](PySupervisor& s, const std::string& reason) { s.sup.stop(s.state, stopReasonFrom(reason)); },
           "reason"_a = std::string("law_unusable"), "engaged -> stopping now, without a step (the law cannot run)")

@@ -33,6 +33,7 @@ const char* toString(StopReason r) {
     case StopReason::kInvalidReference: return "invalid_reference";
     case StopReason::kNoAnswer: return "no_answer";
     case StopReason::kContactJump: return "contact_jump";
+    case StopReason::kMisfit: return "misfit";
   }
   return "unknown";
 }
@@ -109,6 +110,7 @@ Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
         enter(s, Mode::kEngaged);
         s.travel = 0.0;
         s.anchor_force = in.force;
+        s.misfit_share = 0.0;
       }
       break;
     case Mode::kEngaged:
@@ -131,6 +133,13 @@ Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
       if (p.max_contact_jump > 0.0 && in.contact_jump >= p.max_contact_jump) {
         enter(s, Mode::kStopping, StopReason::kContactJump);
         break;
+      }
+      if (p.max_misfit > 0.0 && in.misfit >= 0.0 && s.in_mode <= p.misfit_horizon + 1e-12) {
+        s.misfit_share += dt_ / p.misfit_window * ((in.misfit > p.max_misfit ? 1.0 : 0.0) - s.misfit_share);
+        if (s.misfit_share > 0.5) {
+          enter(s, Mode::kStopping, StopReason::kMisfit);
+          break;
+        }
       }
       if (p.answer_travel > 0.0 && std::isfinite(in.penetration_rate) && std::isfinite(in.slide_speed)) {
         s.travel += (in.penetration_rate - p.answer_tilt * in.slide_speed) * dt_;

@@ -180,6 +180,20 @@ def test_samples_are_reproducible_and_do_not_depend_on_the_count(tmp_path):
         assert s["human.link"] in (5, 6, 7)
 
 
+def test_the_camera_free_robustness_sweep_draws_the_same_samples_without_the_camera():
+    """sweeps/robustness_lwr4_proprio.yaml says sample i is sample i of robustness_lwr4 without
+    its camera: every value it draws is the camera sweep's, and the base has no camera."""
+    cam = sweep.load_spec(ROOT / "sweeps" / "robustness_lwr4.yaml")
+    free = sweep.load_spec(ROOT / "sweeps" / "robustness_lwr4_proprio.yaml")
+    assert cam["set"] == free["set"] and cam["bounds"] == free["bounds"]
+    a = sweep.draw_samples({**cam, "samples": 12})
+    b = sweep.draw_samples({**free, "samples": 12})
+    for x, y in zip(a, b):
+        assert {k: x[k] for k in y} == y
+        assert set(x) - set(y) == {"camera.lateral_noise_px", "camera_noise.factor"}
+    assert "camera" not in yaml.safe_load(Path(free["base"]).read_text())
+
+
 def test_a_joint_limit_stop_names_its_joint_and_whether_it_was_a_position_or_a_speed():
     """results.csv's stop_joint and stop_joint_kind come from the measured q and dq of the first
     stopping row, against the scenario's own limits and thresholds."""

@@ -6,6 +6,8 @@
 //   kEngaged ──|x_c'| > max_contact_speed, or |F_hat| > max_force──────────────────► kStopping
 //   kEngaged ──the point moved answer_travel into the person with no force answer──► kStopping
 //   kEngaged ──a camera-free fix farther than max_contact_jump from the contact in use──► kStopping
+//   kEngaged ──in the first misfit_horizon, most of the last misfit_window's cycles
+//              left more than max_misfit of r unexplained (camera-free)──────────────► kStopping
 //   kEngaged ──a joint within min_joint_margin of a limit, or faster than
 //              max_joint_speed_ratio of its limit; or no camera fix for camera_timeout──► kStopping
 //   kStopping ──contact and joints at rest for rest_time, or after max_brake_time──► kHold
@@ -31,6 +33,16 @@
 // FR3 line on franky-sim) and 8-15 mm (the FR3 circle: the force loop's bursts after estimate
 // transients), hence 30 mm; with a friction-biased |F_hat| and nobody touching it passed that
 // within a second (tests/python/test_no_answer.py, tests/franka).
+//
+// The misfit (docs/safety.md#misfit). A camera-free fix is one push that explains r; two hands,
+// or a push the localizer placed wrongly, often leave more of r unexplained than one hand does
+// (the fit, |r - J_c^T F|). Per cycle the two overlap; over a window they separate at the start
+// of a touch, before the posture's drift builds up the model error that one hand's fit also
+// carries. So, for misfit_horizon after engagement, the supervisor keeps s, an exponentially
+// weighted share of cycles whose fit exceeded max_misfit (time constant misfit_window):
+//   s <- s + (dt / misfit_window) (1[fit > max_misfit] - s),   s = 0 at engagement,
+// and stops (kMisfit) once s > 1/2, i.e. once the window's median fit is above max_misfit.
+// Measured by scripts/misfit_study.py over random single and double touches (docs/method.md#misfit).
 #pragma once
 
 #include "hfvc/common/params.hpp"
@@ -56,6 +68,7 @@ enum class StopReason {
   kInvalidReference = 11, ///< ControlReference::F_d <= 0 (kFault)
   kNoAnswer = 12,         ///< the point moved answer_travel into the person and |F_hat| did not answer
   kContactJump = 13,      ///< the localizer placed the push max_contact_jump or more from the contact in use
+  kMisfit = 14,           ///< early in the touch, no single push explained r for most of misfit_window
 };
 const char* toString(StopReason r);
 
@@ -81,6 +94,9 @@ struct SupervisorParams {
   double answer_stiffness = 100.0;///< [N/m]
   double answer_tilt = 0.1;       ///< sin of the frame tilt allowed while sliding
   double max_contact_jump = 0.06; ///< [m] (0: off)
+  double max_misfit = 0.07;       ///< [N m] (0: off)
+  double misfit_window = 0.25;    ///< [s]
+  double misfit_horizon = 0.5;    ///< [s]
 
   template <class V>
   static void describe(V& v) {
@@ -106,6 +122,9 @@ struct SupervisorParams {
     v(&P::answer_stiffness, {"answer_stiffness", "N/m", within(0, 1e5), "the softest contact that counts as an answer: below a hand's stiffness (hands: 200-5000 N/m)"});
     v(&P::answer_tilt, {"answer_tilt", "", within(0, 1), "while the point slides at speed s, up to answer_tilt * s of its speed along w is the task frame's tilt from the contact normal, not travel into the person"});
     v(&P::max_contact_jump, {"max_contact_jump", "m", within(0, 10), "while engaged, a proprioceptive fix this far or farther from the contact in use stops the arm: one hand does not jump, so a second hand arrived or a push is explained elsewhere (docs/safety.md#contact-jump; 0: off)"});
+    v(&P::max_misfit, {"max_misfit", "N m", within(0, 1e4), "camera-free: in the first misfit_horizon of a touch, stop once the localizer's fit |r - J_c^T F| exceeded this for most of the last misfit_window (a second hand, or a push placed wrongly; docs/safety.md#misfit; 0: off)"});
+    v(&P::misfit_window, {"misfit_window", "s", above(0, 10), "the misfit test's time constant: s follows the share of cycles above max_misfit, and stops at s > 1/2"});
+    v(&P::misfit_horizon, {"misfit_horizon", "s", within(0, 1e3), "the misfit test runs for this long after engagement (later, one hand's fit grows with the model error as the posture moves)"});
     v.rule("max_force", [](const P& p, const std::string& at) {
       return p.max_force > p.engage_force ? std::string()
                                           : "must exceed " + at + "engage_force (got " + detail::str(p.max_force) +
@@ -151,6 +170,7 @@ struct SupervisorInput {
   double penetration_rate = 0.0;  ///< -w . x_c' [m/s]: the point's speed into the person
   double slide_speed = 0.0;       ///< |x_c' - (w . x_c') w| [m/s]: its speed across w
   double contact_jump = 0.0;      ///< [m] this cycle's proprioceptive fix from the contact in use (0: none)
+  double misfit = -1.0;           ///< [N m] the localizer's fit |r - J_c^T F| this cycle (< 0 or NaN: none)
 };
 
 struct SupervisorState {
@@ -161,6 +181,7 @@ struct SupervisorState {
   bool release_armed = false;
   double travel = 0.0;        ///< y: travel into the person since the anchor [m] (kEngaged)
   double anchor_force = 0.0;  ///< |F_hat| at the anchor [N]
+  double misfit_share = 0.0;  ///< s: the weighted share of cycles above max_misfit (kEngaged)
   StopReason stop_reason = StopReason::kNone;  ///< reason of the last stop or fault
   EngageBlocker engage_blocker = EngageBlocker::kNone;  ///< of the last step
   bool entered = false;       ///< the mode changed in the last step (or stop/fault after it)
