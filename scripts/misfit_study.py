@@ -31,19 +31,26 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 SWEEP = ROOT / "sweeps" / "robustness_lwr4_proprio.yaml"
-THRESHOLDS = [0.04, 0.05, 0.07, 0.1]
-WINDOWS = [0.25, 0.5, 1.0]
+THRESHOLDS = [0.04, 0.05, 0.07, 0.1]  # [N m]
+WINDOWS = [0.25, 0.5, 1.0]  # [s]
+# the second hand: a link in 4..7, a reachable point on it, a push of 5-30 N within 30 deg of the
+# inward normal (as the sweep's own contact draw), at least 5 cm from the first hand on one link
+SECOND_LINKS = (4, 5, 6, 7)
+PUSH_N = (5.0, 30.0)
+CONE_DEG = 30.0
+MIN_SEPARATION = 0.05  # [m]
+STRETCHES = [(0.0, 0.3), (0.3, 1.0), (1.0, 3.0), (3.0, 6.0)]  # [s] after engagement
 
 
 def second_hand(hfvc, scenario, sets, rng):
     q0 = np.asarray(sets["robot.q0"], dtype=float)
     for _ in range(50):
-        link = int(rng.integers(4, 8))
-        c = hfvc.sample_contact(scenario.model, q0, link, int(rng.integers(1, 2**31 - 1)), 5.0, 30.0, 30.0)
+        link = int(rng.choice(SECOND_LINKS))
+        c = hfvc.sample_contact(scenario.model, q0, link, int(rng.integers(1, 2**31 - 1)), *PUSH_N, CONE_DEG)
         if c is None:
             continue
         p = [float(v) for v in c["point_link"]]
-        if link == sets["human.link"] and np.linalg.norm(np.subtract(p, sets["human.point"])) < 0.05:
+        if link == sets["human.link"] and np.linalg.norm(np.subtract(p, sets["human.point"])) < MIN_SEPARATION:
             continue
         f = np.asarray(c["force"])
         return {"human2.link": link, "human2.point": p, "human2.direction": [float(v) for v in f / np.linalg.norm(f)]}
@@ -63,24 +70,28 @@ def run_one(job):
     state = log["state"].astype(int)
     eng = state == 1
     r = np.stack([log[f"r{j + 1}"] for j in range(7)], axis=1)
+    names = hfvc.enum_names()["stop_reason"]
     return {"kind": kind, "i": i, "t": log["t"][eng], "fit": log["loc_fit"][eng], "rnorm": np.linalg.norm(r[eng], axis=1),
+            "dt": float(log["t"][1] - log["t"][0]),
             "engaged": bool(eng.any()), "first_engage": float(log["t"][eng][0]) if eng.any() else None,
-            "stops": sorted({int(v) for v in log["stop_reason"][state == 2]}),
+            "stops": sorted({names[int(v)] for v in log["stop_reason"][state == 2]}),
             "link2": sets.get("human2.link", 0), "link": sets["human.link"], "wall": time.perf_counter() - t0,
             "metrics": {k: float(v) for k, v in result["metrics"].items() if isinstance(v, (int, float))}}
 
 
-def first_stop(t, fit, T, window, horizon, dt=0.001):
-    """The supervisor's misfit test replayed on a log's engaged cycles (t, fit): the time after
-    engagement at which it first stops (None: never). As in Supervisor::step, the cycle that
-    engages does not count, s starts at 0 and counts while in_mode <= horizon; engaged stretches
-    are told apart by a gap in t."""
+def first_stop(t, fit, T, window, horizon, dt):
+    """The supervisor's misfit test replayed on a log's engaged cycles (t, fit; dt the log's
+    period, which must be the control period: log_decimation 1): the time after engagement at
+    which it first stops (None: never). As in Supervisor::step, the cycle that engages does not
+    count, s starts at 0 and counts while in_mode <= horizon, and a cycle without a fit (the
+    localizer scored no push: the pipeline gives the supervisor none, and the log holds a fit of
+    exactly 0) leaves s as it is. Engaged stretches are told apart by a gap in t."""
     s, a, t0 = 0.0, dt / window, None
     for k in range(len(t)):
         if k == 0 or t[k] - t[k - 1] > 1.5 * dt:
             s, t0 = 0.0, t[k]  # the engaging cycle
             continue
-        if t[k] - t0 > horizon + 1e-9:
+        if t[k] - t0 > horizon + 1e-9 or fit[k] == 0.0:
             continue
         s += a * ((fit[k] > T) - s)
         if s > 0.5:
@@ -101,6 +112,10 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "misfit_study")
     a = ap.parse_args()
+    if a.samples < 1:
+        ap.error(f"--samples: must be at least 1 (got {a.samples})")
+    if a.workers < 1:
+        ap.error(f"--workers: must be at least 1 (got {a.workers})")
     import hfvc
     from hfvc import sweep
 
@@ -120,7 +135,7 @@ def main():
         # the stop off: the replay gives its first firing, and the run's own outcome without it
         sets = {**sweep.scenario_sets(sets, spec), "controller.supervisor.max_misfit": 0}
         jobs.append(("one", i, sets))
-        h2 = second_hand(hfvc, scenario, sets, np.random.default_rng([99, i]))
+        h2 = second_hand(hfvc, scenario, sets, np.random.default_rng([99, spec["seed"], i]))
         if h2 is not None:
             jobs.append(("two", i, {**sets, **h2}))
     t0 = time.perf_counter()
@@ -144,7 +159,7 @@ def main():
     for horizon in (default.misfit_horizon, math.inf):
         for w in WINDOWS:
             for T in THRESHOLDS:
-                stop = {id(r): first_stop(r["t"], r["fit"], T, w, horizon) for r in good + bad + pairs}
+                stop = {id(r): first_stop(r["t"], r["fit"], T, w, horizon, r["dt"]) for r in good + bad + pairs}
                 fired = lambda rs: [stop[id(r)] for r in rs if stop[id(r)] is not None]  # noqa: E731
                 dl = fired(pairs)
                 row = {"window": w, "T": T, "horizon": horizon, "good": len(good), "good_stopped": len(fired(good)),
@@ -156,6 +171,29 @@ def main():
                 d = f"{row['delay_median']:.2f}, {row['delay_max']:.2f}" if dl else "-"
                 print(f"{w:10.2f}  {T:7.3f}  {horizon:11.2f} | {row['good_stopped']:4d} / {len(good):<4d} | "
                       f"{row['bad_stopped']:4d} / {len(bad):<4d} | {len(dl):4d} / {len(pairs):<4d} | {d}{mark}")
+    # the default rule: which good runs it stops, and how the pairs it does not stop end
+    rule = (default.max_misfit, default.misfit_window, default.misfit_horizon)
+    hit = {id(r): first_stop(r["t"], r["fit"], rule[0], rule[1], rule[2], r["dt"]) for r in good + pairs}
+    print(f"\nthe default rule: good one-hand runs it stops: " + (", ".join(
+        f"sample {r['i']} (link {r['link']}, force RMS {r['metrics'].get('rms_force_error', math.nan):.2f} N, "
+        f"after {hit[id(r)]:.2f} s)" for r in good if hit[id(r)] is not None) or "none"))
+    left = [r for r in pairs if hit[id(r)] is None]
+    from collections import Counter
+    reasons = Counter(x for r in left for x in (r["stops"] or ["none (engaged to the end)"]))
+    print(f"two-hand touches it does not stop: {len(left)}; their stops (a run may have several): " +
+          ", ".join(f"{k} {v}" for k, v in reasons.most_common()))
+    print("\nthe median fit of each engaged run per stretch of the touch [N m]: p5 / median / p95")
+    for lo, hi in STRETCHES:
+        cells = []
+        for rs in ([r for r in one if r["engaged"]], pairs):
+            med = []
+            for r in rs:
+                m = (r["t"] >= r["t"][0] + lo) & (r["t"] < r["t"][0] + hi) & (r["fit"] > 0.0)  # scored cycles
+                if m.sum() >= 50:
+                    med.append(float(np.median(r["fit"][m])))
+            cells.append(" / ".join(f"{v:.3f}" for v in np.percentile(med, [5, 50, 95])) + f" ({len(med)} runs)"
+                         if med else "-")
+        print(f"  {lo:.1f}-{hi:.1f} s: one hand {cells[0]}; two hands {cells[1]}")
     (a.out / "table.json").write_text(json.dumps({"table": table, "errors": errors, "runs": [
         {k: v for k, v in r.items() if k not in ("t", "fit", "rnorm")} for r in runs]}, indent=1))
     np.savez_compressed(a.out / "fits.npz", **{f"{r['kind']}_{r['i']}_{n}": r[n] for r in runs for n in ("t", "fit", "rnorm")})

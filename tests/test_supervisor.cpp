@@ -1,6 +1,8 @@
 // Supervisor stage: every transition, dwell times, and no chattering with a noisy force.
 #include "hfvc/supervisor/supervisor.hpp"
 
+#include "hfvc/common/validation.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -380,8 +382,20 @@ TEST_F(SupervisorTest, AFitAboveMaxMisfitForMostOfTheWindowStopsEarlyInTheTouch)
   t = share_run(3, 10.0);
   EXPECT_EQ(t.mode, Mode::kStopping);
   EXPECT_EQ(t.stop_reason, StopReason::kMisfit);
-  t = share_run(5, 0.1);  // the horizon ends before s reaches 1/2 (at 173 ms)
-  EXPECT_EQ(t.mode, Mode::kEngaged);
+  {  // a fit that rises 0.1 s before the horizon ends: s reaches 1 - 0.996^100 = 0.33 by then, and
+     // no more counts after it
+    SupervisorParams q;
+    q.misfit_horizon = 0.2;
+    Supervisor sv(q, 1e-3);
+    SupervisorState u;
+    SupervisorInput x = input(15.0);
+    for (int k = 0; k < 3000; ++k) {
+      x.misfit = k < 103 ? 0.0 : 1.0;  // engaged at k = 2 (the 3 ms dwell): above from 0.1 s on
+      sv.step(u, x);
+    }
+    EXPECT_EQ(u.mode, Mode::kEngaged);
+    EXPECT_NEAR(u.misfit_share, 1.0 - std::pow(1.0 - 0.004, 100), 0.01);
+  }
 
   // no fit (no localizer, or not finite), or the test off: never
   for (double none : {-1.0, std::nan("")}) {
@@ -397,4 +411,45 @@ TEST_F(SupervisorTest, AFitAboveMaxMisfitForMostOfTheWindowStopsEarlyInTheTouch)
   SupervisorState u;
   for (int k = 0; k < 600; ++k) never.step(u, in);
   EXPECT_EQ(u.mode, Mode::kEngaged);
+}
+
+// s restarts at each engagement, and the horizon counts from it: after a misfit stop, the hold
+// and the person letting go, a touch that begins 2 s later stops after the same 173 cycles; and
+// a window or horizon with which the test could not work as documented is refused.
+TEST_F(SupervisorTest, TheMisfitTestRestartsAtEachEngagementAndRefusesParametersThatBreakIt) {
+  auto engaged_cycles_to_stop = [&](SupervisorState& st) {
+    SupervisorInput in = input(15.0);
+    in.misfit = 1.0;
+    for (int k = 0; k < 100 && st.mode != Mode::kEngaged; ++k) sup.step(st, in);
+    EXPECT_EQ(st.mode, Mode::kEngaged);
+    int cycles = 0;
+    while (st.mode == Mode::kEngaged && cycles < 1000) {
+      sup.step(st, in);
+      ++cycles;
+    }
+    return cycles;
+  };
+  EXPECT_EQ(engaged_cycles_to_stop(s), 173);
+  SupervisorInput rest = input(0.0);
+  rest.contact_speed = rest.joint_speed = 0.0;
+  run(rest, 2000);  // at rest: stopping -> hold; let go: hold -> idle
+  ASSERT_EQ(s.mode, Mode::kIdle);
+  EXPECT_EQ(engaged_cycles_to_stop(s), 173);
+
+  SupervisorParams p;
+  p.misfit_window = 1.5e-3;  // < 2 periods: a single cycle would stop the arm
+  EXPECT_THROW(Supervisor(p, 1e-3), ConfigError);
+  p.misfit_window = 2e-3;
+  EXPECT_NO_THROW(Supervisor(p, 1e-3));
+  p = {};
+  p.misfit_horizon = 0.17;  // < 0.25 ln 2 = 0.173 s: it could never stop
+  try {
+    p.validate();
+    ADD_FAILURE() << "accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("supervisor.misfit_horizon: must exceed supervisor.misfit_window * ln 2"),
+              std::string::npos) << e.what();
+  }
+  p.max_misfit = 0.0;  // off: any horizon
+  EXPECT_NO_THROW(p.validate());
 }

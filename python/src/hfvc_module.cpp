@@ -535,10 +535,15 @@ void bindObserver(nb::module_& m) {
           [](PyObserver& o, nb::handle p, nb::handle tau, nb::handle beta) {
             const int n = o.obs.n();
             const Vec pv = vecArg("p", p, n), tv = vecArg("tau", tau, n), bv = vecArg("beta", beta, n);
-            o.obs.update(o.state, pv, tv, bv);
+            // the inputs are finite (vecArg); a refusal here is an overflow of the residual
+            if (!o.obs.update(o.state, pv, tv, bv))
+              argError("p, tau, beta: this sample makes the residual overflow (not finite); the observer was cleared "
+                       "(r = 0, its tare restarts), as ResidualObserver::update does");
             return Vec(o.state.r);
           },
-          "p"_a, "tau"_a, "beta"_a, "One sample: p = M dq, tau over the last sample, beta = C^T dq - g. Returns r.")
+          "p"_a, "tau"_a, "beta"_a,
+          "One sample: p = M dq, tau over the last sample, beta = C^T dq - g. Returns r. A sample that makes r "
+          "overflow raises ValueError and clears the observer.")
       .def("reset", [](PyObserver& o) { o.obs.reset(o.state); })
       .def_prop_ro("r", [](const PyObserver& o) { return Vec(o.state.r); })
       .def_prop_ro("ready", [](const PyObserver& o) { return o.obs.ready(o.state); }, "the start-up tare is done");

@@ -406,6 +406,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   fix_.point = best.x;
   fix_.normal = best.n;
   fix_.F = best.F;
+  fix_.fitted = true;
   fix_.fit = std::sqrt(best.fit2);
   fix_.alternative_fit = alt;
   fix_.evaluated = evaluated_;

@@ -54,6 +54,10 @@ const char* toString(EngageBlocker b) {
 Supervisor::Supervisor(SupervisorParams params, double dt) : params_(params), dt_(dt) {
   params_.validate();
   requireRange("dt", dt, 1e-5, 0.1, false, "s");
+  // s moves by dt / misfit_window per cycle: above 1/2 a single cycle would stop the arm
+  if (params_.misfit_window < 2.0 * dt)
+    throw ConfigError("supervisor.misfit_window: must be at least 2 control periods, " + detail::str(2.0 * dt) +
+                      " s (got " + detail::str(params_.misfit_window) + ")");
 }
 
 EngageBlocker Supervisor::engageBlocker(const SupervisorInput& in) const {

@@ -360,3 +360,40 @@ def test_the_human_partner_refuses_absurd_input_and_keeps_its_state():
         h.force(0.7, np.full(3, np.nan), np.zeros(3))
     with pytest.raises(ValueError, match=r"^HumanPartner\.force: t, x and xd must be finite"):
         h.force(np.inf, x0, np.zeros(3))
+
+
+def test_an_overflowing_observer_sample_is_an_error_and_clears_the_observer():
+    """ResidualObserver::update refuses a sample that makes r overflow and clears itself: from
+    Python that is a ValueError naming the inputs, not a silent r = 0."""
+    op = hfvc.ResidualObserverParams()
+    op.gain, op.tare_time = np.full(7, 50.0), 0.0
+    obs = hfvc.ResidualObserver(7, params=op, dt=1e-3)
+    for _ in range(10):
+        r = obs.update(np.zeros(7), np.full(7, 1.0), np.zeros(7))
+    assert np.all(r != 0.0)
+    huge = np.full(7, 1e308)
+    assert np.all(np.isfinite(obs.update(np.zeros(7), huge, huge)))  # dt (tau + beta) = 2e305: finite
+    with pytest.raises(ValueError, match=r"p, tau, beta: .*overflow.*cleared"):
+        obs.update(np.zeros(7), huge, huge)  # the filtered innovation overflows
+    np.testing.assert_array_equal(obs.r, np.zeros(7))
+
+
+def test_the_supervisor_takes_the_localizers_fit_and_stops_on_a_sustained_misfit():
+    """Supervisor.step(misfit=) (docs/safety.md#misfit): a fit above max_misfit throughout the
+    touch stops the arm 173 cycles after engagement (tau ln 2 at 1 kHz), as in C++; a fit at the
+    threshold, or none (< 0), never does; NaN is refused."""
+    sup = hfvc.Supervisor(dt=1e-3)
+    while sup.step(15.0, misfit=1.0)[0] != "engaged":
+        pass
+    steps = 0
+    while sup.mode == "engaged" and steps < 1000:
+        mode, reason = sup.step(15.0, misfit=1.0)
+        steps += 1
+    assert (steps, reason) == (173, "misfit")
+    for fit in (hfvc.SupervisorParams().max_misfit, -1.0):
+        s = hfvc.Supervisor(dt=1e-3)
+        for _ in range(600):
+            s.step(15.0, misfit=fit)
+        assert s.mode == "engaged", fit
+    with pytest.raises(ValueError, match=r"misfit: must be a finite number \(got nan\)"):
+        sup.step(15.0, misfit=float("nan"))

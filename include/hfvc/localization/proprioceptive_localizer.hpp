@@ -87,7 +87,8 @@ struct ProprioceptiveFix {
   Eigen::Vector3d point = Eigen::Vector3d::Zero();      ///< p_c, world [m]
   Eigen::Vector3d normal = Eigen::Vector3d::Zero();     ///< outward surface normal there, world
   Eigen::Vector3d F = Eigen::Vector3d::Zero();          ///< least-squares force there, world [N]
-  double fit = 0.0;             ///< |r - J_c^T F| [N m]
+  bool fitted = false;          ///< a push was scored (else: invalid input, or no candidate pushes; fit is 0)
+  double fit = 0.0;             ///< |r - J_c^T F| [N m] of that push
   double residual_norm = 0.0;   ///< |r| [N m]
   double alternative_fit = 0.0; ///< fit of the best distinct alternative [N m] (inf: none)
   int evaluated = 0;            ///< candidate evaluations this update

@@ -41,7 +41,8 @@
 // carries. So, for misfit_horizon after engagement, the supervisor keeps s, an exponentially
 // weighted share of cycles whose fit exceeded max_misfit (time constant misfit_window):
 //   s <- s + (dt / misfit_window) (1[fit > max_misfit] - s),   s = 0 at engagement,
-// and stops (kMisfit) once s > 1/2, i.e. once the window's median fit is above max_misfit.
+// and stops (kMisfit) once s > 1/2 (a fit above throughout: after misfit_window ln 2). Cycles
+// without a fit (the localizer scored no push, or none runs: misfit < 0) leave s as it is.
 // Measured by scripts/misfit_study.py over random single and double touches (docs/method.md#misfit).
 #pragma once
 
@@ -122,9 +123,18 @@ struct SupervisorParams {
     v(&P::answer_stiffness, {"answer_stiffness", "N/m", within(0, 1e5), "the softest contact that counts as an answer: below a hand's stiffness (hands: 200-5000 N/m)"});
     v(&P::answer_tilt, {"answer_tilt", "", within(0, 1), "while the point slides at speed s, up to answer_tilt * s of its speed along w is the task frame's tilt from the contact normal, not travel into the person"});
     v(&P::max_contact_jump, {"max_contact_jump", "m", within(0, 10), "while engaged, a proprioceptive fix this far or farther from the contact in use stops the arm: one hand does not jump, so a second hand arrived or a push is explained elsewhere (docs/safety.md#contact-jump; 0: off)"});
-    v(&P::max_misfit, {"max_misfit", "N m", within(0, 1e4), "camera-free: in the first misfit_horizon of a touch, stop once the localizer's fit |r - J_c^T F| exceeded this for most of the last misfit_window (a second hand, or a push placed wrongly; docs/safety.md#misfit; 0: off)"});
+    v(&P::max_misfit, {"max_misfit", "N m", within(0, 1e4), "proprioceptive or fused localization: in the first misfit_horizon of a touch, stop once the localizer's fit |r - J_c^T F| exceeded this for most of the last misfit_window (a second hand, or a push placed wrongly; docs/safety.md#misfit; 0: off)"});
     v(&P::misfit_window, {"misfit_window", "s", above(0, 10), "the misfit test's time constant: s follows the share of cycles above max_misfit, and stops at s > 1/2"});
     v(&P::misfit_horizon, {"misfit_horizon", "s", within(0, 1e3), "the misfit test runs for this long after engagement (later, one hand's fit grows with the model error as the posture moves)"});
+    v.rule("misfit_horizon", [](const P& p, const std::string& at) {
+      // a fit above max_misfit throughout stops after misfit_window ln 2: a shorter horizon never stops
+      const double first = p.misfit_window * 0.6931471805599453;
+      return p.max_misfit <= 0.0 || p.misfit_horizon > first
+                 ? std::string()
+                 : "must exceed " + at + "misfit_window * ln 2 = " + detail::str(first) + " s (got " +
+                       detail::str(p.misfit_horizon) + "), or the misfit test can never stop the arm (" + at +
+                       "max_misfit = 0 turns it off)";
+    });
     v.rule("max_force", [](const P& p, const std::string& at) {
       return p.max_force > p.engage_force ? std::string()
                                           : "must exceed " + at + "engage_force (got " + detail::str(p.max_force) +
@@ -170,7 +180,7 @@ struct SupervisorInput {
   double penetration_rate = 0.0;  ///< -w . x_c' [m/s]: the point's speed into the person
   double slide_speed = 0.0;       ///< |x_c' - (w . x_c') w| [m/s]: its speed across w
   double contact_jump = 0.0;      ///< [m] this cycle's proprioceptive fix from the contact in use (0: none)
-  double misfit = -1.0;           ///< [N m] the localizer's fit |r - J_c^T F| this cycle (< 0 or NaN: none)
+  double misfit = -1.0;           ///< [N m] the localizer's fit |r - J_c^T F| this cycle (< 0: none; NaN is not counted either)
 };
 
 struct SupervisorState {
@@ -190,7 +200,8 @@ struct SupervisorState {
 
 class Supervisor {
  public:
-  /// Validates; throws ConfigError. dt: the period of step() [s], [1e-5, 0.1].
+  /// Validates; throws ConfigError. dt: the period of step() [s], [1e-5, 0.1]; misfit_window
+  /// must be at least 2 dt.
   Supervisor(SupervisorParams params, double dt);
   /// Advances one period: writes s.engage_blocker, and returns the new mode; sets s.entered
   /// when it changed. Called once per cycle. No allocation.
