@@ -119,8 +119,9 @@ rows:
     set: {human2.link: 7, human2.point: "[-0.0217, -0.0394, 0.0468]", human2.direction: "[-0.58, 0.8, 0.19]"}
     # one push explains both within the fit tolerance, so the arm engages; its fit stays above
     # supervisor.max_misfit for most of a quarter second and the misfit stop ends it
-    # (docs/safety.md#misfit). Without that stop it regulated the wrong force to the release.
-    limit: one push explains both within the fit tolerance
+    # (docs/safety.md#misfit). Without that stop it regulated the wrong force to the release, so
+    # the row is no longer a `limit:`: it must stop, and runs in the short matrix (ctest)
+    short: true
   - name: a second hand on link 7 while engaged, no camera
     scenario: exp1_link6_line_proprio
     set: {human2.link: 7, human2.point: "[-0.0217, -0.0394, 0.0468]", human2.direction: "[-0.58, 0.8, 0.19]",

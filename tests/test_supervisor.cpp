@@ -450,6 +450,32 @@ TEST_F(SupervisorTest, TheMisfitTestRestartsAtEachEngagementAndRefusesParameters
     EXPECT_NE(std::string(e.what()).find("supervisor.misfit_horizon: must exceed supervisor.misfit_window * ln 2"),
               std::string::npos) << e.what();
   }
-  p.max_misfit = 0.0;  // off: any horizon
+  p.max_misfit = 0.0;  // off: any horizon, any window
   EXPECT_NO_THROW(p.validate());
+  p.misfit_window = 1e-4;
+  EXPECT_NO_THROW(Supervisor(p, 1e-3));
+  // in whole cycles: a 2 ms window at 1 kHz stops after 2 cycles (s = 0.5, then 0.75), so a
+  // horizon of 1.5 ms passes the continuous rule (> 2 ms ln 2 = 1.39 ms) and is refused here
+  p = {};
+  p.misfit_window = 2e-3;
+  p.misfit_horizon = 1.5e-3;
+  EXPECT_NO_THROW(p.validate());
+  EXPECT_THROW(Supervisor(p, 1e-3), ConfigError);
+  p.misfit_horizon = 2e-3;
+  EXPECT_NO_THROW(Supervisor(p, 1e-3));
+}
+
+// The period rules are checked where the period is known: by the constructor, and by the scenario
+// loader under the YAML keys (so `hfvc validate` refuses what `hfvc run` would).
+TEST(SupervisorParams, ThePeriodRulesNameTheKeyTheCallerGives) {
+  SupervisorParams p;
+  p.misfit_window = 1.5e-3;
+  try {
+    Supervisor::checkPeriod(p, 1e-3, "controller.supervisor.");
+    ADD_FAILURE() << "accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_STREQ(e.what(), "controller.supervisor.misfit_window: must be at least 2 control periods, 0.002 s (got 0.0015)");
+  }
+  p.misfit_window = 0.25;
+  EXPECT_NO_THROW(Supervisor::checkPeriod(p, 0.1, "x."));  // the default at the longest period: 2 cycles, 0.2 s
 }

@@ -689,6 +689,7 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   s.model = std::make_shared<const RobotModel>(model.withArmature(s.armature));
   // the library's cross-field rules, under the YAML keys
   validateParams(s.controller, "controller.", n);
+  Supervisor::checkPeriod(s.controller.supervisor, s.dt, "controller.supervisor.");  // (they need dt)
   // the stages' own checks (same ranges; names are the stage keys)
   s.plant.validate(n);
   s.human.validate();

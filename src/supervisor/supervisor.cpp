@@ -54,10 +54,22 @@ const char* toString(EngageBlocker b) {
 Supervisor::Supervisor(SupervisorParams params, double dt) : params_(params), dt_(dt) {
   params_.validate();
   requireRange("dt", dt, 1e-5, 0.1, false, "s");
-  // s moves by dt / misfit_window per cycle: above 1/2 a single cycle would stop the arm
-  if (params_.misfit_window < 2.0 * dt)
-    throw ConfigError("supervisor.misfit_window: must be at least 2 control periods, " + detail::str(2.0 * dt) +
-                      " s (got " + detail::str(params_.misfit_window) + ")");
+  checkPeriod(params_, dt);
+}
+
+void Supervisor::checkPeriod(const SupervisorParams& p, double dt, const std::string& at) {
+  if (!(p.max_misfit > 0.0)) return;
+  // s moves by a = dt / misfit_window per cycle: above 1/2 a single cycle would stop the arm
+  if (p.misfit_window < 2.0 * dt)
+    throw ConfigError(at + "misfit_window: must be at least 2 control periods, " + detail::str(2.0 * dt) + " s (got " +
+                      detail::str(p.misfit_window) + ")");
+  // a fit above throughout stops after n cycles, 1 - (1 - a)^n > 1/2: the horizon must hold them
+  const double a = dt / p.misfit_window;
+  const double n = std::floor(std::log(0.5) / std::log(1.0 - a)) + 1.0;
+  if (p.misfit_horizon + 1e-12 < n * dt)
+    throw ConfigError(at + "misfit_horizon: must be at least the " + detail::str(n) + " control periods (" +
+                      detail::str(n * dt) + " s) a misfit stop takes with " + at + "misfit_window " +
+                      detail::str(p.misfit_window) + " s (got " + detail::str(p.misfit_horizon) + ")");
 }
 
 EngageBlocker Supervisor::engageBlocker(const SupervisorInput& in) const {

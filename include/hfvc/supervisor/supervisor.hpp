@@ -48,6 +48,8 @@
 
 #include "hfvc/common/params.hpp"
 
+#include <string>
+
 namespace hfvc {
 
 enum class Mode { kIdle = 0, kEngaged = 1, kStopping = 2, kHold = 3, kFault = 4 };
@@ -124,8 +126,8 @@ struct SupervisorParams {
     v(&P::answer_tilt, {"answer_tilt", "", within(0, 1), "while the point slides at speed s, up to answer_tilt * s of its speed along w is the task frame's tilt from the contact normal, not travel into the person"});
     v(&P::max_contact_jump, {"max_contact_jump", "m", within(0, 10), "while engaged, a proprioceptive fix this far or farther from the contact in use stops the arm: one hand does not jump, so a second hand arrived or a push is explained elsewhere (docs/safety.md#contact-jump; 0: off)"});
     v(&P::max_misfit, {"max_misfit", "N m", within(0, 1e4), "proprioceptive or fused localization: in the first misfit_horizon of a touch, stop once the localizer's fit |r - J_c^T F| exceeded this for most of the last misfit_window (a second hand, or a push placed wrongly; docs/safety.md#misfit; 0: off)"});
-    v(&P::misfit_window, {"misfit_window", "s", above(0, 10), "the misfit test's time constant: s follows the share of cycles above max_misfit, and stops at s > 1/2"});
-    v(&P::misfit_horizon, {"misfit_horizon", "s", within(0, 1e3), "the misfit test runs for this long after engagement (later, one hand's fit grows with the model error as the posture moves)"});
+    v(&P::misfit_window, {"misfit_window", "s", above(0, 10), "the misfit test's time constant: s follows the share of cycles above max_misfit, and stops at s > 1/2 (at least 2 control periods)"});
+    v(&P::misfit_horizon, {"misfit_horizon", "s", within(0, 1e3), "the misfit test runs for this long after engagement (later, one hand's fit grows with the model error as the posture moves); it must hold the cycles a stop takes, misfit_window ln 2 rounded up to a period"});
     v.rule("misfit_horizon", [](const P& p, const std::string& at) {
       // a fit above max_misfit throughout stops after misfit_window ln 2: a shorter horizon never stops
       const double first = p.misfit_window * 0.6931471805599453;
@@ -200,9 +202,11 @@ struct SupervisorState {
 
 class Supervisor {
  public:
-  /// Validates; throws ConfigError. dt: the period of step() [s], [1e-5, 0.1]; misfit_window
-  /// must be at least 2 dt.
+  /// Validates; throws ConfigError. dt: the period of step() [s], [1e-5, 0.1]; then checkPeriod.
   Supervisor(SupervisorParams params, double dt);
+  /// The rules that need the period (misfit test on): misfit_window >= 2 dt, and misfit_horizon
+  /// holds the whole cycles a stop takes. Throws ConfigError naming `at` + the key.
+  static void checkPeriod(const SupervisorParams& p, double dt, const std::string& at = "supervisor.");
   /// Advances one period: writes s.engage_blocker, and returns the new mode; sets s.entered
   /// when it changed. Called once per cycle. No allocation.
   Mode step(SupervisorState& s, const SupervisorInput& in) const;
