@@ -67,6 +67,23 @@ TEST_F(SupervisorTest, EstimatedForceAboveTheSafetyThresholdStopsAtOnce) {
   EXPECT_EQ(s.stop_reason, StopReason::kOverForce);
 }
 
+// Never into engagement above max_force: it would stop at once (over_force) after pushing for a
+// cycle. Found in the camera-free robustness sweep (sample 729): a stiff hand pushed an idle,
+// ill-conditioned arm to 93 N and the arm engaged when sigma_min rose, at F_hat = 125 N.
+TEST_F(SupervisorTest, AForceAboveTheSafetyThresholdNeverEngages) {
+  run(input(80.01), 200);
+  EXPECT_EQ(s.mode, Mode::kIdle);
+  EXPECT_EQ(s.transitions, 0);
+  sup.step(s, input(80.0));
+  sup.step(s, input(80.0));
+  sup.step(s, input(90.0));  // the dwell restarts
+  sup.step(s, input(80.0));
+  sup.step(s, input(80.0));
+  EXPECT_EQ(s.mode, Mode::kIdle);
+  sup.step(s, input(80.0));
+  EXPECT_EQ(s.mode, Mode::kEngaged);
+}
+
 // Joint limits while engaged: position margin (default 0.05 rad) and speed share (0.8).
 TEST_F(SupervisorTest, AJointNearItsLimitOrTooFastStopsAtOnce) {
   for (int which = 0; which < 2; ++which) {

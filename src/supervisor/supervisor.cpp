@@ -122,7 +122,10 @@ Mode Supervisor::step(SupervisorState& s, const SupervisorInput& in) const {
   const double release_level = p.release_ratio * in.F_d;
   switch (s.mode) {
     case Mode::kIdle:
-      if (dwell(s.engage_blocker == EngageBlocker::kNone && in.force > p.engage_force, p.engage_time)) {
+      // never into engagement above the force that would stop it (a person pushing an idle arm
+      // that hard is not answered by the force loop)
+      if (dwell(s.engage_blocker == EngageBlocker::kNone && in.force > p.engage_force && in.force <= p.max_force,
+                p.engage_time)) {
         enter(s, Mode::kEngaged);
         s.travel = 0.0;
         s.anchor_force = in.force;

@@ -1,6 +1,6 @@
 // hfvc — supervisor stage: when the hybrid law runs (paper Sec. V, last paragraph).
 //
-//   kIdle ──|F_hat| > engage_force for engage_time, and the EngageConditions hold──► kEngaged
+//   kIdle ──engage_force < |F_hat| <= max_force for engage_time, and the EngageConditions hold──► kEngaged
 //   kEngaged ──|F_hat| < release_ratio·F_d for release_time (once armed)──────────► kStopping
 //   kEngaged ──law unusable (singular contact, contact lost): stop()───────────────► kStopping
 //   kEngaged ──|x_c'| > max_contact_speed, or |F_hat| > max_force──────────────────► kStopping
