@@ -60,10 +60,13 @@ def second_hand(hfvc, scenario, sets, rng):
 def run_one(job):
     import hfvc
 
-    kind, i, sets = job
+    from hfvc import sweep
+
+    kind, i, sets, spec = job
     t0 = time.perf_counter()
     try:
-        result = hfvc.run_scenario(hfvc.load(str(ROOT / "experiments" / "exp1_link6_line_proprio.yaml"), sets))
+        scenario = hfvc.load(spec["base"], sets)
+        result = hfvc.run_scenario(scenario)
     except Exception as e:  # noqa: BLE001 (recorded: a draw the loader refuses)
         return {"kind": kind, "i": i, "error": f"{type(e).__name__}: {e}"}
     log = result["log"]
@@ -76,7 +79,8 @@ def run_one(job):
             "engaged": bool(eng.any()), "first_engage": float(log["t"][eng][0]) if eng.any() else None,
             "stops": sorted({names[int(v)] for v in log["stop_reason"][state == 2]}),
             "link2": sets.get("human2.link", 0), "link": sets["human.link"], "wall": time.perf_counter() - t0,
-            "metrics": {k: float(v) for k, v in result["metrics"].items() if isinstance(v, (int, float))}}
+            "metrics": {k: float(v) for k, v in result["metrics"].items() if isinstance(v, (int, float))},
+            "bounds_ok": bool(sweep.evaluate(result, scenario, spec)["bounds_ok"])}  # as the sweep judges it
 
 
 def first_stop(t, fit, T, window, horizon, dt):
@@ -97,12 +101,6 @@ def first_stop(t, fit, T, window, horizon, dt):
         if s > 0.5:
             return float(t[k] - t0)
     return None
-
-
-def within_bounds(run, bounds):
-    m = run["metrics"]
-    return all((m.get(k, math.nan) <= b["value"]) if b["op"] == "<=" else (m.get(k, math.nan) >= b["value"])
-               for k, b in bounds.items())
 
 
 def main():
@@ -129,15 +127,15 @@ def main():
     if a.seed is not None:
         spec["seed"] = a.seed
     draws = sweep.draw_samples(spec)
-    scenario = hfvc.load(str(ROOT / "experiments" / "exp1_link6_line_proprio.yaml"))
+    scenario = hfvc.load(spec["base"])  # the sweep's base: the model for the second hands
     jobs = []
     for i, sets in enumerate(draws):
         # the stop off: the replay gives its first firing, and the run's own outcome without it
         sets = {**sweep.scenario_sets(sets, spec), "controller.supervisor.max_misfit": 0}
-        jobs.append(("one", i, sets))
+        jobs.append(("one", i, sets, spec))
         h2 = second_hand(hfvc, scenario, sets, np.random.default_rng([99, spec["seed"], i]))
         if h2 is not None:
-            jobs.append(("two", i, {**sets, **h2}))
+            jobs.append(("two", i, {**sets, **h2}, spec))
     t0 = time.perf_counter()
     with mp.get_context("spawn").Pool(a.workers) as pool:
         runs = pool.map(run_one, jobs, chunksize=1)
@@ -148,8 +146,8 @@ def main():
     table = []
     one = [r for r in runs if r["kind"] == "one"]
     two = [r for r in runs if r["kind"] == "two"]
-    good = [r for r in one if r["engaged"] and within_bounds(r, spec["bounds"])]
-    bad = [r for r in one if r["engaged"] and not within_bounds(r, spec["bounds"])]
+    good = [r for r in one if r["engaged"] and r["bounds_ok"]]
+    bad = [r for r in one if r["engaged"] and not r["bounds_ok"]]
     pairs = [r for r in two if r["engaged"]]
     print(f"one hand: {len(one)} runs, {len(good)} engaged within the sweep's bounds, {len(bad)} engaged out of them, "
           f"{len(one) - len(good) - len(bad)} never engaged")
