@@ -134,6 +134,194 @@ TEST_F(Localize, TwoContactsAreMostlyRefused) {
   }
 }
 
+// Tracking (docs/method.md#tracking): a push that stays where it is while the arm moves. The
+// posture goes linearly from a random q0 to q0 + U(-0.5, 0.5) rad per joint in 200 updates, the
+// push (15 N, fixed in the link's frame) stays at its point, and r has 0.02 N m of noise per
+// joint. Without tracking a near-ambiguity that appears on the way refuses the fix (ambiguous);
+// with it, the fix is kept, and a track that starts on the true point stays on it (within 4 cm,
+// ambiguity_distance: closer points are the same contact to the localizer; link 5's noisy fixes
+// scatter up to 2.7 cm).
+TEST_F(Localize, TrackingKeepsAFixThroughANearAmbiguityThatAppearsLater) {
+  ProprioceptiveLocalizerParams off;
+  off.tracking = false;
+  ProprioceptiveLocalizer tracker(model, {}), single(model, off);
+  std::normal_distribution<double> noise(0.0, 0.02);
+  std::uniform_real_distribution<double> step(-0.5, 0.5);
+  int total_valid[2] = {0, 0}, rescued = 0, drifted = 0, tracks = 0, wrong_tracks = 0;
+  for (int k = 5; k <= 7; ++k) {
+    int valid[2] = {0, 0}, wrong[2] = {0, 0}, n = 0, updates = 0;
+    while (n < 40) {
+      const Eigen::VectorXd q0 = randomQ();
+      computeDynamics(model, data, q0, Eigen::VectorXd::Zero(7));
+      sim::ContactSample c;
+      if (!sim::sampleContact(model, data, k, {}, rng, c)) continue;
+      ++n;
+      Eigen::VectorXd q1 = q0;
+      for (int i = 0; i < 7; ++i)
+        q1[i] = std::clamp(q0[i] + step(rng), -0.85 * model.positionUpper()[i], 0.85 * model.positionUpper()[i]);
+      const Eigen::Vector3d F_link = data.pin.oMi[static_cast<size_t>(k)].rotation().transpose() * c.force.normalized() * 15.0;
+      ProprioceptiveLocalizerState st[2];
+      bool in_track = false, track_wrong = false;
+      for (int t = 0; t < 200; ++t, ++updates) {
+        computeDynamics(model, data, q0 + (q1 - q0) * (t / 199.0), Eigen::VectorXd::Zero(7));
+        computeContactKinematics(model, data, c.contact);
+        Eigen::VectorXd r = data.J_c.transpose() * (data.pin.oMi[static_cast<size_t>(k)].rotation() * F_link);
+        for (int j = 0; j < 7; ++j) r[j] += noise(rng);
+        const Eigen::Vector3d truth = data.pin.oMi[static_cast<size_t>(k)].act(c.contact.p_link);
+        bool valid_now[2] = {false, false};
+        for (int m = 0; m < 2; ++m) {
+          const ProprioceptiveFix& fix = (m == 0 ? tracker : single).update(data, r, st[m]);
+          valid_now[m] = fix.valid();
+          // wrong: another link, or a distinct point (farther than ambiguity_distance, 4 cm)
+          const bool is_wrong = fix.valid() && (fix.contact.link != k || (fix.point - truth).norm() > 0.04);
+          if (m == 0) {
+            if (fix.valid() && !in_track) ++tracks, track_wrong = is_wrong, wrong_tracks += is_wrong;
+            drifted += is_wrong && !track_wrong;  // a track that started on the true point left it
+            in_track = fix.valid();
+          }
+          valid[m] += fix.valid();
+          wrong[m] += is_wrong;
+        }
+        rescued += valid_now[0] && !valid_now[1];
+      }
+    }
+    std::printf("link %d, %d updates: valid %.1f %% tracking, %.1f %% without; wrong (link, or > 4 cm) %d and %d\n", k,
+                updates, 100.0 * valid[0] / updates, 100.0 * valid[1] / updates, wrong[0], wrong[1]);
+    for (int m = 0; m < 2; ++m) total_valid[m] += valid[m];
+  }
+  std::printf("updates valid with tracking and not without: %d; tracks %d, %d of them "
+              "wrong from the start; fixes of a right track that left the true point: %d\n",
+              rescued, tracks, wrong_tracks, drifted);
+  EXPECT_GT(total_valid[0], total_valid[1]);
+  EXPECT_GT(rescued, 0);
+  EXPECT_EQ(drifted, 0);
+}
+
+// The track survives track_updates (50) updates without a valid fix: after 20 updates in which a
+// disturbance of 1 N m on joint 7 leaves r unexplained, the fix is valid again in the first
+// update, at the tracked point; after 60 such updates the track is gone and the fix needs
+// confirm_updates (5) updates again, as without tracking.
+TEST_F(Localize, ATrackSurvivesAShortLossAndEndsAfterTrackUpdates) {
+  ProprioceptiveLocalizer loc(model, {});
+  int n = 0;
+  while (n < 20) {
+    sim::ContactSample c;
+    if (!randomContact(7, c)) continue;
+    c.force *= 15.0 / c.force.norm();
+    const Eigen::VectorXd r = torque(c);
+    Eigen::VectorXd disturbed = r;
+    disturbed[6] += 1.0;
+    ProprioceptiveLocalizerState st;
+    bool valid = false;
+    for (int t = 0; t < 20; ++t) valid = loc.update(data, r, st).valid();
+    if (!valid || loc.update(data, disturbed, st).status != LocalizationStatus::kUnexplained) continue;
+    ++n;
+    for (int gap : {20, 60}) {
+      for (int t = 1; t < gap; ++t) EXPECT_FALSE(loc.update(data, disturbed, st).valid());
+      const ProprioceptiveFix& back = loc.update(data, r, st);
+      if (gap == 20) {
+        EXPECT_TRUE(back.valid() && back.tracked) << "contact " << n << ": " << localizationStatusName(back.status);
+        EXPECT_LT((back.point - c.point).norm(), 0.005) << "contact " << n;
+      } else {
+        EXPECT_EQ(back.status, LocalizationStatus::kConfirming) << "contact " << n;
+        for (int t = 1; t < 4; ++t) EXPECT_FALSE(loc.update(data, r, st).valid());
+        EXPECT_TRUE(loc.update(data, r, st).valid()) << "contact " << n;
+      }
+      loc.update(data, disturbed, st);
+    }
+  }
+}
+
+// A track is never carried to a new touch: when the push at A lifts off (15 N to 0 in 50 updates)
+// and a push at B (>= 10 cm away, links 5-7) ramps on, the fix is cleared below min_force, and B is
+// located as a fresh push is: the tracking localizer ends valid exactly when the one without
+// tracking does, at B, and never at A.
+TEST_F(Localize, ATrackEndsWhenThePushLiftsOff) {
+  ProprioceptiveLocalizerParams off;
+  off.tracking = false;
+  ProprioceptiveLocalizer tracker(model, {}), single(model, off);
+  std::uniform_int_distribution<int> link(5, 7);
+  int n = 0, at_b = 0;
+  while (n < 100) {
+    sim::ContactSample a, b;
+    if (!randomContact(link(rng), a) || !sim::sampleContact(model, data, link(rng), {}, rng, b)) continue;
+    if ((a.point - b.point).norm() < 0.1) continue;
+    a.force *= 15.0 / a.force.norm();
+    b.force *= 15.0 / b.force.norm();
+    const Eigen::VectorXd ra = torque(a), rb = torque(b);
+    ProprioceptiveLocalizerState st[2];
+    bool tracked_a = false;
+    for (int t = 0; t < 40; ++t) tracked_a = tracker.update(data, ra, st[0]).valid();
+    if (!tracked_a) continue;
+    ++n;
+    ProprioceptiveFix last[2];
+    for (int t = 0; t < 120; ++t) {
+      const Eigen::VectorXd r = t < 50 ? Eigen::VectorXd((1.0 - t / 50.0) * ra) : Eigen::VectorXd(std::min(1.0, (t - 50) / 50.0) * rb);
+      for (int m = 0; m < 2; ++m) last[m] = (m == 0 ? tracker : single).update(data, r, st[m]);
+      EXPECT_FALSE(t >= 50 && last[0].valid() && (last[0].point - a.point).norm() < 0.04) << "pair " << n << ", update " << t;
+    }
+    EXPECT_EQ(last[0].valid(), last[1].valid()) << "pair " << n;
+    if (last[0].valid()) {
+      ++at_b;
+      EXPECT_LT((last[0].point - b.point).norm(), 0.01) << "pair " << n;
+    }
+  }
+  std::printf("lift-off, then a push elsewhere: %d of %d located at B, with and without tracking alike\n", at_b, n);
+}
+
+// Nor is it carried when the push jumps from A to B (>= 10 cm away, links 5-7) without lifting
+// off, the worst case for a tracker: A, refined, does not explain B's residual, so the fix goes to
+// B or is refused. Measured on 300 pairs: kept at A 0, at B 276 (without tracking 276), refused
+// 22 (without 24).
+TEST_F(Localize, ATrackIsNotKeptWhenThePushJumpsElsewhere) {
+  ProprioceptiveLocalizer loc(model, {});
+  std::uniform_int_distribution<int> link(5, 7);
+  int n = 0, at_b = 0;
+  while (n < 300) {
+    sim::ContactSample a, b;
+    if (!randomContact(link(rng), a) || !sim::sampleContact(model, data, link(rng), {}, rng, b)) continue;
+    if ((a.point - b.point).norm() < 0.1) continue;
+    a.force *= 15.0 / a.force.norm();
+    b.force *= 15.0 / b.force.norm();
+    const Eigen::VectorXd ra = torque(a), rb = torque(b);
+    ProprioceptiveLocalizerState st;
+    bool tracked_a = false;
+    for (int t = 0; t < 40; ++t) tracked_a = loc.update(data, ra, st).valid();
+    if (!tracked_a) continue;
+    ++n;
+    ProprioceptiveFix last;
+    for (int t = 0; t < 100; ++t) last = loc.update(data, rb, st);
+    EXPECT_FALSE(last.valid() && (last.point - a.point).norm() < 0.04) << "pair " << n;
+    at_b += last.valid() && (last.point - b.point).norm() < 0.04;
+  }
+  EXPECT_GE(at_b, 0.85 * n);
+}
+
+// The track never resolves the links 1-3 alternative: a push that moves from link 7 (tracked) to
+// links 1-3 at once (no lift-off: the worst case for a tracker) is never located.
+TEST_F(Localize, ATrackIsNeverCarriedOntoAPushOnLinks1To3) {
+  ProprioceptiveLocalizer loc(model, {});
+  std::normal_distribution<double> noise(0.0, 0.02);
+  std::uniform_int_distribution<int> upper(1, 3);
+  int n = 0, located = 0;
+  while (n < 150) {
+    sim::ContactSample a, b;
+    if (!randomContact(7, a) || !sim::sampleContact(model, data, upper(rng), {}, rng, b)) continue;
+    ProprioceptiveLocalizerState st;
+    const Eigen::VectorXd ra = torque(a), rb = torque(b);
+    bool tracked = false;
+    for (int t = 0; t < 40; ++t) tracked = loc.update(data, ra, st).valid();
+    if (!tracked) continue;
+    ++n;
+    for (int t = 0; t < 40; ++t) {
+      Eigen::VectorXd r = rb;
+      for (int j = 0; j < 7; ++j) r[j] += noise(rng);
+      located += loc.update(data, r, st).valid();
+    }
+  }
+  EXPECT_EQ(located, 0);
+}
+
 // In the Pipeline, without a camera, at rest with exact torques (tau_msr = g - J_c^T F): a light
 // touch on link 7 (4 N: located, below engage_force), 0.3 s without a touch, then 15 N on link 3,
 // which the residual cannot place. The mean of the first touch must not be used to engage on the

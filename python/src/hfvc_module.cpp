@@ -943,11 +943,12 @@ void bindPipelineClass(nb::module_& m) {
             d["fit"] = f.fit;
             d["residual_norm"] = f.residual_norm;
             d["alternative_fit"] = f.alternative_fit;
+            d["tracked"] = f.tracked;
             return d;
           },
           "the proprioceptive localizer's answer this cycle (localization.source proprioceptive or fused; else "
           "status 'no_force' and zeros): {status, link, point_link [m, link frame], point [m, world], normal, "
-          "F [N, world], fit and residual_norm [N m], alternative_fit [N m]}")
+          "F [N, world], fit and residual_norm [N m], alternative_fit [N m], tracked (the previous valid fix was kept: localization.proprioceptive.tracking)}")
       .def_prop_ro("localization_used", [](const PyOutput& o) { return o.out.localization_used; },
                    "its fix went into the contact mean this cycle (fused: inside the gate)");
 

@@ -328,6 +328,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   if (data.model != &model_ || r.size() != model_.n() || !r.allFinite() || !data.pin.J.allFinite()) {
     fix_.status = LocalizationStatus::kInvalidInput;
     state.agreeing = 0;
+    state.tracking = false;
     return fix_;
   }
   prepareLinks(data, r);
@@ -369,65 +370,112 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     refine(data, best);
     found = std::isfinite(best.fit2) && touchable(data, best);
   }
-  if (!found) {
+  // tracking: the previous valid fix, refined from where it was at this posture
+  Candidate tracked;
+  bool have_track = false;
+  if (params_.tracking && state.tracking) {
+    tracked.s = state.track;
+    refine(data, tracked);
+    have_track = std::isfinite(tracked.fit2) && touchable(data, tracked);
+  }
+  if (!found && !have_track) {
     fix_.status = LocalizationStatus::kNoForce;
     fix_.evaluated = evaluated_;
     state.agreeing = 0;
+    state.tracking = false;
     return fix_;
   }
   double alt = kInf;
-  for (int j = 0; j < n_seeds; ++j) {
-    const Candidate& c = seeds_[static_cast<size_t>(j)];
-    if (std::isfinite(c.fit2) && (c.x - best.x).norm() > params_.ambiguity_distance) alt = std::min(alt, std::sqrt(c.fit2));
-  }
-  // and the best grid candidate not yet refined that lies away from the fix
-  for (int tries = 0; tries < kMaxTries; ++tries) {
-    const int i = bestGrid(&best.x);
-    if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt)) break;
-    rejected_[static_cast<size_t>(i)] = 1;
-    Candidate c = scored_[static_cast<size_t>(i)];
-    refine(data, c);
-    if ((c.x - best.x).norm() <= params_.ambiguity_distance || !std::isfinite(c.fit2) || !touchable(data, c)) continue;
-    if (c.fit2 < best.fit2) {  // better than the seeds' best: it is the fix, and that the alternative
-      alt = std::sqrt(best.fit2);
-      best = c;
-    } else {
-      alt = std::min(alt, std::sqrt(c.fit2));
+  if (found) {
+    for (int j = 0; j < n_seeds; ++j) {
+      const Candidate& c = seeds_[static_cast<size_t>(j)];
+      if (std::isfinite(c.fit2) && (c.x - best.x).norm() > params_.ambiguity_distance) alt = std::min(alt, std::sqrt(c.fit2));
     }
-    break;
+    // and the best grid candidate not yet refined that lies away from the fix
+    for (int tries = 0; tries < kMaxTries; ++tries) {
+      const int i = bestGrid(&best.x);
+      if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt)) break;
+      rejected_[static_cast<size_t>(i)] = 1;
+      Candidate c = scored_[static_cast<size_t>(i)];
+      refine(data, c);
+      if ((c.x - best.x).norm() <= params_.ambiguity_distance || !std::isfinite(c.fit2) || !touchable(data, c)) continue;
+      if (c.fit2 < best.fit2) {  // better than the seeds' best: it is the fix, and that the alternative
+        alt = std::sqrt(best.fit2);
+        best = c;
+      } else {
+        alt = std::min(alt, std::sqrt(c.fit2));
+      }
+      break;
+    }
+  }
+  // The track is kept while no candidate explains r better by ambiguity_gap: it is the fix, and
+  // the update's best, if distinct from it, the alternative. (In the track's basin the track is
+  // kept even when the update's best is a little better: near a joint that point can lie on the
+  // neighbouring link.) Otherwise the update's answer stands, with the track as one more
+  // alternative.
+  bool use_track = false;
+  if (have_track) {
+    const double fit_t = std::sqrt(tracked.fit2);
+    if (!found || fit_t < std::sqrt(best.fit2) + params_.ambiguity_gap) {
+      use_track = true;
+      if (found && (tracked.x - best.x).norm() > params_.ambiguity_distance) alt = std::sqrt(best.fit2);
+      best = tracked;
+    } else {
+      alt = std::min(alt, fit_t);
+    }
   }
   // A push on links 1-3 is an alternative the grid never holds: with at most 3 equations for 5
   // unknowns, such a push generically explains r_1..r_3 (not always: at q2 = 0 on the LWR4 axes 1
   // and 3 line up; refusing there is conservative), and leaves r_4..r_n unexplained.
   // So |r_4..n| is that alternative's fit, and a residual it explains about as well as the fix
   // is ambiguous: those links cannot be localized, and the arm must not engage on them.
-  if (r.size() > kUnderdeterminedLinks) alt = std::min(alt, r.tail(r.size() - kUnderdeterminedLinks).norm());
+  // This alternative is never resolved by the track.
+  const double alt_low = r.size() > kUnderdeterminedLinks ? r.tail(r.size() - kUnderdeterminedLinks).norm() : kInf;
   fix_.contact = {best.s.link, data.pin.oMi[static_cast<size_t>(best.s.link)].actInv(best.x)};
   fix_.point = best.x;
   fix_.normal = best.n;
   fix_.F = best.F;
   fix_.fitted = true;
   fix_.fit = std::sqrt(best.fit2);
-  fix_.alternative_fit = alt;
+  fix_.alternative_fit = std::min(alt, alt_low);
   fix_.evaluated = evaluated_;
+  // a fresh fix needs its alternatives worse by ambiguity_gap; a tracked one, none better by it
+  const double gap = use_track ? -params_.ambiguity_gap : params_.ambiguity_gap;
   if (best.F.norm() < params_.min_force)
     fix_.status = LocalizationStatus::kNoForce;
   else if (fix_.fit > params_.fit_tolerance + params_.fit_ratio * r_norm_)
     fix_.status = LocalizationStatus::kUnexplained;
-  else if (alt - fix_.fit < params_.ambiguity_gap)
+  else if (alt_low - fix_.fit < params_.ambiguity_gap || alt - fix_.fit < gap)
     fix_.status = LocalizationStatus::kAmbiguous;
   else
     fix_.status = LocalizationStatus::kConfirming;
-  if (fix_.status != LocalizationStatus::kConfirming) {
-    state.agreeing = 0;
-    return fix_;
+  if (fix_.status == LocalizationStatus::kConfirming && use_track) {
+    // the continuation of a confirmed fix is valid at once, if it stayed near the tracked point
+    Eigen::Vector3d p_track, n_track;
+    surface(state.track, p_track, n_track);
+    if ((p_track - fix_.contact.p_link).norm() <= params_.confirm_distance) fix_.status = LocalizationStatus::kValid;
   }
-  const bool agrees = state.agreeing > 0 && state.last.link == fix_.contact.link &&
-                      (state.last.p_link - fix_.contact.p_link).norm() <= params_.confirm_distance;
-  state.agreeing = agrees ? state.agreeing + 1 : 1;
-  state.last = fix_.contact;
-  state.last_point = fix_.point;
-  if (state.agreeing >= params_.confirm_updates) fix_.status = LocalizationStatus::kValid;
+  if (fix_.status == LocalizationStatus::kConfirming) {
+    const bool agrees = state.agreeing > 0 && state.last.link == fix_.contact.link &&
+                        (state.last.p_link - fix_.contact.p_link).norm() <= params_.confirm_distance;
+    state.agreeing = agrees ? state.agreeing + 1 : 1;
+    state.last = fix_.contact;
+    state.last_point = fix_.point;
+    if (state.agreeing >= params_.confirm_updates) fix_.status = LocalizationStatus::kValid;
+  } else if (!fix_.valid()) {
+    state.agreeing = 0;
+  }
+  if (fix_.valid()) {
+    state.agreeing = std::max(state.agreeing, params_.confirm_updates);
+    state.last = fix_.contact;
+    state.last_point = fix_.point;
+    state.tracking = true;
+    state.track = best.s;
+    state.track_misses = 0;
+    fix_.tracked = use_track;
+  } else if (fix_.status == LocalizationStatus::kNoForce || ++state.track_misses > params_.track_updates) {
+    state.tracking = false;  // the push is gone, or the track was lost for too long
+  }
   return fix_;
 }
 

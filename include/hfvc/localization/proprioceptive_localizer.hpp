@@ -12,7 +12,11 @@
 //   4. the best distinct alternative (farther than ambiguity_distance) is refined too.
 // The fix is valid when |F| >= min_force, the fit explains r (fit <= fit_tolerance +
 // fit_ratio |r|), the alternative is clearly worse (by ambiguity_gap), and the same answer held
-// for confirm_updates updates. Identifiability: k equations for 5 unknowns (F and 2 surface
+// for confirm_updates updates. With `tracking`, a valid fix is then followed: each update also
+// refines from it, and keeps it (valid at once) unless a candidate explains r better by
+// ambiguity_gap: the hysteresis of a tracker, in which the previous fix resolves a
+// near-ambiguity that appears later. The track survives track_updates updates without a valid
+// fix, and ends when the push falls below min_force. Identifiability: k equations for 5 unknowns (F and 2 surface
 // coordinates), so a link needs k >= 5 joints before it (min_link); on k = 5 nothing is left to
 // check the fit with, and on k >= 6 the spare equations detect a second contact.
 //
@@ -46,6 +50,8 @@ struct ProprioceptiveLocalizerParams {
   double approach_length = 0.08;    ///< [m]
   int confirm_updates = 5;
   double confirm_distance = 0.02;   ///< [m]
+  bool tracking = true;
+  int track_updates = 50;
 
   template <class V>
   static void describe(V& v) {
@@ -63,6 +69,8 @@ struct ProprioceptiveLocalizerParams {
     v(&P::approach_length, {"approach_length", "m", within(0, 1), "the hand's approach, along -F from the point, must be free of the robot for this long"});
     v(&P::confirm_updates, {"confirm_updates", "", within(1, 100000), "a fix is valid after this many consecutive updates agree (same link, within confirm_distance)"});
     v(&P::confirm_distance, {"confirm_distance", "m", above(0, 1), "consecutive fixes closer than this agree"});
+    v(&P::tracking, {"tracking", "", {}, "after a valid fix, refine from it in each update and keep it (valid at once) unless a candidate explains r better by ambiguity_gap: a near-ambiguity that appears later is resolved by the previous fix; false: every fix must be unambiguous and confirmed on its own (docs/method.md#tracking)"});
+    v(&P::track_updates, {"track_updates", "", within(0, 100000), "a track survives this many consecutive updates without a valid fix (unexplained, ambiguous with links 1-3, moved off the tracked point) and resumes if the tracked point explains r again; a push below min_force ends it at once"});
   }
   /// Throws ConfigError naming `at` + the key; min_link must be at most n.
   void validate(int n, const std::string& at = "proprioceptive.") const;
@@ -91,15 +99,11 @@ struct ProprioceptiveFix {
   double fit = 0.0;             ///< |r - J_c^T F| [N m] of that push
   double residual_norm = 0.0;   ///< |r| [N m]
   double alternative_fit = 0.0; ///< fit of the best distinct alternative [N m] (inf: none)
+  bool tracked = false;         ///< the fix continues the track (the last valid fix, refined), which the update's best did not displace
   int evaluated = 0;            ///< candidate evaluations this update
 };
 
-/// The localizer's history (explicit state): the previous answer and how long it has held.
-struct ProprioceptiveLocalizerState {
-  ContactPoint last;
-  Eigen::Vector3d last_point = Eigen::Vector3d::Zero();
-  int agreeing = 0;
-};
+struct ProprioceptiveLocalizerState;
 
 class ProprioceptiveLocalizer {
  public:
@@ -168,6 +172,17 @@ class ProprioceptiveLocalizer {
   Eigen::MatrixXd Je_;           ///< n x 2 their derivatives
   ProprioceptiveFix fix_;
   int evaluated_ = 0;
+};
+
+/// The localizer's history (explicit state): the previous answer, how long it has held, and the
+/// valid fix being tracked.
+struct ProprioceptiveLocalizerState {
+  ContactPoint last;
+  Eigen::Vector3d last_point = Eigen::Vector3d::Zero();
+  int agreeing = 0;
+  bool tracking = false;                        ///< a valid fix is being tracked
+  ProprioceptiveLocalizer::SurfacePoint track;  ///< its surface point, as last valid
+  int track_misses = 0;                         ///< consecutive updates without a valid fix since
 };
 
 }  // namespace hfvc
