@@ -305,7 +305,8 @@ Mode Pipeline::supervise(const Measurements& meas, const ControlReference& ref) 
   in.contact_age = contact_age_;
   // what the localizer's best single push leaves unexplained this cycle (none: no localizer, or
   // it scored no push: invalid input, or no candidate pushes)
-  in.misfit = localizer_ && out_.localization.fitted ? out_.localization.fit : -1.0;
+  // the best single push's fit (a kept track may fit less well than the update's best)
+  in.misfit = localizer_ && out_.localization.fitted ? out_.localization.best_fit : -1.0;
   // a proprioceptive fix this cycle, against the contact in use (its kinematics: estimateForce)
   in.contact_jump = out_.localization_used && out_.contact_available ? (out_.localization.point - data_.x_c).norm() : 0.0;
   // into the person is along -w (w: the force on the robot); no frame, no travel

@@ -48,6 +48,12 @@ struct Localize : ::testing::Test {
   }
 };
 
+ProprioceptiveLocalizerParams tracking() {
+  ProprioceptiveLocalizerParams p;
+  p.tracking = true;
+  return p;
+}
+
 double percentile(std::vector<double> v, double p) {
   std::sort(v.begin(), v.end());
   return v[static_cast<size_t>(p * (v.size() - 1))];
@@ -142,9 +148,7 @@ TEST_F(Localize, TwoContactsAreMostlyRefused) {
 // ambiguity_distance: closer points are the same contact to the localizer; link 5's noisy fixes
 // scatter up to 2.7 cm).
 TEST_F(Localize, TrackingKeepsAFixThroughANearAmbiguityThatAppearsLater) {
-  ProprioceptiveLocalizerParams off;
-  off.tracking = false;
-  ProprioceptiveLocalizer tracker(model, {}), single(model, off);
+  ProprioceptiveLocalizer tracker(model, tracking()), single(model, {});
   std::normal_distribution<double> noise(0.0, 0.02);
   std::uniform_real_distribution<double> step(-0.5, 0.5);
   int total_valid[2] = {0, 0}, rescued = 0, drifted = 0, tracks = 0, wrong_tracks = 0;
@@ -202,7 +206,7 @@ TEST_F(Localize, TrackingKeepsAFixThroughANearAmbiguityThatAppearsLater) {
 // update, at the tracked point; after 60 such updates the track is gone and the fix needs
 // confirm_updates (5) updates again, as without tracking.
 TEST_F(Localize, ATrackSurvivesAShortLossAndEndsAfterTrackUpdates) {
-  ProprioceptiveLocalizer loc(model, {});
+  ProprioceptiveLocalizer loc(model, tracking());
   int n = 0;
   while (n < 20) {
     sim::ContactSample c;
@@ -237,9 +241,7 @@ TEST_F(Localize, ATrackSurvivesAShortLossAndEndsAfterTrackUpdates) {
 // located as a fresh push is: the tracking localizer ends valid exactly when the one without
 // tracking does, at B, and never at A.
 TEST_F(Localize, ATrackEndsWhenThePushLiftsOff) {
-  ProprioceptiveLocalizerParams off;
-  off.tracking = false;
-  ProprioceptiveLocalizer tracker(model, {}), single(model, off);
+  ProprioceptiveLocalizer tracker(model, tracking()), single(model, {});
   std::uniform_int_distribution<int> link(5, 7);
   int n = 0, at_b = 0;
   while (n < 100) {
@@ -274,7 +276,7 @@ TEST_F(Localize, ATrackEndsWhenThePushLiftsOff) {
 // B or is refused. Measured on 300 pairs: kept at A 0, at B 276 (without tracking 276), refused
 // 22 (without 24).
 TEST_F(Localize, ATrackIsNotKeptWhenThePushJumpsElsewhere) {
-  ProprioceptiveLocalizer loc(model, {});
+  ProprioceptiveLocalizer loc(model, tracking());
   std::uniform_int_distribution<int> link(5, 7);
   int n = 0, at_b = 0;
   while (n < 300) {
@@ -300,7 +302,7 @@ TEST_F(Localize, ATrackIsNotKeptWhenThePushJumpsElsewhere) {
 // The track never resolves the links 1-3 alternative: a push that moves from link 7 (tracked) to
 // links 1-3 at once (no lift-off: the worst case for a tracker) is never located.
 TEST_F(Localize, ATrackIsNeverCarriedOntoAPushOnLinks1To3) {
-  ProprioceptiveLocalizer loc(model, {});
+  ProprioceptiveLocalizer loc(model, tracking());
   std::normal_distribution<double> noise(0.0, 0.02);
   std::uniform_int_distribution<int> upper(1, 3);
   int n = 0, located = 0;

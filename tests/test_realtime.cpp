@@ -128,6 +128,17 @@ TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationInAnyMode) {
   expectEveryMode(allocations, cycles);
 }
 
+// And with tracking (docs/method.md#tracking): the track's refinement in every cycle after a fix.
+TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationWithTracking) {
+  PipelineParams p = PipelineParams::defaults(7);
+  p.localization.source = ContactSource::kProprioceptive;
+  p.localization.proprioceptive.tracking = true;
+  long allocations = 0;
+  int cycles[5];
+  runCountedLoop(p, allocations, cycles);
+  expectEveryMode(allocations, cycles);
+}
+
 // The gravity fit (docs/method.md#gravity-fit): fitted once at the end of the tare, then its
 // regressor and dg in every cycle.
 TEST(RealTimeGravityFit, UpdateMakesNoHeapAllocationInAnyMode) {

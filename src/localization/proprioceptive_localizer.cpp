@@ -414,9 +414,13 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   // neighbouring link.) Otherwise the update's answer stands, with the track as one more
   // alternative.
   bool use_track = false;
+  fix_.best_fit = found ? std::sqrt(best.fit2) : kInf;
   if (have_track) {
+    fix_.best_fit = std::min(fix_.best_fit, std::sqrt(tracked.fit2));
     const double fit_t = std::sqrt(tracked.fit2);
-    if (!found || fit_t < std::sqrt(best.fit2) + params_.ambiguity_gap) {
+    // (a track that no longer explains r gives way to an update's best that does)
+    const double tol = params_.fit_tolerance + params_.fit_ratio * r_norm_;
+    if (!found || (fit_t < std::sqrt(best.fit2) + params_.ambiguity_gap && (fit_t <= tol || std::sqrt(best.fit2) > tol))) {
       use_track = true;
       if (found && (tracked.x - best.x).norm() > params_.ambiguity_distance) alt = std::sqrt(best.fit2);
       best = tracked;

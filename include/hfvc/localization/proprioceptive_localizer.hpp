@@ -50,7 +50,7 @@ struct ProprioceptiveLocalizerParams {
   double approach_length = 0.08;    ///< [m]
   int confirm_updates = 5;
   double confirm_distance = 0.02;   ///< [m]
-  bool tracking = true;
+  bool tracking = false;
   int track_updates = 50;
 
   template <class V>
@@ -69,7 +69,7 @@ struct ProprioceptiveLocalizerParams {
     v(&P::approach_length, {"approach_length", "m", within(0, 1), "the hand's approach, along -F from the point, must be free of the robot for this long"});
     v(&P::confirm_updates, {"confirm_updates", "", within(1, 100000), "a fix is valid after this many consecutive updates agree (same link, within confirm_distance)"});
     v(&P::confirm_distance, {"confirm_distance", "m", above(0, 1), "consecutive fixes closer than this agree"});
-    v(&P::tracking, {"tracking", "", {}, "after a valid fix, refine from it in each update and keep it (valid at once) unless a candidate explains r better by ambiguity_gap: a near-ambiguity that appears later is resolved by the previous fix; false: every fix must be unambiguous and confirmed on its own (docs/method.md#tracking)"});
+    v(&P::tracking, {"tracking", "", {}, "after a valid fix, refine from it in each update and keep it (valid at once) unless a candidate explains r better by ambiguity_gap: a near-ambiguity that appears later is resolved by the previous fix; false (the default): every fix must be unambiguous and confirmed on its own. Off by default: it keeps a wrong first fix too (docs/method.md#tracking)"});
     v(&P::track_updates, {"track_updates", "", within(0, 100000), "a track survives this many consecutive updates without a valid fix (unexplained, ambiguous with links 1-3, moved off the tracked point) and resumes if the tracked point explains r again; a push below min_force ends it at once"});
   }
   /// Throws ConfigError naming `at` + the key; min_link must be at most n.
@@ -100,6 +100,7 @@ struct ProprioceptiveFix {
   double residual_norm = 0.0;   ///< |r| [N m]
   double alternative_fit = 0.0; ///< fit of the best distinct alternative [N m] (inf: none)
   bool tracked = false;         ///< the fix continues the track (the last valid fix, refined), which the update's best did not displace
+  double best_fit = 0.0;        ///< the smallest fit of any push scored this update [N m] (= fit, unless the track was kept)
   int evaluated = 0;            ///< candidate evaluations this update
 };
 
