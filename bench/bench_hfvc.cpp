@@ -14,8 +14,10 @@
 //                           calls: median, p99, p99.9 of update, and the median-to-median ratio
 //   BM_UpdateChain/<n>      update() on a generated serial chain of n joints, contact on link n
 //   BM_FloorChain/<n>       the floor on the same chain
-//   BM_ProprioceptiveLocalize/<k>  one camera-free localization update, a push on link k (LWR4);
-//                           k = 0: nobody touches (r = 0: the grid is scored, nothing refined)
+//   BM_ProprioceptiveLocalize/<k>/<tracking>  one camera-free localization update, a push on
+//                           link k (LWR4); k = 0: nobody touches (r = 0: the grid is scored,
+//                           nothing refined); tracking 1: each push already tracked (its own
+//                           state, warmed up), so the track is refined as well
 //   BM_PlantStep            one period of experiment 2's MuJoCo plant alone (step and readings)
 //   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included (npy, csv)
 //
@@ -339,7 +341,10 @@ BENCHMARK(BM_SimulateExperiment2)
 void BM_ProprioceptiveLocalize(benchmark::State& state) {
   static const RobotModel model = RobotModel::fromUrdf(kRoot + "/models/lwr4.urdf");
   const int k = static_cast<int>(state.range(0));
-  ProprioceptiveLocalizer loc(model, {});
+  const bool tracking = state.range(1) != 0;
+  ProprioceptiveLocalizerParams params;
+  params.tracking = tracking;
+  ProprioceptiveLocalizer loc(model, params);
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> u(-0.85, 0.85);
   std::vector<std::unique_ptr<RobotData>> datas;
@@ -360,20 +365,31 @@ void BM_ProprioceptiveLocalize(benchmark::State& state) {
     rs.push_back(d->J_c.transpose() * c.force);
     datas.push_back(std::move(d));
   }
-  ProprioceptiveLocalizerState st;
+  // without tracking one state for all pushes (as before); with it, one per push, warmed up
+  std::vector<ProprioceptiveLocalizerState> sts(tracking ? datas.size() : 1);
+  size_t tracked = 0;
+  if (tracking)
+    for (size_t j = 0; j < datas.size(); ++j) {
+      for (int t = 0; t < 10; ++t) loc.update(*datas[j], rs[j], sts[j]);
+      tracked += sts[j].tracking;
+    }
   size_t i = 0, valid = 0, total = 0;
   for (auto _ : state) {
-    const ProprioceptiveFix& f = loc.update(*datas[i], rs[i], st);
+    const ProprioceptiveFix& f = loc.update(*datas[i], rs[i], sts[tracking ? i : 0]);
     benchmark::DoNotOptimize(f.point.data());
     valid += f.status != LocalizationStatus::kNoForce;
     ++total;
     i = (i + 1) % datas.size();
   }
+  state.counters["tracked"] = static_cast<double>(tracked) / static_cast<double>(datas.size());
   state.counters["candidates"] = loc.candidates();
   state.counters["evaluations"] = loc.fix().evaluated;
   state.counters["with_fit"] = static_cast<double>(valid) / std::max<size_t>(total, 1);
 }
-BENCHMARK(BM_ProprioceptiveLocalize)->Arg(0)->Arg(5)->Arg(6)->Arg(7)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_ProprioceptiveLocalize)
+    ->ArgsProduct({{0, 5, 6, 7}, {0, 1}})
+    ->ArgNames({"link", "tracking"})
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 
