@@ -254,14 +254,24 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (a.cmd == "render") {
-    if (a.scenario.empty() || !a.out.empty() || !a.sets.empty() || a.video || !a.plots || a.log_given) return usage();
+    if (a.scenario.empty()) {
+      std::cerr << "hfvc: render needs the folder of an earlier run (hfvc render DIR)\n";
+      return usage();
+    }
+    if (!a.out.empty() || !a.sets.empty() || a.video || !a.plots || a.log_given) {
+      std::cerr << "hfvc: render takes a folder and --views only (--out, --set, --log, --no-plots, --video are run's)\n";
+      return usage();
+    }
     return renderExisting(a);
   }
   if (!a.views.empty() && !a.video) {
     std::cerr << "hfvc: --views needs --video\n";
     return 2;
   }
-  if ((a.cmd != "run" && a.cmd != "validate") || a.scenario.empty() || (a.cmd == "validate" && a.video)) return usage();
+  if (a.scenario.empty()) {
+    std::cerr << "hfvc: " << a.cmd << " needs a scenario (hfvc " << a.cmd << " SCENARIO.yaml ...)\n";
+    return usage();
+  }
   if (a.cmd == "run" && a.out.empty()) {
     std::cerr << "hfvc: run needs --out DIR\n";
     return 2;

@@ -180,6 +180,11 @@ def test_help_prints_the_usage_and_succeeds(flag):
     (["validate", EXP1, "--out", "somewhere"], "validate takes a scenario and --set only"),
     (["validate", EXP1, "--no-plots"], "validate takes a scenario and --set only"),
     (["params", EXP1], "params takes no arguments"),
+    (["render"], "render needs the folder of an earlier run"),
+    (["render", "somewhere", "--set", "a=1"], "render takes a folder and --views only"),
+    (["render", "somewhere", "--no-plots"], "render takes a folder and --views only"),
+    (["run"], "run needs a scenario"),
+    (["validate"], "validate needs a scenario"),
 ])
 def test_options_of_another_command_are_refused_not_ignored(home, args, message):
     p = cli(*args)
