@@ -656,7 +656,9 @@ void bindController(nb::module_& m) {
             return Vec(c.tau);
           },
           "data"_a, "q"_a, "dq"_a, "R"_a, "F_hat"_a, "F_d"_a, "nu_d"_a, "dnu_d"_a, "hold_integral"_a = false,
-          "The joint torque [N m], or None if the contact is singular. data: after compute_dynamics and "
+          "The joint torque [N m], or None if the law gives none: the contact is singular (J_c's inverse "
+          "inertia below min_inverse_inertia), or the torque overflows (inputs so large that it is not finite; the "
+          "state is then reset). data: after compute_dynamics and "
           "compute_contact_kinematics at (q, dq). hold_integral: anti-windup (the last torque was clipped).");
 
 }
@@ -944,11 +946,12 @@ void bindPipelineClass(nb::module_& m) {
             d["residual_norm"] = f.residual_norm;
             d["alternative_fit"] = f.alternative_fit;
             d["tracked"] = f.tracked;
+            d["best_fit"] = f.best_fit;
             return d;
           },
           "the proprioceptive localizer's answer this cycle (localization.source proprioceptive or fused; else "
           "status 'no_force' and zeros): {status, link, point_link [m, link frame], point [m, world], normal, "
-          "F [N, world], fit and residual_norm [N m], alternative_fit [N m], tracked (the previous valid fix was kept: localization.proprioceptive.tracking)}")
+          "F [N, world], fit and residual_norm [N m], alternative_fit [N m], tracked (the previous valid fix was kept: localization.proprioceptive.tracking), best_fit [N m] (the best single push this cycle; the misfit stop uses it)}")
       .def_prop_ro("localization_used", [](const PyOutput& o) { return o.out.localization_used; },
                    "its fix went into the contact mean this cycle (fused: inside the gate)");
 

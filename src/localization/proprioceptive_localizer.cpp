@@ -370,13 +370,28 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     refine(data, best);
     found = std::isfinite(best.fit2) && touchable(data, best);
   }
-  // tracking: the previous valid fix, refined from where it was at this posture
+  // tracking: the previous valid fix, refined from where it was at this posture. Only a track
+  // that stayed within confirm_distance of its point (link frame) is kept by the relaxed test;
+  // one that the refinement carried farther is an ordinary candidate. A track whose surface
+  // point is not one of this localizer's (a foreign state) is dropped.
   Candidate tracked;
-  bool have_track = false;
+  bool have_track = false, stayed = false;
   if (params_.tracking && state.tracking) {
-    tracked.s = state.track;
-    refine(data, tracked);
-    have_track = std::isfinite(tracked.fit2) && touchable(data, tracked);
+    const SurfacePoint& t = state.track;
+    const bool usable = t.link >= params_.min_link && t.link <= model_.n() && t.cylinder >= 0 &&
+                        t.cylinder < static_cast<int>(model_.linkGeometry(t.link).size()) && t.patch >= -1 &&
+                        t.patch <= 1 && std::isfinite(t.u) && std::isfinite(t.v);
+    if (usable) {
+      Eigen::Vector3d p0, n0;
+      surface(t, p0, n0);
+      tracked.s = t;
+      refine(data, tracked);
+      have_track = std::isfinite(tracked.fit2) && touchable(data, tracked);
+      stayed = have_track && (data.pin.oMi[static_cast<size_t>(t.link)].actInv(tracked.x) - p0).norm() <=
+                                 params_.confirm_distance;
+    } else {
+      state.tracking = false;
+    }
   }
   if (!found && !have_track) {
     fix_.status = LocalizationStatus::kNoForce;
@@ -416,15 +431,18 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   bool use_track = false;
   fix_.best_fit = found ? std::sqrt(best.fit2) : kInf;
   if (have_track) {
-    fix_.best_fit = std::min(fix_.best_fit, std::sqrt(tracked.fit2));
-    const double fit_t = std::sqrt(tracked.fit2);
+    const double fit_t = std::sqrt(tracked.fit2), fit_b = found ? std::sqrt(best.fit2) : kInf;
+    fix_.best_fit = std::min(fit_b, fit_t);
+    const bool distinct = !found || (tracked.x - best.x).norm() > params_.ambiguity_distance;
     // (a track that no longer explains r gives way to an update's best that does)
     const double tol = params_.fit_tolerance + params_.fit_ratio * r_norm_;
-    if (!found || (fit_t < std::sqrt(best.fit2) + params_.ambiguity_gap && (fit_t <= tol || std::sqrt(best.fit2) > tol))) {
+    if (stayed && (!found || (fit_t < fit_b + params_.ambiguity_gap && (fit_t <= tol || fit_b > tol)))) {
       use_track = true;
-      if (found && (tracked.x - best.x).norm() > params_.ambiguity_distance) alt = std::sqrt(best.fit2);
+      if (found && distinct) alt = fit_b;
       best = tracked;
-    } else {
+    } else if (!found) {
+      best = tracked;  // a track that moved, and the only candidate: tested as a fresh fix
+    } else if (distinct) {
       alt = std::min(alt, fit_t);
     }
   }
@@ -453,12 +471,8 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     fix_.status = LocalizationStatus::kAmbiguous;
   else
     fix_.status = LocalizationStatus::kConfirming;
-  if (fix_.status == LocalizationStatus::kConfirming && use_track) {
-    // the continuation of a confirmed fix is valid at once, if it stayed near the tracked point
-    Eigen::Vector3d p_track, n_track;
-    surface(state.track, p_track, n_track);
-    if ((p_track - fix_.contact.p_link).norm() <= params_.confirm_distance) fix_.status = LocalizationStatus::kValid;
-  }
+  // the continuation of a confirmed fix (it stayed within confirm_distance) is valid at once
+  if (fix_.status == LocalizationStatus::kConfirming && use_track) fix_.status = LocalizationStatus::kValid;
   if (fix_.status == LocalizationStatus::kConfirming) {
     const bool agrees = state.agreeing > 0 && state.last.link == fix_.contact.link &&
                         (state.last.p_link - fix_.contact.p_link).norm() <= params_.confirm_distance;
@@ -473,11 +487,12 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     state.agreeing = std::max(state.agreeing, params_.confirm_updates);
     state.last = fix_.contact;
     state.last_point = fix_.point;
-    state.tracking = true;
+    state.tracking = params_.tracking;
     state.track = best.s;
     state.track_misses = 0;
     fix_.tracked = use_track;
-  } else if (fix_.status == LocalizationStatus::kNoForce || ++state.track_misses > params_.track_updates) {
+  } else if (state.tracking &&
+             (fix_.status == LocalizationStatus::kNoForce || ++state.track_misses > params_.track_updates)) {
     state.tracking = false;  // the push is gone, or the track was lost for too long
   }
   return fix_;
