@@ -303,9 +303,9 @@ Mode Pipeline::supervise(const Measurements& meas, const ControlReference& ref) 
   in.joint_margin = margin;
   in.joint_speed_ratio = speed_ratio;
   in.contact_age = contact_age_;
-  // what the localizer's best single push leaves unexplained this cycle (none: no localizer, or
-  // it scored no push: invalid input, or no candidate pushes)
-  // the best single push's fit (a kept track may fit less well than the update's best)
+  // what the localizer's best single push leaves unexplained this cycle (best_fit: a kept track
+  // may fit less well than the update's best); none: no localizer, or it scored no push (invalid
+  // input, or no candidate pushes)
   in.misfit = localizer_ && out_.localization.fitted ? out_.localization.best_fit : -1.0;
   // a proprioceptive fix this cycle, against the contact in use (its kinematics: estimateForce)
   in.contact_jump = out_.localization_used && out_.contact_available ? (out_.localization.point - data_.x_c).norm() : 0.0;

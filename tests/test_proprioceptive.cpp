@@ -46,6 +46,16 @@ struct Localize : ::testing::Test {
     computeDynamics(model, data, randomQ(), Eigen::VectorXd::Zero(7));
     return sim::sampleContact(model, data, k, {}, rng, c);
   }
+  /// A random pose and two pushes of 15 N on random links 5-7, at least 10 cm apart (false if
+  /// this draw has none).
+  bool randomPushPair(sim::ContactSample& a, sim::ContactSample& b) {
+    std::uniform_int_distribution<int> link(5, 7);
+    if (!randomContact(link(rng), a) || !sim::sampleContact(model, data, link(rng), {}, rng, b)) return false;
+    if ((a.point - b.point).norm() < 0.1) return false;
+    a.force *= 15.0 / a.force.norm();
+    b.force *= 15.0 / b.force.norm();
+    return true;
+  }
 };
 
 ProprioceptiveLocalizerParams tracking() {
@@ -281,14 +291,10 @@ TEST_F(Localize, AForeignTrackIsDropped) {
 TEST_F(Localize, ATrackEndsWhenThePushLiftsOff) {
   ProprioceptiveLocalizer tracker(model, tracking()), single(model, {});
   std::normal_distribution<double> noise(0.0, 0.02);
-  std::uniform_int_distribution<int> link(5, 7);
   int n = 0, at_b = 0, at_b_single = 0;
   while (n < 100) {
     sim::ContactSample a, b;
-    if (!randomContact(link(rng), a) || !sim::sampleContact(model, data, link(rng), {}, rng, b)) continue;
-    if ((a.point - b.point).norm() < 0.1) continue;
-    a.force *= 15.0 / a.force.norm();
-    b.force *= 15.0 / b.force.norm();
+    if (!randomPushPair(a, b)) continue;
     const Eigen::VectorXd ra = torque(a), rb = torque(b);
     ProprioceptiveLocalizerState st[2];
     bool tracked_a = false;
@@ -321,14 +327,10 @@ TEST_F(Localize, ATrackEndsWhenThePushLiftsOff) {
 // that rule, 2 of 300 ended valid at a third point, found in review).
 TEST_F(Localize, ATrackIsNotKeptWhenThePushJumpsElsewhere) {
   ProprioceptiveLocalizer tracker(model, tracking()), single(model, {});
-  std::uniform_int_distribution<int> link(5, 7);
   int n = 0, at_b[2] = {0, 0}, refused[2] = {0, 0};
   while (n < 300) {
     sim::ContactSample a, b;
-    if (!randomContact(link(rng), a) || !sim::sampleContact(model, data, link(rng), {}, rng, b)) continue;
-    if ((a.point - b.point).norm() < 0.1) continue;
-    a.force *= 15.0 / a.force.norm();
-    b.force *= 15.0 / b.force.norm();
+    if (!randomPushPair(a, b)) continue;
     const Eigen::VectorXd ra = torque(a), rb = torque(b);
     ProprioceptiveLocalizerState st[2];
     bool tracked_a = false;

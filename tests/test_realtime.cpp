@@ -119,25 +119,20 @@ TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
 }
 
 // The camera-free chain: the proprioceptive localizer runs in every cycle, and finds the push.
-TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationInAnyMode) {
+static void expectProprioceptiveLoopAllocatesNothing(bool tracking) {
   PipelineParams p = PipelineParams::defaults(7);
   p.localization.source = ContactSource::kProprioceptive;
+  p.localization.proprioceptive.tracking = tracking;
   long allocations = 0;
   int cycles[5];
   runCountedLoop(p, allocations, cycles);
   expectEveryMode(allocations, cycles);
 }
 
+TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationInAnyMode) { expectProprioceptiveLoopAllocatesNothing(false); }
+
 // And with tracking (docs/method.md#tracking): the track's refinement in every cycle after a fix.
-TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationWithTracking) {
-  PipelineParams p = PipelineParams::defaults(7);
-  p.localization.source = ContactSource::kProprioceptive;
-  p.localization.proprioceptive.tracking = true;
-  long allocations = 0;
-  int cycles[5];
-  runCountedLoop(p, allocations, cycles);
-  expectEveryMode(allocations, cycles);
-}
+TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationWithTracking) { expectProprioceptiveLoopAllocatesNothing(true); }
 
 // The gravity fit (docs/method.md#gravity-fit): fitted once at the end of the tare, then its
 // regressor and dg in every cycle.

@@ -428,6 +428,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   // kept even when the update's best is a little better: near a joint that point can lie on the
   // neighbouring link.) Otherwise the update's answer stands, with the track as one more
   // alternative.
+  const double tol = params_.fit_tolerance + params_.fit_ratio * r_norm_;  // what a fix may leave unexplained
   bool use_track = false;
   fix_.best_fit = found ? std::sqrt(best.fit2) : kInf;
   if (have_track) {
@@ -435,7 +436,6 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     fix_.best_fit = std::min(fit_b, fit_t);
     const bool distinct = !found || (tracked.x - best.x).norm() > params_.ambiguity_distance;
     // (a track that no longer explains r gives way to an update's best that does)
-    const double tol = params_.fit_tolerance + params_.fit_ratio * r_norm_;
     if (stayed && (!found || (fit_t < fit_b + params_.ambiguity_gap && (fit_t <= tol || fit_b > tol)))) {
       use_track = true;
       if (found && distinct) alt = fit_b;
@@ -465,7 +465,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   const double gap = use_track ? -params_.ambiguity_gap : params_.ambiguity_gap;
   if (best.F.norm() < params_.min_force)
     fix_.status = LocalizationStatus::kNoForce;
-  else if (fix_.fit > params_.fit_tolerance + params_.fit_ratio * r_norm_)
+  else if (fix_.fit > tol)
     fix_.status = LocalizationStatus::kUnexplained;
   else if (alt_low - fix_.fit < params_.ambiguity_gap || alt - fix_.fit < gap)
     fix_.status = LocalizationStatus::kAmbiguous;

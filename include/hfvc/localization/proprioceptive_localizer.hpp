@@ -13,10 +13,11 @@
 // The fix is valid when |F| >= min_force, the fit explains r (fit <= fit_tolerance +
 // fit_ratio |r|), the alternative is clearly worse (by ambiguity_gap), and the same answer held
 // for confirm_updates updates. With `tracking`, a valid fix is then followed: each update also
-// refines from it, and keeps it (valid at once) unless a candidate explains r better by
-// ambiguity_gap: the hysteresis of a tracker, in which the previous fix resolves a
-// near-ambiguity that appears later. The track survives track_updates updates without a valid
-// fix, and ends when the push falls below min_force. Identifiability: k equations for 5 unknowns (F and 2 surface
+// refines from it, and keeps it (valid at once) if it stayed within confirm_distance and no
+// candidate explains r better by ambiguity_gap: the hysteresis of a tracker, in which the
+// previous fix resolves a near-ambiguity that appears later. The track survives track_updates
+// updates without a valid fix, and ends when the push falls below min_force (or on invalid
+// input, or with no candidate). Identifiability: k equations for 5 unknowns (F and 2 surface
 // coordinates), so a link needs k >= 5 joints before it (min_link); on k = 5 nothing is left to
 // check the fit with, and on k >= 6 the spare equations detect a second contact.
 //
@@ -69,7 +70,7 @@ struct ProprioceptiveLocalizerParams {
     v(&P::approach_length, {"approach_length", "m", within(0, 1), "the hand's approach, along -F from the point, must be free of the robot for this long"});
     v(&P::confirm_updates, {"confirm_updates", "", within(1, 100000), "a fix is valid after this many consecutive updates agree (same link, within confirm_distance)"});
     v(&P::confirm_distance, {"confirm_distance", "m", above(0, 1), "consecutive fixes closer than this agree"});
-    v(&P::tracking, {"tracking", "", {}, "after a valid fix, refine from it in each update and keep it (valid at once) unless a candidate explains r better by ambiguity_gap: a near-ambiguity that appears later is resolved by the previous fix; false (the default): every fix must be unambiguous and confirmed on its own. Off by default: it keeps a wrong first fix too (docs/method.md#tracking)"});
+    v(&P::tracking, {"tracking", "", {}, "after a valid fix, refine from it in each update and keep it (valid at once) while it stays within confirm_distance and no candidate explains r better by ambiguity_gap: a near-ambiguity that appears later is resolved by the previous fix; false (the default): every fix must be unambiguous and confirmed on its own. Off by default: it keeps a wrong first fix too (docs/method.md#tracking)"});
     v(&P::track_updates, {"track_updates", "", within(0, 100000), "a track survives this many consecutive updates without a valid fix (unexplained, ambiguous with links 1-3, moved off the tracked point) and resumes if the tracked point explains r again; a push below min_force ends it at once"});
   }
   /// Throws ConfigError naming `at` + the key; min_link must be at most n.
@@ -183,7 +184,7 @@ struct ProprioceptiveLocalizerState {
   int agreeing = 0;
   bool tracking = false;                        ///< a valid fix is being tracked
   ProprioceptiveLocalizer::SurfacePoint track;  ///< its surface point, as last valid
-  int track_misses = 0;                         ///< consecutive updates without a valid fix since
+  int track_misses = 0;                         ///< consecutive updates without a valid fix, while tracking
 };
 
 }  // namespace hfvc
