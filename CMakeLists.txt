@@ -28,6 +28,8 @@ option(HFVC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer
 # Pinocchio (and the Eigen, Boost, urdfdom it needs) come from the PyPI cmeel prefix:
 # scripts/setup.sh passes it as CMAKE_PREFIX_PATH.
 find_package(pinocchio 4.1.0 REQUIRED CONFIG)
+# urdfdom's error reports, turned into exceptions by RobotModel::fromUrdf (from the same prefix)
+find_package(console_bridge 1.0 REQUIRED CONFIG)
 
 if(HFVC_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
@@ -67,7 +69,7 @@ add_dependencies(hfvc hfvc_layering)
 target_include_directories(hfvc PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:include>)
-target_link_libraries(hfvc PUBLIC pinocchio::pinocchio_default pinocchio::pinocchio_parsers)
+target_link_libraries(hfvc PUBLIC pinocchio::pinocchio_default pinocchio::pinocchio_parsers console_bridge::console_bridge)
 # -Wno-maybe-uninitialized: GCC 12 false positive inside Eigen's fixed-size JacobiSVD.
 target_compile_options(hfvc PRIVATE -Wall -Wextra -Wpedantic -Wno-maybe-uninitialized)
 

@@ -277,3 +277,20 @@ TEST(ModelPhysics, BadInertiasAndLimitsAreNamedErrors) {
             std::string::npos);
   EXPECT_EQ(loadError(test::lwr4Urdf()), "");
 }
+
+// A value urdfdom cannot read is an error naming it, not a default (found in review: urdfdom
+// logs `mass [nan] is not a float` and goes on, and the link loaded with zero mass and inertia).
+// A failed load leaves console_bridge's own output as it was: the next good load is silent and
+// its errors still reach the next bad one.
+TEST(ModelPhysics, AValueTheUrdfParserCannotReadIsANamedError) {
+  for (const char* bad : {"nan", "abc", "1e400", "2.7kg"}) {
+    const std::string error = loadError(editedUrdf("<mass value=\"2.7\"/>", std::string("<mass value=\"") + bad + "\"/>"));
+    EXPECT_NE(error.find(std::string("mass [") + bad + "] is not a float"), std::string::npos) << error;
+    EXPECT_NE(error.find("link1"), std::string::npos) << error;
+    EXPECT_NE(error.find("every value must be a finite number"), std::string::npos) << error;
+  }
+  const std::string axis = loadError(editedUrdf("<axis xyz=\"0 0 1\"/>", "<axis xyz=\"0 zero 1\"/>"));
+  EXPECT_FALSE(axis.empty());
+  EXPECT_EQ(loadError(test::lwr4Urdf()), "");
+  EXPECT_NE(loadError(editedUrdf("<mass value=\"2.7\"/>", "<mass value=\"nan\"/>")).find("is not a float"), std::string::npos);
+}

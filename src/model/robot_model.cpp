@@ -10,6 +10,7 @@
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/regressor.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
+#include <console_bridge/console.h>
 #include <pinocchio/parsers/urdf.hpp>
 #include <urdf_parser/urdf_parser.h>
 
@@ -17,6 +18,7 @@
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <mutex>
 #include <sstream>
 #include <stdexcept>
 
@@ -38,17 +40,57 @@ Eigen::Isometry3d toIsometry(const urdf::Pose& p) {
   return T;
 }
 
+// urdfdom reports a value it cannot read (mass="nan", "abc", "1e400") through console_bridge and
+// goes on with the element's defaults: such a link loads with zero mass and inertia, and the
+// model computes the wrong gravity without a word. While a URDF is parsed, its errors are
+// collected here instead of printed, and any error refuses the file (docs/model.md#urdf-errors).
+class UrdfErrors final : public console_bridge::OutputHandler {
+ public:
+  UrdfErrors() : level_(console_bridge::getLogLevel()) {
+    console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_ERROR);
+    console_bridge::useOutputHandler(this);
+  }
+  ~UrdfErrors() override {
+    console_bridge::restorePreviousOutputHandler();
+    console_bridge::setLogLevel(level_);
+  }
+  UrdfErrors(const UrdfErrors&) = delete;
+  UrdfErrors& operator=(const UrdfErrors&) = delete;
+  void log(const std::string& text, console_bridge::LogLevel level, const char*, int) override {
+    if (level < console_bridge::CONSOLE_BRIDGE_LOG_ERROR || text_.find(text) != std::string::npos) return;
+    text_ += (text_.empty() ? "" : "; ") + text;  // (each parser reports it: once is enough)
+  }
+  const std::string& text() const { return text_; }
+
+ private:
+  console_bridge::LogLevel level_;
+  std::string text_;
+};
+
+std::mutex& urdfParseMutex() {  // console_bridge's handler is process-wide
+  static std::mutex m;
+  return m;
+}
+
 }  // namespace
 
 RobotModel RobotModel::fromUrdf(const std::string& urdf_path, const Eigen::VectorXd& armature) {
   const std::string xml = readFile(urdf_path);
   pinocchio::Model model;
-  try {
-    pinocchio::urdf::buildModelFromXML(xml, model);
-  } catch (const std::exception& e) {
-    throw std::invalid_argument("robot model: cannot parse URDF '" + urdf_path + "': " + e.what());
+  urdf::ModelInterfaceSharedPtr urdf_model;
+  {
+    const std::lock_guard<std::mutex> lock(urdfParseMutex());
+    const UrdfErrors errors;
+    try {
+      pinocchio::urdf::buildModelFromXML(xml, model);
+    } catch (const std::exception& e) {
+      throw std::invalid_argument("robot model: cannot parse URDF '" + urdf_path + "': " + e.what());
+    }
+    urdf_model = urdf::parseURDF(xml);
+    if (!errors.text().empty())
+      throw std::invalid_argument("robot model: URDF '" + urdf_path + "': " + errors.text() +
+                                  " (every value must be a finite number)");
   }
-  const urdf::ModelInterfaceSharedPtr urdf_model = urdf::parseURDF(xml);
   if (!urdf_model) throw std::invalid_argument("robot model: urdfdom cannot parse '" + urdf_path + "'");
 
   std::vector<std::vector<LinkCylinder>> geometry(static_cast<size_t>(model.nv));

@@ -66,11 +66,16 @@ def test_estimator_and_frame_from_python_equal_the_pipelines():
     assert compared == 500
 
 
-def test_bad_input_raises_value_error_naming_it():
+def test_bad_input_raises_value_error_naming_it(tmp_path):
     with pytest.raises(ValueError, match=r"^controller\.control\.k_f: must be a finite number in \(0, 1000\] m/\(s\^2 N\) \(got -1\)"):
         hfvc.load(EXP1, {"controller.control.k_f": "-1"})
     with pytest.raises(ValueError, match=r"^controller\.control\.k_ff: unknown key"):
         hfvc.load(EXP1, {"controller.control.k_ff": "1"})
+    # a mass urdfdom cannot read (it goes on with zero mass) is refused, naming it
+    bad_urdf = tmp_path / "nan_mass.urdf"
+    bad_urdf.write_text((ROOT / "models" / "lwr4.urdf").read_text().replace('<mass value="2.7"/>', '<mass value="nan"/>', 1))
+    with pytest.raises(ValueError, match=r"^robot model: URDF .*nan_mass\.urdf': Inertial: mass \[nan\] is not a float.*link1"):
+        hfvc.RobotModel.from_urdf(str(bad_urdf))
     model = hfvc.RobotModel.from_urdf(str(ROOT / "models" / "lwr4.urdf"))
     pipe = hfvc.Pipeline(model, dt=1e-3)
     with pytest.raises(ValueError, match=r"^q: expected shape \(7,\) \(got \(6,\)\)"):
