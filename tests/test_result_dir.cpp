@@ -58,6 +58,24 @@ class ResultDirTest : public ::testing::Test {
   fs::path root_, cwd_;
 };
 
+// A second commit() is an error naming it and changes nothing (found in review: it failed
+// with "cannot list" the temporary folder, which the first commit had moved).
+TEST_F(ResultDirTest, ASecondCommitIsAnErrorAndChangesNothing) {
+  earlierResult(root_ / "run", "old");
+  ResultDir r((root_ / "run").string());
+  write(r.staging() / "summary.json", "new");
+  r.commit();
+  try {
+    r.commit();
+    ADD_FAILURE() << "no error";
+  } catch (const ResultDirError& e) {
+    EXPECT_NE(std::string(e.what()).find("commit() was already called"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(read(root_ / "run" / "summary.json"), "new");
+  expectPreciousIntact();
+  expectOnly({"run"});
+}
+
 TEST_F(ResultDirTest, NewFolderIsCreatedAndMarked) {
   ResultDir r((root_ / "run").string());
   write(r.staging() / "summary.json", "new");

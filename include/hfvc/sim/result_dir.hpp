@@ -55,7 +55,8 @@ class ResultDir {
   const std::filesystem::path& target() const { return target_; }    ///< the resolved DIR
   const std::filesystem::path& staging() const { return staging_; }  ///< write the files here
   /// Writes the marker (the list of regular files in staging()) and moves staging() to DIR,
-  /// replacing the earlier result. Throws ResultDirError; DIR is then as it was before.
+  /// replacing the earlier result. Throws ResultDirError; DIR is then as it was before. Once
+  /// only: a second call throws and changes nothing.
   void commit();
 
   /// Why `dir` is not a replaceable hfvc result, or "" if it is one.
