@@ -14,10 +14,11 @@
 //                           calls: median, p99, p99.9 of update, and the median-to-median ratio
 //   BM_UpdateChain/<n>      update() on a generated serial chain of n joints, contact on link n
 //   BM_FloorChain/<n>       the floor on the same chain
-//   BM_ProprioceptiveLocalize/<k>/<tracking>  one camera-free localization update, a push on
-//                           link k (LWR4); k = 0: nobody touches (r = 0: the grid is scored,
-//                           nothing refined); tracking 1: each push already tracked (its own
-//                           state, warmed up), so the track is refined as well
+//   BM_ProprioceptiveLocalize/<k>/<tracking>/<reach_mm>  one camera-free localization update,
+//                           a push on link k (LWR4); k = 0: nobody touches (r = 0: the grid is
+//                           scored, nothing refined); tracking 1: each push already tracked (its
+//                           own state, warmed up), so the track is refined as well; reach_mm:
+//                           seed_reach in mm (0: unbounded, the default)
 //   BM_PlantStep            one period of experiment 2's MuJoCo plant alone (step and readings)
 //   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included (npy, csv)
 //
@@ -344,6 +345,7 @@ void BM_ProprioceptiveLocalize(benchmark::State& state) {
   const bool tracking = state.range(1) != 0;
   ProprioceptiveLocalizerParams params;
   params.tracking = tracking;
+  params.seed_reach = 1e-3 * static_cast<double>(state.range(2));
   ProprioceptiveLocalizer loc(model, params);
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> u(-0.85, 0.85);
@@ -387,8 +389,8 @@ void BM_ProprioceptiveLocalize(benchmark::State& state) {
   state.counters["with_fit"] = static_cast<double>(valid) / std::max<size_t>(total, 1);
 }
 BENCHMARK(BM_ProprioceptiveLocalize)
-    ->ArgsProduct({{0, 5, 6, 7}, {0, 1}})
-    ->ArgNames({"link", "tracking"})
+    ->ArgsProduct({{0, 5, 6, 7}, {0, 1}, {0, 40}})
+    ->ArgNames({"link", "tracking", "reach_mm"})
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace

@@ -420,3 +420,79 @@ TEST(LocalizePipeline, AStaleTouchNeverEngagesOnALaterPushElsewhere) {
 }
 
 }  // namespace
+
+// seed_reach (docs/method.md#seed-reach): a seed refined within 4 cm of its grid point first.
+// Static pushes from sim::sampleContact (5-30 N within 30 degrees of the normal), r with fresh
+// 0.02 N m noise in each of 5 updates, the same draws for both: the bound finds alternatives that
+// the unbounded descent runs past, so it refuses more and gives fewer wrong fixes (another link,
+// or farther than ambiguity_distance, 4 cm, from the true point).
+TEST_F(Localize, ABoundedSeedReachGivesFewerWrongFixesAndMoreRefusals) {
+  ProprioceptiveLocalizerParams bounded;
+  bounded.seed_reach = 0.04;
+  ProprioceptiveLocalizer loc[2] = {ProprioceptiveLocalizer(model, {}), ProprioceptiveLocalizer(model, bounded)};
+  std::normal_distribution<double> noise(0.0, 0.02);
+  int total_valid[2] = {0, 0}, total_wrong[2] = {0, 0};
+  for (int k = 5; k <= 7; ++k) {
+    int valid[2] = {0, 0}, wrong[2] = {0, 0}, ambiguous[2] = {0, 0}, n = 0;
+    while (n < 1000) {
+      sim::ContactSample c;
+      if (!randomContact(k, c)) continue;
+      ++n;
+      const Eigen::VectorXd tau = torque(c);
+      Eigen::VectorXd r[5];
+      for (auto& ri : r) {
+        ri = tau;
+        for (int j = 0; j < 7; ++j) ri[j] += noise(rng);
+      }
+      for (int m = 0; m < 2; ++m) {
+        ProprioceptiveLocalizerState st;
+        ProprioceptiveFix fix;
+        for (const auto& ri : r) fix = loc[m].update(data, ri, st);
+        valid[m] += fix.valid();
+        wrong[m] += fix.valid() && (fix.contact.link != k || (fix.point - c.point).norm() > 0.04);
+        ambiguous[m] += fix.status == LocalizationStatus::kAmbiguous;
+      }
+    }
+    std::printf("link %d, %d pushes: valid %d unbounded, %d with seed_reach 0.04; wrong %d and %d; ambiguous %d and %d\n", k, n,
+                valid[0], valid[1], wrong[0], wrong[1], ambiguous[0], ambiguous[1]);
+    for (int m = 0; m < 2; ++m) total_valid[m] += valid[m], total_wrong[m] += wrong[m];
+  }
+  // at rest the wrong fixes are few either way (measured 3 and 1 in 3000): the bound must not add
+  // any, and it refuses more
+  EXPECT_LE(total_wrong[1], total_wrong[0]);
+  EXPECT_LT(total_valid[1], total_valid[0]);
+
+  // link 5 (no spare equation) on a moving arm, as in TrackingKeepsAFixThroughANearAmbiguity-
+  // ThatAppearsLater (15 N fixed in the link's frame, 0.5 rad per joint at most in 200 updates):
+  // here the unbounded descent runs past the true basin, and the bound finds it
+  std::uniform_real_distribution<double> step(-0.5, 0.5);
+  int moving_valid[2] = {0, 0}, moving_wrong[2] = {0, 0}, updates = 0;
+  for (int n = 0; n < 100;) {
+    const Eigen::VectorXd q0 = randomQ();
+    computeDynamics(model, data, q0, Eigen::VectorXd::Zero(7));
+    sim::ContactSample c;
+    if (!sim::sampleContact(model, data, 5, {}, rng, c)) continue;
+    ++n;
+    Eigen::VectorXd q1 = q0;
+    for (int i = 0; i < 7; ++i)
+      q1[i] = std::clamp(q0[i] + step(rng), -0.85 * model.positionUpper()[i], 0.85 * model.positionUpper()[i]);
+    const Eigen::Vector3d F_link = data.pin.oMi[5].rotation().transpose() * c.force.normalized() * 15.0;
+    ProprioceptiveLocalizerState st[2];
+    for (int t = 0; t < 200; ++t, ++updates) {
+      computeDynamics(model, data, q0 + (q1 - q0) * (t / 199.0), Eigen::VectorXd::Zero(7));
+      computeContactKinematics(model, data, c.contact);
+      Eigen::VectorXd r = data.J_c.transpose() * (data.pin.oMi[5].rotation() * F_link);
+      for (int j = 0; j < 7; ++j) r[j] += noise(rng);
+      const Eigen::Vector3d truth = data.pin.oMi[5].act(c.contact.p_link);
+      for (int m = 0; m < 2; ++m) {
+        const ProprioceptiveFix& fix = loc[m].update(data, r, st[m]);
+        moving_valid[m] += fix.valid();
+        moving_wrong[m] += fix.valid() && (fix.contact.link != 5 || (fix.point - truth).norm() > 0.04);
+      }
+    }
+  }
+  std::printf("link 5, moving arm, %d updates: valid %d unbounded, %d with seed_reach 0.04; wrong %d and %d\n", updates,
+              moving_valid[0], moving_valid[1], moving_wrong[0], moving_wrong[1]);
+  EXPECT_LT(moving_wrong[1], moving_wrong[0]);
+  EXPECT_LT(moving_valid[1], moving_valid[0]);
+}

@@ -119,10 +119,11 @@ TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
 }
 
 // The camera-free chain: the proprioceptive localizer runs in every cycle, and finds the push.
-static void expectProprioceptiveLoopAllocatesNothing(bool tracking) {
+static void expectProprioceptiveLoopAllocatesNothing(bool tracking, double seed_reach = 0.0) {
   PipelineParams p = PipelineParams::defaults(7);
   p.localization.source = ContactSource::kProprioceptive;
   p.localization.proprioceptive.tracking = tracking;
+  p.localization.proprioceptive.seed_reach = seed_reach;
   long allocations = 0;
   int cycles[5];
   runCountedLoop(p, allocations, cycles);
@@ -133,6 +134,12 @@ TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationInAnyMode) { expectPropr
 
 // And with tracking (docs/method.md#tracking): the track's refinement in every cycle after a fix.
 TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationWithTracking) { expectProprioceptiveLoopAllocatesNothing(true); }
+
+// And with a bounded seed reach (docs/method.md#seed-reach), with and without tracking.
+TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationWithASeedReach) {
+  expectProprioceptiveLoopAllocatesNothing(false, 0.04);
+  expectProprioceptiveLoopAllocatesNothing(true, 0.04);
+}
 
 // The gravity fit (docs/method.md#gravity-fit): fitted once at the end of the tare, then its
 // regressor and dg in every cycle.

@@ -240,8 +240,10 @@ void ProprioceptiveLocalizer::wrap(SurfacePoint& s) const noexcept {
 
 // Gauss-Newton / Levenberg-Marquardt on the fit's residual vector e(s) = r - J_p^T F(p) over the
 // two surface coordinates (in metres: R angle and height on the side, x and y on a cap), with
-// forward-difference derivatives; F(p) is re-solved at each point (variable projection).
-void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c) noexcept {
+// forward-difference derivatives; F(p) is re-solved at each point (variable projection). A step
+// that would take p farther than `reach` from where it started is refused; the return value says
+// that such a step would have improved the fit when the descent stopped.
+bool ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double reach) noexcept {
   constexpr double kH = 1e-5;  // [m] finite-difference step
   const int n = model_.n();
   auto residual = [&](Candidate& x, Eigen::Ref<Eigen::VectorXd> e) {
@@ -256,10 +258,12 @@ void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c) noexce
     return s.patch == 0 ? model_.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)].radius : 1.0;
   };
   residual(c, e0_);
+  const Eigen::Vector3d x0 = c.x;
   double lambda = 1e-3;
   Candidate trial;
   for (int it = 0; it < kMaxRefineIterations; ++it) {
-    if (!std::isfinite(c.fit2)) return;
+    if (!std::isfinite(c.fit2)) return false;
+    bool beyond = false;
     const double sc = scale(c.s);
     for (int d = 0; d < 2; ++d) {
       trial = c;
@@ -282,19 +286,32 @@ void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c) noexce
       trial.s.v += step[1];
       wrap(trial.s);
       residual(trial, e1_);
-      if (trial.fit2 < c.fit2) {
+      const bool better = trial.fit2 < c.fit2, within_reach = (trial.x - x0).norm() <= reach;
+      beyond = beyond || (better && !within_reach);
+      if (better && within_reach) {
         improved = true;
         const bool done = step.norm() < params_.refine_tolerance;
         c = trial;
         e0_ = e1_;
         lambda = std::max(lambda * 0.3, 1e-7);
-        if (done) return;
+        if (done) return false;
       } else {
         lambda *= 10.0;
       }
     }
-    if (!improved) return;
+    if (!improved) return beyond;
   }
+  return false;
+}
+
+// A grid point's refinement (seeds, fallback, alternatives): within seed_reach of the grid point
+// first, and on, unbounded, only if a better step was refused at that bound (docs/method.md#seed-reach).
+void ProprioceptiveLocalizer::refineLocal(const RobotData& data, Candidate& c) noexcept {
+  if (!(params_.seed_reach > 0.0)) {
+    refine(data, c, kInf);
+    return;
+  }
+  if (refine(data, c, params_.seed_reach)) refine(data, c, kInf);
 }
 
 bool ProprioceptiveLocalizer::touchable(const RobotData& data, const Candidate& c) const noexcept {
@@ -353,7 +370,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     seed_grid_[static_cast<size_t>(n_seeds)] = scored_[static_cast<size_t>(i)].x;
     Candidate& c = seeds_[static_cast<size_t>(n_seeds++)];
     c = scored_[static_cast<size_t>(i)];
-    refine(data, c);
+    refineLocal(data, c);
     if (!(std::isfinite(c.fit2) && touchable(data, c))) c.fit2 = kInf;
   }
   int b = -1;
@@ -367,7 +384,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     if (i < 0) break;
     rejected_[static_cast<size_t>(i)] = 1;
     best = scored_[static_cast<size_t>(i)];
-    refine(data, best);
+    refineLocal(data, best);
     found = std::isfinite(best.fit2) && touchable(data, best);
   }
   // tracking: the previous valid fix, refined from where it was at this posture. Only a track
@@ -385,7 +402,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
       Eigen::Vector3d p0, n0;
       surface(t, p0, n0);
       tracked.s = t;
-      refine(data, tracked);
+      refine(data, tracked, kInf);
       have_track = std::isfinite(tracked.fit2) && touchable(data, tracked);
       stayed = have_track && (data.pin.oMi[static_cast<size_t>(t.link)].actInv(tracked.x) - p0).norm() <=
                                  params_.confirm_distance;
@@ -412,7 +429,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
       if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt)) break;
       rejected_[static_cast<size_t>(i)] = 1;
       Candidate c = scored_[static_cast<size_t>(i)];
-      refine(data, c);
+      refineLocal(data, c);
       if ((c.x - best.x).norm() <= params_.ambiguity_distance || !std::isfinite(c.fit2) || !touchable(data, c)) continue;
       if (c.fit2 < best.fit2) {  // better than the seeds' best: it is the fix, and that the alternative
         alt = std::sqrt(best.fit2);
