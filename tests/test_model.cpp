@@ -1,6 +1,7 @@
 // Model stage: consistency of the Pinocchio wrapper (docs/conventions.md).
 #include "support/ideal_plant.hpp"
 
+#include <console_bridge/console.h>
 #include <gtest/gtest.h>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
@@ -280,17 +281,36 @@ TEST(ModelPhysics, BadInertiasAndLimitsAreNamedErrors) {
 
 // A value urdfdom cannot read is an error naming it, not a default (found in review: urdfdom
 // logs `mass [nan] is not a float` and goes on, and the link loaded with zero mass and inertia).
-// A failed load leaves console_bridge's own output as it was: the next good load is silent and
-// its errors still reach the next bad one.
+// A fatal parse error carries urdfdom's reason. The caller's console_bridge handler is in place
+// after each load, good or bad, and still gets what is logged; console_bridge's saved previous
+// handler (restorePreviousOutputHandler swaps the two) is hfvc's, which is never destroyed.
 TEST(ModelPhysics, AValueTheUrdfParserCannotReadIsANamedError) {
+  struct Recorder : console_bridge::OutputHandler {
+    std::vector<std::string> lines;
+    void log(const std::string& text, console_bridge::LogLevel, const char*, int) override { lines.push_back(text); }
+  } mine;
+  console_bridge::OutputHandler* const before = console_bridge::getOutputHandler();
+  console_bridge::useOutputHandler(&mine);
   for (const char* bad : {"nan", "abc", "1e400", "2.7kg"}) {
     const std::string error = loadError(editedUrdf("<mass value=\"2.7\"/>", std::string("<mass value=\"") + bad + "\"/>"));
     EXPECT_NE(error.find(std::string("mass [") + bad + "] is not a float"), std::string::npos) << error;
     EXPECT_NE(error.find("link1"), std::string::npos) << error;
-    EXPECT_NE(error.find("every value must be a finite number"), std::string::npos) << error;
+    EXPECT_NE(error.find("hfvc refuses a URDF that urdfdom reports an error in"), std::string::npos) << error;
   }
   const std::string axis = loadError(editedUrdf("<axis xyz=\"0 0 1\"/>", "<axis xyz=\"0 zero 1\"/>"));
-  EXPECT_FALSE(axis.empty());
+  EXPECT_NE(axis.find("cannot parse URDF"), std::string::npos) << axis;
+  EXPECT_NE(axis.find("Malformed axis element for joint [a1]"), std::string::npos) << axis;
   EXPECT_EQ(loadError(test::lwr4Urdf()), "");
+  EXPECT_EQ(console_bridge::getOutputHandler(), &mine);
+  EXPECT_TRUE(mine.lines.empty());  // the parse errors went into the exceptions, not to the caller
+  CONSOLE_BRIDGE_logError("after the loads");
+  ASSERT_EQ(mine.lines.size(), 1u);
+  EXPECT_EQ(mine.lines[0], "after the loads");
+  console_bridge::restorePreviousOutputHandler();  // now hfvc's handler: it must be alive
+  EXPECT_NE(console_bridge::getOutputHandler(), &mine);
+  CONSOLE_BRIDGE_logWarn("hfvc test: printed by hfvc's handler outside a parse");
+  console_bridge::restorePreviousOutputHandler();
+  EXPECT_EQ(console_bridge::getOutputHandler(), &mine);
+  console_bridge::useOutputHandler(before);
   EXPECT_NE(loadError(editedUrdf("<mass value=\"2.7\"/>", "<mass value=\"nan\"/>")).find("is not a float"), std::string::npos);
 }

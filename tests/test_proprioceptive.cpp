@@ -457,8 +457,8 @@ TEST_F(Localize, ABoundedSeedReachGivesFewerWrongFixesAndMoreRefusals) {
                 valid[0], valid[1], wrong[0], wrong[1], ambiguous[0], ambiguous[1]);
     for (int m = 0; m < 2; ++m) total_valid[m] += valid[m], total_wrong[m] += wrong[m];
   }
-  // at rest the wrong fixes are few either way (measured 3 and 1 in 3000): the bound must not add
-  // any, and it refuses more
+  // at rest the wrong fixes are few either way (measured 3 and 1 in 3000, one of them a link-7
+  // fix that only the bound gives): not more in total, and it refuses more
   EXPECT_LE(total_wrong[1], total_wrong[0]);
   EXPECT_LT(total_valid[1], total_valid[0]);
 

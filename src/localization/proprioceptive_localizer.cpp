@@ -241,9 +241,9 @@ void ProprioceptiveLocalizer::wrap(SurfacePoint& s) const noexcept {
 // Gauss-Newton / Levenberg-Marquardt on the fit's residual vector e(s) = r - J_p^T F(p) over the
 // two surface coordinates (in metres: R angle and height on the side, x and y on a cap), with
 // forward-difference derivatives; F(p) is re-solved at each point (variable projection). A step
-// that would take p farther than `reach` from where it started is refused; the return value says
-// that such a step would have improved the fit when the descent stopped.
-bool ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double reach) noexcept {
+// that would take p farther than `reach` from where it started is refused, as a step that does
+// not improve the fit is (docs/method.md#seed-reach).
+void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double reach) noexcept {
   constexpr double kH = 1e-5;  // [m] finite-difference step
   const int n = model_.n();
   auto residual = [&](Candidate& x, Eigen::Ref<Eigen::VectorXd> e) {
@@ -262,8 +262,7 @@ bool ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double
   double lambda = 1e-3;
   Candidate trial;
   for (int it = 0; it < kMaxRefineIterations; ++it) {
-    if (!std::isfinite(c.fit2)) return false;
-    bool beyond = false;
+    if (!std::isfinite(c.fit2)) return;
     const double sc = scale(c.s);
     for (int d = 0; d < 2; ++d) {
       trial = c;
@@ -286,32 +285,25 @@ bool ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double
       trial.s.v += step[1];
       wrap(trial.s);
       residual(trial, e1_);
-      const bool better = trial.fit2 < c.fit2, within_reach = (trial.x - x0).norm() <= reach;
-      beyond = beyond || (better && !within_reach);
-      if (better && within_reach) {
+      if (trial.fit2 < c.fit2 && (trial.x - x0).norm() <= reach) {
         improved = true;
         const bool done = step.norm() < params_.refine_tolerance;
         c = trial;
         e0_ = e1_;
         lambda = std::max(lambda * 0.3, 1e-7);
-        if (done) return false;
+        if (done) return;
       } else {
         lambda *= 10.0;
       }
     }
-    if (!improved) return beyond;
+    if (!improved) return;
   }
-  return false;
 }
 
 // A grid point's refinement (seeds, fallback, alternatives): within seed_reach of the grid point
-// first, and on, unbounded, only if a better step was refused at that bound (docs/method.md#seed-reach).
+// (docs/method.md#seed-reach); 0: unbounded.
 void ProprioceptiveLocalizer::refineLocal(const RobotData& data, Candidate& c) noexcept {
-  if (!(params_.seed_reach > 0.0)) {
-    refine(data, c, kInf);
-    return;
-  }
-  if (refine(data, c, params_.seed_reach)) refine(data, c, kInf);
+  refine(data, c, params_.seed_reach > 0.0 ? params_.seed_reach : kInf);
 }
 
 bool ProprioceptiveLocalizer::touchable(const RobotData& data, const Candidate& c) const noexcept {

@@ -18,6 +18,7 @@
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <atomic>
 #include <mutex>
 #include <sstream>
 #include <stdexcept>
@@ -42,55 +43,114 @@ Eigen::Isometry3d toIsometry(const urdf::Pose& p) {
 
 // urdfdom reports a value it cannot read (mass="nan", "abc", "1e400") through console_bridge and
 // goes on with the element's defaults: such a link loads with zero mass and inertia, and the
-// model computes the wrong gravity without a word. While a URDF is parsed, its errors are
-// collected here instead of printed, and any error refuses the file (docs/model.md#urdf-errors).
-class UrdfErrors final : public console_bridge::OutputHandler {
+// model computes the wrong gravity without a word. While a URDF is parsed, console_bridge's
+// errors are collected here instead of printed, and any error refuses the file
+// (docs/model.md#urdf-errors).
+//
+// The handler is never destroyed: console_bridge keeps a pointer to the handler it replaced
+// (restorePreviousOutputHandler() swaps the two), so after a parse it points here. Outside a
+// parse it prints as console_bridge's default handler does. console_bridge calls log() under
+// its own lock.
+class UrdfErrorHandler final : public console_bridge::OutputHandler {
  public:
-  UrdfErrors() : level_(console_bridge::getLogLevel()) {
-    console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_ERROR);
-    console_bridge::useOutputHandler(this);
+  static UrdfErrorHandler& instance() {
+    static auto* handler = new UrdfErrorHandler;  // (never deleted: see above)
+    return *handler;
   }
-  ~UrdfErrors() override {
-    console_bridge::restorePreviousOutputHandler();
-    console_bridge::setLogLevel(level_);
+  void log(const std::string& text, console_bridge::LogLevel level, const char* filename, int line) override {
+    if (!collecting_.load()) {
+      fallback_.log(text, level, filename, line);
+      return;
+    }
+    if (level < console_bridge::CONSOLE_BRIDGE_LOG_ERROR) {  // warnings go where they went before the parse
+      (caller_ ? caller_ : static_cast<console_bridge::OutputHandler*>(&fallback_))->log(text, level, filename, line);
+      return;
+    }
+    const std::lock_guard<std::mutex> lock(text_mutex_);
+    if (text_.find(text) == std::string::npos) text_ += (text_.empty() ? "" : "; ") + text;  // (each parser reports it: once is enough)
   }
-  UrdfErrors(const UrdfErrors&) = delete;
-  UrdfErrors& operator=(const UrdfErrors&) = delete;
-  void log(const std::string& text, console_bridge::LogLevel level, const char*, int) override {
-    if (level < console_bridge::CONSOLE_BRIDGE_LOG_ERROR || text_.find(text) != std::string::npos) return;
-    text_ += (text_.empty() ? "" : "; ") + text;  // (each parser reports it: once is enough)
+  /// Collects from now on; `caller` (the handler in place, or null) gets the warnings meanwhile.
+  void start(console_bridge::OutputHandler* caller) {
+    const std::lock_guard<std::mutex> lock(text_mutex_);
+    text_.clear();
+    caller_ = caller;
+    collecting_.store(true);
   }
-  const std::string& text() const { return text_; }
+  std::string stop() {
+    collecting_.store(false);
+    const std::lock_guard<std::mutex> lock(text_mutex_);
+    return text_;
+  }
 
  private:
-  console_bridge::LogLevel level_;
+  std::atomic<bool> collecting_{false};
+  console_bridge::OutputHandler* caller_ = nullptr;
+  std::mutex text_mutex_;
   std::string text_;
+  console_bridge::OutputHandlerSTD fallback_;
 };
 
-std::mutex& urdfParseMutex() {  // console_bridge's handler is process-wide
-  static std::mutex m;
-  return m;
-}
+// Collects console_bridge's errors from construction to finish(), one parse at a time (the
+// handler is process-wide); the caller's handler and log level are put back in finish() or, if
+// the parse throws, in the destructor.
+class UrdfErrors {
+ public:
+  UrdfErrors() : lock_(mutex()), previous_(console_bridge::getOutputHandler()), level_(console_bridge::getLogLevel()) {
+    UrdfErrorHandler& h = UrdfErrorHandler::instance();
+    h.start(previous_ == &h ? nullptr : previous_);
+    if (level_ > console_bridge::CONSOLE_BRIDGE_LOG_ERROR) console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_ERROR);
+    console_bridge::useOutputHandler(&h);
+  }
+  ~UrdfErrors() { finish(); }
+  UrdfErrors(const UrdfErrors&) = delete;
+  UrdfErrors& operator=(const UrdfErrors&) = delete;
+  /// The errors logged since construction ("" if none), "; "-separated.
+  std::string finish() {
+    if (done_) return text_;
+    done_ = true;
+    console_bridge::useOutputHandler(previous_);
+    console_bridge::setLogLevel(level_);
+    text_ = UrdfErrorHandler::instance().stop();
+    return text_;
+  }
+
+ private:
+  static std::mutex& mutex() {
+    static std::mutex m;
+    return m;
+  }
+  std::lock_guard<std::mutex> lock_;
+  console_bridge::OutputHandler* previous_;
+  console_bridge::LogLevel level_;
+  bool done_ = false;
+  std::string text_;
+};
 
 }  // namespace
 
 RobotModel RobotModel::fromUrdf(const std::string& urdf_path, const Eigen::VectorXd& armature) {
   const std::string xml = readFile(urdf_path);
+  // urdfdom's reports: a fatal error's reason (Pinocchio's exception does not say it), or the
+  // values urdfdom could not read and replaced by defaults
+  const std::string refused = " (hfvc refuses a URDF that urdfdom reports an error in: urdfdom would go on with defaults,"
+                              " such as a zero mass)";
   pinocchio::Model model;
   urdf::ModelInterfaceSharedPtr urdf_model;
+  std::string fatal, reported;
   {
-    const std::lock_guard<std::mutex> lock(urdfParseMutex());
-    const UrdfErrors errors;
+    UrdfErrors errors;
     try {
       pinocchio::urdf::buildModelFromXML(xml, model);
     } catch (const std::exception& e) {
-      throw std::invalid_argument("robot model: cannot parse URDF '" + urdf_path + "': " + e.what());
+      fatal = e.what();
     }
-    urdf_model = urdf::parseURDF(xml);
-    if (!errors.text().empty())
-      throw std::invalid_argument("robot model: URDF '" + urdf_path + "': " + errors.text() +
-                                  " (every value must be a finite number)");
+    if (fatal.empty()) urdf_model = urdf::parseURDF(xml);
+    reported = errors.finish();
   }
+  if (!fatal.empty())
+    throw std::invalid_argument("robot model: cannot parse URDF '" + urdf_path + "': " + fatal +
+                                (reported.empty() ? std::string() : " (urdfdom: " + reported + ")"));
+  if (!reported.empty()) throw std::invalid_argument("robot model: URDF '" + urdf_path + "': " + reported + refused);
   if (!urdf_model) throw std::invalid_argument("robot model: urdfdom cannot parse '" + urdf_path + "'");
 
   std::vector<std::vector<LinkCylinder>> geometry(static_cast<size_t>(model.nv));

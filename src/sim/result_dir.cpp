@@ -199,9 +199,9 @@ void ResultDir::removeStaleTemporaries() const {
 }
 
 void ResultDir::commit() {
-  // once: staging() is gone, or holds the earlier result on its way out (which a second swap
-  // would move back over the new one)
-  if (committed_) throw ResultDirError("output folder " + inQuotes(target_) + ": commit() was already called (the result is in place)");
+  // once: staging() is gone, holds the earlier result on its way out (which a second swap would
+  // move back over the new one), or holds a new result left there by a failed commit
+  if (committed_) throw ResultDirError("output folder " + inQuotes(target_) + ": commit() was already called");
   std::error_code ec;
   std::vector<std::string> files;
   for (const auto& e : fs::directory_iterator(staging_, ec)) {

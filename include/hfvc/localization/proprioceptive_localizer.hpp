@@ -7,7 +7,7 @@
 //   1. every candidate of a precomputed surface grid is scored (F must point into the surface,
 //      within cone_angle of the inward normal);
 //   2. the best ones are refined on their cylinders' surfaces (Levenberg-Marquardt, to
-//      refine_tolerance; with seed_reach > 0, within seed_reach of the grid point first);
+//      refine_tolerance; with seed_reach > 0, within seed_reach of the grid point);
 //   3. the best refined point is checked: not inside another link, and its approach (the hand
 //      lies along -F) not blocked by the robot; otherwise the next candidate is taken;
 //   4. the best distinct alternative (farther than ambiguity_distance) is refined too.
@@ -73,7 +73,7 @@ struct ProprioceptiveLocalizerParams {
     v(&P::confirm_updates, {"confirm_updates", "", within(1, 100000), "a fix is valid after this many consecutive updates agree (same link, within confirm_distance)"});
     v(&P::confirm_distance, {"confirm_distance", "m", above(0, 1), "consecutive fixes closer than this agree"});
     v(&P::tracking, {"tracking", "", {}, "after a valid fix, refine from it in each update and keep it (valid at once) while it stays within confirm_distance and no candidate explains r better by ambiguity_gap: a near-ambiguity that appears later is resolved by the previous fix; false (the default): every fix must be unambiguous and confirmed on its own. Off by default: it keeps a wrong first fix too (docs/method.md#tracking)"});
-    v(&P::seed_reach, {"seed_reach", "m", within(0, 10), "a seed's refinement first settles within this distance of its grid point, and goes farther only if it is still improving there; 0 (the default): unbounded. A bound finds alternatives that an unbounded descent runs past: fewer wrong fixes, more refusals (docs/method.md#seed-reach)"});
+    v(&P::seed_reach, {"seed_reach", "m", within(0, 10), "the refinement of a grid point (the seeds, the fallback, the alternatives; not the track) stays within this distance of it; 0 (the default): unbounded. A bound finds alternatives that an unbounded descent runs past: fewer wrong fixes, more refusals (docs/method.md#seed-reach)"});
     v(&P::track_updates, {"track_updates", "", within(0, 100000), "a track survives this many consecutive updates without a valid fix (unexplained, ambiguous with links 1-3, moved off the tracked point) and resumes if the tracked point explains r again; a push below min_force ends it at once"});
   }
   /// Throws ConfigError naming `at` + the key; min_link must be at most n.
@@ -151,7 +151,7 @@ class ProprioceptiveLocalizer {
   void prepareLinks(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r) noexcept;
   void score(const RobotData& data, Candidate& c) noexcept;
   void score(const RobotData& data, Candidate& c, const Eigen::Vector3d& p_link, const Eigen::Vector3d& n_link) noexcept;
-  bool refine(const RobotData& data, Candidate& c, double reach) noexcept;
+  void refine(const RobotData& data, Candidate& c, double reach) noexcept;
   void refineLocal(const RobotData& data, Candidate& c) noexcept;
   void wrap(SurfacePoint& s) const noexcept;
   bool touchable(const RobotData& data, const Candidate& c) const noexcept;
