@@ -311,6 +311,10 @@ TEST(ModelPhysics, AValueTheUrdfParserCannotReadIsANamedError) {
   CONSOLE_BRIDGE_logWarn("hfvc test: printed by hfvc's handler outside a parse");
   console_bridge::restorePreviousOutputHandler();
   EXPECT_EQ(console_bridge::getOutputHandler(), &mine);
+  console_bridge::noOutputHandler();  // a caller with no handler keeps none
+  EXPECT_NE(loadError(editedUrdf("<mass value=\"2.7\"/>", "<mass value=\"nan\"/>")).find("is not a float"), std::string::npos);
+  EXPECT_EQ(console_bridge::getOutputHandler(), nullptr);
   console_bridge::useOutputHandler(before);
   EXPECT_NE(loadError(editedUrdf("<mass value=\"2.7\"/>", "<mass value=\"nan\"/>")).find("is not a float"), std::string::npos);
+  EXPECT_EQ(console_bridge::getOutputHandler(), before);
 }

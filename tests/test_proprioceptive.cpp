@@ -421,7 +421,7 @@ TEST(LocalizePipeline, AStaleTouchNeverEngagesOnALaterPushElsewhere) {
 
 }  // namespace
 
-// seed_reach (docs/method.md#seed-reach): a seed refined within 4 cm of its grid point first.
+// seed_reach (docs/method.md#seed-reach): each grid point refined within 4 cm of it.
 // Static pushes from sim::sampleContact (5-30 N within 30 degrees of the normal), r with fresh
 // 0.02 N m noise in each of 5 updates, the same draws for both: the bound finds alternatives that
 // the unbounded descent runs past, so it refuses more and gives fewer wrong fixes (another link,

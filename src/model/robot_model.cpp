@@ -63,21 +63,26 @@ class UrdfErrorHandler final : public console_bridge::OutputHandler {
       return;
     }
     if (level < console_bridge::CONSOLE_BRIDGE_LOG_ERROR) {  // warnings go where they went before the parse
-      (caller_ ? caller_ : static_cast<console_bridge::OutputHandler*>(&fallback_))->log(text, level, filename, line);
+      if (caller_) caller_->log(text, level, filename, line);
+      else if (print_warnings_) fallback_.log(text, level, filename, line);
       return;
     }
     const std::lock_guard<std::mutex> lock(text_mutex_);
     if (text_.find(text) == std::string::npos) text_ += (text_.empty() ? "" : "; ") + text;  // (each parser reports it: once is enough)
   }
-  /// Collects from now on; `caller` (the handler in place, or null) gets the warnings meanwhile.
-  void start(console_bridge::OutputHandler* caller) {
+  /// Collects from now on; `caller` (the handler in place, or null) gets the warnings
+  /// meanwhile, or this handler prints them (`print`: it was itself the one in place).
+  void start(console_bridge::OutputHandler* caller, bool print) {
     const std::lock_guard<std::mutex> lock(text_mutex_);
     text_.clear();
     caller_ = caller;
+    print_warnings_ = print;
     collecting_.store(true);
   }
+  void pause() noexcept { collecting_.store(false); }
+  /// The errors collected by the last start().
   std::string stop() {
-    collecting_.store(false);
+    pause();
     const std::lock_guard<std::mutex> lock(text_mutex_);
     return text_;
   }
@@ -85,6 +90,7 @@ class UrdfErrorHandler final : public console_bridge::OutputHandler {
  private:
   std::atomic<bool> collecting_{false};
   console_bridge::OutputHandler* caller_ = nullptr;
+  bool print_warnings_ = false;
   std::mutex text_mutex_;
   std::string text_;
   console_bridge::OutputHandlerSTD fallback_;
@@ -97,24 +103,29 @@ class UrdfErrors {
  public:
   UrdfErrors() : lock_(mutex()), previous_(console_bridge::getOutputHandler()), level_(console_bridge::getLogLevel()) {
     UrdfErrorHandler& h = UrdfErrorHandler::instance();
-    h.start(previous_ == &h ? nullptr : previous_);
+    // warnings go to the caller's handler; none if the caller had none (noOutputHandler)
+    h.start(previous_ == &h ? static_cast<console_bridge::OutputHandler*>(nullptr) : previous_, previous_ == &h);
+    console_bridge::useOutputHandler(&h);  // (then the level: no other thread's error reaches the caller's handler)
     if (level_ > console_bridge::CONSOLE_BRIDGE_LOG_ERROR) console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_ERROR);
-    console_bridge::useOutputHandler(&h);
   }
-  ~UrdfErrors() { finish(); }
+  ~UrdfErrors() { restore(); }
   UrdfErrors(const UrdfErrors&) = delete;
   UrdfErrors& operator=(const UrdfErrors&) = delete;
-  /// The errors logged since construction ("" if none), "; "-separated.
+  /// Puts the caller's handler and level back; the errors logged since construction ("" if
+  /// none), "; "-separated.
   std::string finish() {
-    if (done_) return text_;
-    done_ = true;
-    console_bridge::useOutputHandler(previous_);
-    console_bridge::setLogLevel(level_);
-    text_ = UrdfErrorHandler::instance().stop();
-    return text_;
+    restore();
+    return UrdfErrorHandler::instance().stop();
   }
 
  private:
+  void restore() noexcept {
+    if (restored_) return;
+    restored_ = true;
+    console_bridge::setLogLevel(level_);  // (the level first: see the constructor)
+    console_bridge::useOutputHandler(previous_);
+    UrdfErrorHandler::instance().pause();
+  }
   static std::mutex& mutex() {
     static std::mutex m;
     return m;
@@ -122,8 +133,7 @@ class UrdfErrors {
   std::lock_guard<std::mutex> lock_;
   console_bridge::OutputHandler* previous_;
   console_bridge::LogLevel level_;
-  bool done_ = false;
-  std::string text_;
+  bool restored_ = false;
 };
 
 }  // namespace
@@ -137,17 +147,19 @@ RobotModel RobotModel::fromUrdf(const std::string& urdf_path, const Eigen::Vecto
   pinocchio::Model model;
   urdf::ModelInterfaceSharedPtr urdf_model;
   std::string fatal, reported;
+  bool threw = false;
   {
     UrdfErrors errors;
     try {
       pinocchio::urdf::buildModelFromXML(xml, model);
     } catch (const std::exception& e) {
+      threw = true;
       fatal = e.what();
     }
-    if (fatal.empty()) urdf_model = urdf::parseURDF(xml);
+    if (!threw) urdf_model = urdf::parseURDF(xml);
     reported = errors.finish();
   }
-  if (!fatal.empty())
+  if (threw)
     throw std::invalid_argument("robot model: cannot parse URDF '" + urdf_path + "': " + fatal +
                                 (reported.empty() ? std::string() : " (urdfdom: " + reported + ")"));
   if (!reported.empty()) throw std::invalid_argument("robot model: URDF '" + urdf_path + "': " + reported + refused);
