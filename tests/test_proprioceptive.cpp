@@ -56,6 +56,38 @@ struct Localize : ::testing::Test {
     b.force *= 15.0 / b.force.norm();
     return true;
   }
+  /// A push that stays where it is while the arm moves: 15 N along a sampled push on link k,
+  /// fixed in the link's frame, while the posture goes linearly from a random q0 to q0 +
+  /// U(-0.5, 0.5) rad per joint (within 85 % of the limits) in 200 updates.
+  struct MovingPush {
+    int k = 0;
+    Eigen::VectorXd q0, q1;
+    sim::ContactSample c;
+    Eigen::Vector3d F_link;
+  };
+  bool randomMovingPush(int k, MovingPush& m) {
+    m.k = k;
+    m.q0 = randomQ();
+    computeDynamics(model, data, m.q0, Eigen::VectorXd::Zero(7));
+    if (!sim::sampleContact(model, data, k, {}, rng, m.c)) return false;
+    std::uniform_real_distribution<double> step(-0.5, 0.5);
+    m.q1 = m.q0;
+    for (int i = 0; i < 7; ++i)
+      m.q1[i] = std::clamp(m.q0[i] + step(rng), -0.85 * model.positionUpper()[i], 0.85 * model.positionUpper()[i]);
+    m.F_link = data.pin.oMi[static_cast<size_t>(k)].rotation().transpose() * m.c.force.normalized() * 15.0;
+    return true;
+  }
+  /// Update t of 200: the kinematics at that posture, and r there with `noise` per joint;
+  /// `truth` is the push's point (world).
+  Eigen::VectorXd movingTorque(const MovingPush& m, int t, std::normal_distribution<double>& noise, Eigen::Vector3d& truth) {
+    computeDynamics(model, data, m.q0 + (m.q1 - m.q0) * (t / 199.0), Eigen::VectorXd::Zero(7));
+    computeContactKinematics(model, data, m.c.contact);
+    const auto& oMk = data.pin.oMi[static_cast<size_t>(m.k)];
+    Eigen::VectorXd r = data.J_c.transpose() * (oMk.rotation() * m.F_link);
+    for (int j = 0; j < 7; ++j) r[j] += noise(rng);
+    truth = oMk.act(m.c.contact.p_link);
+    return r;
+  }
 };
 
 ProprioceptiveLocalizerParams tracking() {
@@ -150,7 +182,7 @@ TEST_F(Localize, TwoContactsAreMostlyRefused) {
   }
 }
 
-// Tracking (docs/method.md#tracking): a push that stays where it is while the arm moves. The
+// Tracking (docs/method.md#tracking): a push that stays where it is while the arm moves (MovingPush). The
 // posture goes linearly from a random q0 to q0 + U(-0.5, 0.5) rad per joint in 200 updates, the
 // push (15 N, fixed in the link's frame) stays at its point, and r has 0.02 N m of noise per
 // joint. Without tracking a near-ambiguity that appears on the way refuses the fix (ambiguous);
@@ -159,29 +191,19 @@ TEST_F(Localize, TwoContactsAreMostlyRefused) {
 TEST_F(Localize, TrackingKeepsAFixThroughANearAmbiguityThatAppearsLater) {
   ProprioceptiveLocalizer tracker(model, tracking()), single(model, {});
   std::normal_distribution<double> noise(0.0, 0.02);
-  std::uniform_real_distribution<double> step(-0.5, 0.5);
   int total_valid[2] = {0, 0}, rescued = 0, drifted = 0, drifted_link = 0, tracks = 0, wrong_tracks = 0;
   double max_creep = 0.0;
   for (int k = 5; k <= 7; ++k) {
     int valid[2] = {0, 0}, wrong[2] = {0, 0}, n = 0, updates = 0;
     while (n < 40) {
-      const Eigen::VectorXd q0 = randomQ();
-      computeDynamics(model, data, q0, Eigen::VectorXd::Zero(7));
-      sim::ContactSample c;
-      if (!sim::sampleContact(model, data, k, {}, rng, c)) continue;
+      MovingPush push;
+      if (!randomMovingPush(k, push)) continue;
       ++n;
-      Eigen::VectorXd q1 = q0;
-      for (int i = 0; i < 7; ++i)
-        q1[i] = std::clamp(q0[i] + step(rng), -0.85 * model.positionUpper()[i], 0.85 * model.positionUpper()[i]);
-      const Eigen::Vector3d F_link = data.pin.oMi[static_cast<size_t>(k)].rotation().transpose() * c.force.normalized() * 15.0;
       ProprioceptiveLocalizerState st[2];
       bool in_track = false, track_wrong = false;  // (st[0].tracking before this update)
       for (int t = 0; t < 200; ++t, ++updates) {
-        computeDynamics(model, data, q0 + (q1 - q0) * (t / 199.0), Eigen::VectorXd::Zero(7));
-        computeContactKinematics(model, data, c.contact);
-        Eigen::VectorXd r = data.J_c.transpose() * (data.pin.oMi[static_cast<size_t>(k)].rotation() * F_link);
-        for (int j = 0; j < 7; ++j) r[j] += noise(rng);
-        const Eigen::Vector3d truth = data.pin.oMi[static_cast<size_t>(k)].act(c.contact.p_link);
+        Eigen::Vector3d truth;
+        const Eigen::VectorXd r = movingTorque(push, t, noise, truth);
         bool valid_now[2] = {false, false};
         for (int m = 0; m < 2; ++m) {
           const ProprioceptiveFix& fix = (m == 0 ? tracker : single).update(data, r, st[m]);
@@ -465,25 +487,15 @@ TEST_F(Localize, ABoundedSeedReachGivesFewerWrongFixesAndMoreRefusals) {
   // link 5 (no spare equation) on a moving arm, as in TrackingKeepsAFixThroughANearAmbiguity-
   // ThatAppearsLater (15 N fixed in the link's frame, 0.5 rad per joint at most in 200 updates):
   // here the unbounded descent runs past the true basin, and the bound finds it
-  std::uniform_real_distribution<double> step(-0.5, 0.5);
   int moving_valid[2] = {0, 0}, moving_wrong[2] = {0, 0}, updates = 0;
   for (int n = 0; n < 100;) {
-    const Eigen::VectorXd q0 = randomQ();
-    computeDynamics(model, data, q0, Eigen::VectorXd::Zero(7));
-    sim::ContactSample c;
-    if (!sim::sampleContact(model, data, 5, {}, rng, c)) continue;
+    MovingPush push;
+    if (!randomMovingPush(5, push)) continue;
     ++n;
-    Eigen::VectorXd q1 = q0;
-    for (int i = 0; i < 7; ++i)
-      q1[i] = std::clamp(q0[i] + step(rng), -0.85 * model.positionUpper()[i], 0.85 * model.positionUpper()[i]);
-    const Eigen::Vector3d F_link = data.pin.oMi[5].rotation().transpose() * c.force.normalized() * 15.0;
     ProprioceptiveLocalizerState st[2];
     for (int t = 0; t < 200; ++t, ++updates) {
-      computeDynamics(model, data, q0 + (q1 - q0) * (t / 199.0), Eigen::VectorXd::Zero(7));
-      computeContactKinematics(model, data, c.contact);
-      Eigen::VectorXd r = data.J_c.transpose() * (data.pin.oMi[5].rotation() * F_link);
-      for (int j = 0; j < 7; ++j) r[j] += noise(rng);
-      const Eigen::Vector3d truth = data.pin.oMi[5].act(c.contact.p_link);
+      Eigen::Vector3d truth;
+      const Eigen::VectorXd r = movingTorque(push, t, noise, truth);
       for (int m = 0; m < 2; ++m) {
         const ProprioceptiveFix& fix = loc[m].update(data, r, st[m]);
         moving_valid[m] += fix.valid();

@@ -10,15 +10,15 @@
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/regressor.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
-#include <console_bridge/console.h>
 #include <pinocchio/parsers/urdf.hpp>
+#include <console_bridge/console.h>
 #include <urdf_parser/urdf_parser.h>
 
+#include <atomic>
 #include <cassert>
 #include <cmath>
 #include <fstream>
 #include <limits>
-#include <atomic>
 #include <mutex>
 #include <sstream>
 #include <stdexcept>
@@ -64,19 +64,17 @@ class UrdfErrorHandler final : public console_bridge::OutputHandler {
     }
     if (level < console_bridge::CONSOLE_BRIDGE_LOG_ERROR) {  // warnings go where they went before the parse
       if (caller_) caller_->log(text, level, filename, line);
-      else if (print_warnings_) fallback_.log(text, level, filename, line);
       return;
     }
     const std::lock_guard<std::mutex> lock(text_mutex_);
     if (text_.find(text) == std::string::npos) text_ += (text_.empty() ? "" : "; ") + text;  // (each parser reports it: once is enough)
   }
-  /// Collects from now on; `caller` (the handler in place, or null) gets the warnings
-  /// meanwhile, or this handler prints them (`print`: it was itself the one in place).
-  void start(console_bridge::OutputHandler* caller, bool print) {
+  /// Collects from now on; `caller` (the handler in place, or null: none) gets the warnings
+  /// meanwhile (this handler itself: they are printed, as outside a parse).
+  void start(console_bridge::OutputHandler* caller) {
     const std::lock_guard<std::mutex> lock(text_mutex_);
     text_.clear();
-    caller_ = caller;
-    print_warnings_ = print;
+    caller_ = caller == this ? &fallback_ : caller;
     collecting_.store(true);
   }
   void pause() noexcept { collecting_.store(false); }
@@ -90,7 +88,6 @@ class UrdfErrorHandler final : public console_bridge::OutputHandler {
  private:
   std::atomic<bool> collecting_{false};
   console_bridge::OutputHandler* caller_ = nullptr;
-  bool print_warnings_ = false;
   std::mutex text_mutex_;
   std::string text_;
   console_bridge::OutputHandlerSTD fallback_;
@@ -103,8 +100,7 @@ class UrdfErrors {
  public:
   UrdfErrors() : lock_(mutex()), previous_(console_bridge::getOutputHandler()), level_(console_bridge::getLogLevel()) {
     UrdfErrorHandler& h = UrdfErrorHandler::instance();
-    // warnings go to the caller's handler; none if the caller had none (noOutputHandler)
-    h.start(previous_ == &h ? static_cast<console_bridge::OutputHandler*>(nullptr) : previous_, previous_ == &h);
+    h.start(previous_);  // warnings to the caller's handler; none if it had none (noOutputHandler)
     console_bridge::useOutputHandler(&h);  // (then the level: no other thread's error reaches the caller's handler)
     if (level_ > console_bridge::CONSOLE_BRIDGE_LOG_ERROR) console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_ERROR);
   }
