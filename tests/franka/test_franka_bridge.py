@@ -95,11 +95,15 @@ def test_in_lockstep_every_step_applies_the_command_to_the_state_before_it(line_
     # the simulator's truth: the command applied in each step answered the state sent just before
     # it (on the wall-clock link a late command leaves an older one applied). Lockstep starts at
     # the bridge's first command; the last rows are after its finish command, which is not kept.
+    # How many states libfranka reads before that command depends on the machine's load (20 in a
+    # CI run on 2026-12-22), so the bound is the property the other tests rely on: lockstep has
+    # begun before the hand touches (human.t_approach, 0.3 s after torque control begins).
     _, where, s = line_run
     tr = np.genfromtxt(where / "truth.csv", delimiter=",", names=True)
     on_time = tr["command_id"] == tr["message_id"] - 1
     first = int(np.argmax(on_time))
-    assert on_time.any() and first < 20, first
+    touch = int(np.argmax(tr["touching"] > 0))
+    assert on_time.any() and tr["touching"].any() and first < touch, (first, touch)
     late = np.nonzero(~on_time[first:-2])[0]
     assert late.size == 0, (late[:10] + first, tr["message_id"][first + late[:10]], tr["command_id"][first + late[:10]])
     # and the bridge read every state from then on, in order
