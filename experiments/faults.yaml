@@ -8,6 +8,7 @@
 #     contact force never exceeds that threshold + 10 %;
 #   - if it does not (over_threshold: true), the robot leaves engagement within 50 ms of the true
 #     force crossing the threshold.
+#   - never_engages: true rows: the arm never engages.
 # short: true rows also run in CI (tests/CMakeLists.txt, fault_matrix_short).
 rows:
   - name: baseline (no fault)
@@ -63,6 +64,7 @@ rows:
     # proprioceptive localizer must not give a fix the arm engages on (docs/method.md#proprioceptive-limits)
     scenario: exp1_link6_line_proprio
     set: {human.link: 3, human.point: "[0.0, -0.07, 0.1]"}
+    never_engages: true
     short: true
   - name: the hand slides 2 cm along link 6
     # the contact is not fixed on the link: it moves 2 cm along the link's axis in 0.8 s, in the
@@ -77,6 +79,14 @@ rows:
   - name: contact on link 4
     scenario: exp1_link6_line
     set: {human.link: 4, human.point: "[0.0, -0.07, 0.1]"}
+  - name: contact on link 4, no camera
+    # link 4 has 4 joints for 5 unknowns, and a push there leaves joints 5-7 at zero torque,
+    # which a push on link 5 can explain: the localizer searches link 4 as an alternative
+    # (localization.proprioceptive.lower_alternatives, docs/method.md#lower-links) and must refuse
+    scenario: exp1_link6_line_proprio
+    set: {human.link: 4, human.point: "[0.0, -0.07, 0.1]"}
+    never_engages: true
+    short: true
   - name: contact on link 5
     scenario: exp1_link6_line
     set: {human.link: 5, human.point: "[0.0, -0.06, 0.1]"}

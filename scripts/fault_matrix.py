@@ -93,6 +93,8 @@ def evaluate(row, summary, log, bounds):
     # outcome
     early = [s for s in stops if s["t"] < t_release]
     engaged = bool((state == 1).any())
+    if row.get("never_engages") and engaged:
+        res["checks"].append(f"engaged at {float(t[np.argmax(state == 1)]):.3f} s (the row must never engage)")
     if early:
         res["outcome"] = "safe stop"
         res["why"] = early[0]["reason"]
@@ -307,7 +309,8 @@ and end either *completed* (the realistic bounds of `experiments/acceptance.yaml
 estimate at the camera's point takes both in; docs/method.md#proprioceptive-limits): it may also
 end *out of tolerance* on the task's accuracy
 bounds (force, estimate, velocity, path), never on another bound or a check above, and its
-verdict says "safe, a known limit" with the reason.
+verdict says "safe, a known limit" with the reason. A row with `never_engages: true` (a push
+the localization must refuse, on links 1–4 without a camera) fails if the arm engages at all.
 
 Each row runs with the scenario's own seeds and with the seed triples S = 1, 2 (camera S, plant
 S + 10, human S + 20); it passes only if every run passes, and the table gives the worst figures.

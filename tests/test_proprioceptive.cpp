@@ -122,12 +122,13 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
     std::printf("link %d: valid %d/200, correct link %d, median %.2f mm, p95 %.2f mm; no_force %d unexplained %d ambiguous %d\n",
                 k, valid, correct, 1e3 * percentile(err, 0.5), 1e3 * percentile(err, 0.95), status[1], status[2], status[3]);
     // exact torques: the true point explains r exactly, so a fix is the truth to the refinement's
-    // tolerance (0.5 mm), on the right link; links 6-7 fix >= 90 %, link 5 (no spare equation)
-    // is refused more often as ambiguous (measured 84 %)
+    // tolerance (0.5 mm), on the right link; links 6-7 fix >= 90 % (measured 93 and 94 %), link
+    // 5 (no spare equation) is refused more often as ambiguous: measured 49.5 %, 84 % without
+    // the link-4 alternative (lower_alternatives; PushOnLink4IsNotTakenForOneOnLinks5To7)
     EXPECT_GE(correct, 0.99 * valid);
     EXPECT_LT(percentile(err, 0.5), 1e-3);
     EXPECT_LT(percentile(err, 0.95), 5e-3);
-    EXPECT_GE(valid, (k == 5 ? 0.75 : 0.9) * 200);
+    EXPECT_GE(valid, (k == 5 ? 0.45 : 0.9) * 200);
   }
 }
 
@@ -153,6 +154,38 @@ TEST_F(Localize, PushOnLinks1To3IsNeverLocated) {
     }
   std::printf("links 1-3: %d of %d taken for a push on links 5-7\n", located, n);
   EXPECT_EQ(located, 0);
+}
+
+// Link 4 (4 equations for 5 unknowns: a curve of solutions) is not a candidate with min_link 5,
+// and a push there leaves r_5..7 = 0, which a push on link 5 (no spare equation) can often explain
+// exactly. So link 4 is searched as an alternative only (lower_alternatives, the default): a
+// residual that a push on link 4 explains about as well as the fix is ambiguous. 500 pushes
+// (sim::sampleContact), 0.02 N m noise, the same residuals for both: without the search 63 were
+// located (57 on link 5), with it none. With exact residuals (not asserted here) 93 and 2: the
+// search refines the few best link-4 grid points, so it can miss.
+TEST_F(Localize, PushOnLink4IsNotTakenForOneOnLinks5To7) {
+  ProprioceptiveLocalizerParams assume;
+  assume.lower_alternatives = false;
+  ProprioceptiveLocalizer loc(model, {}), unsearched(model, assume);
+  EXPECT_GT(loc.lowerAlternatives(), 0);
+  EXPECT_EQ(unsearched.lowerAlternatives(), 0);
+  EXPECT_EQ(loc.candidates(), unsearched.candidates());
+  std::normal_distribution<double> noise(0.0, 0.02);
+  int n = 0, located[2] = {0, 0};
+  while (n < 500) {
+    sim::ContactSample c;
+    if (!randomContact(4, c)) continue;
+    ++n;
+    Eigen::VectorXd r = torque(c);
+    for (int j = 0; j < 7; ++j) r[j] += noise(rng);
+    const ProprioceptiveFix fix = locate(loc, r);
+    located[0] += fix.valid();
+    if (fix.valid()) ADD_FAILURE() << "a link-4 push taken for one on link " << fix.contact.link;
+    located[1] += locate(unsearched, r).valid();
+  }
+  std::printf("link 4: %d of %d located, %d without the search of link 4\n", located[0], n, located[1]);
+  EXPECT_EQ(located[0], 0);
+  EXPECT_GT(located[1], 25);  // the case this guards against is real (measured 63)
 }
 
 // Two pushes at once (15 N each, >= 5 cm apart): refused when no single push explains r. The
@@ -441,6 +474,50 @@ TEST(LocalizePipeline, AStaleTouchNeverEngagesOnALaterPushElsewhere) {
   EXPECT_EQ(engaged, 0);
 }
 
+// Without a camera the chain never reads Measurements::contact (the truth in the simulator's and
+// the real-time tests' rigs): two pipelines given the same joint signals, one with the true
+// contact there and one with another contact on another link, give the same torques, bit for
+// bit, in every cycle, idle and engaged.
+TEST(LocalizePipeline, TheCameraFreeChainNeverReadsTheMeasuredContact) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  RobotData d(model);
+  const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, -0.2, 0.0, 1.8, 0.0, -0.6, 0.0).finished();
+  computeDynamics(model, d, q, Eigen::VectorXd::Zero(7));
+  const ContactPoint truth{7, Eigen::Vector3d(0.045, 0.0, 0.025)};
+  computeContactKinematics(model, d, truth);
+  const Eigen::Vector3d F = -15.0 * (d.pin.oMi[7].rotation() * Eigen::Vector3d(1, 0, 0));
+  const Eigen::VectorXd push = d.J_c.transpose() * F;
+  // the cycles engaged, and those in which the two pipelines differ
+  auto run = [&](ContactSource source, int& engaged, int& differ) {
+    PipelineParams p = PipelineParams::defaults(7);
+    p.localization.source = source;
+    Pipeline a(model, p, 1e-3), b(model, p, 1e-3);
+    Measurements ma, mb;
+    ma.resize(7);
+    ma.q = q;
+    ma.g_robot = d.g;
+    ma.contact = truth;
+    ma.contact_valid = true;
+    mb = ma;
+    mb.contact = ContactPoint{6, Eigen::Vector3d(0.0, -0.065, 0.04)};
+    ControlReference ref;
+    engaged = differ = 0;
+    for (int k = 0; k < 1500; ++k) {
+      ma.tau_msr = mb.tau_msr = d.g - (k < 300 ? Eigen::VectorXd::Zero(7) : push);
+      const PipelineOutput& oa = a.update(ma, ref);
+      const PipelineOutput& ob = b.update(mb, ref);
+      differ += oa.mode != ob.mode || oa.tau != ob.tau || oa.contact.link != ob.contact.link;
+      engaged += oa.mode == Mode::kEngaged;
+    }
+  };
+  int engaged = 0, differ = 0;
+  run(ContactSource::kProprioceptive, engaged, differ);
+  EXPECT_GT(engaged, 100);  // the push was located and engaged on
+  EXPECT_EQ(differ, 0);
+  run(ContactSource::kCamera, engaged, differ);  // the instrument: with the camera it is read
+  EXPECT_GT(differ, 100);
+}
+
 }  // namespace
 
 // seed_reach (docs/method.md#seed-reach): each grid point refined within 4 cm of it.
@@ -448,10 +525,15 @@ TEST(LocalizePipeline, AStaleTouchNeverEngagesOnALaterPushElsewhere) {
 // 0.02 N m noise in each of 5 updates, the same draws for both: the bound finds alternatives that
 // the unbounded descent runs past, so it refuses more and gives fewer wrong fixes (another link,
 // or farther than ambiguity_distance, 4 cm, from the true point).
+// Measured without the link-4 alternative (lower_alternatives false), as when seed_reach was
+// introduced: with it, the unbounded search's wrong fixes on the moving arm are already 0
+// (docs/method.md#lower-links).
 TEST_F(Localize, ABoundedSeedReachGivesFewerWrongFixesAndMoreRefusals) {
-  ProprioceptiveLocalizerParams bounded;
+  ProprioceptiveLocalizerParams unbounded;
+  unbounded.lower_alternatives = false;
+  ProprioceptiveLocalizerParams bounded = unbounded;
   bounded.seed_reach = 0.04;
-  ProprioceptiveLocalizer loc[2] = {ProprioceptiveLocalizer(model, {}), ProprioceptiveLocalizer(model, bounded)};
+  ProprioceptiveLocalizer loc[2] = {ProprioceptiveLocalizer(model, unbounded), ProprioceptiveLocalizer(model, bounded)};
   std::normal_distribution<double> noise(0.0, 0.02);
   int total_valid[2] = {0, 0}, total_wrong[2] = {0, 0};
   for (int k = 5; k <= 7; ++k) {
@@ -508,3 +590,4 @@ TEST_F(Localize, ABoundedSeedReachGivesFewerWrongFixesAndMoreRefusals) {
   EXPECT_LT(moving_wrong[1], moving_wrong[0]);
   EXPECT_LT(moving_valid[1], moving_valid[0]);
 }
+

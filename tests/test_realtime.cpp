@@ -1,5 +1,6 @@
 // Real time: update() makes no heap allocation after configuration, in every mode, over
 // 10^4 calls (idle -> engaged with the hybrid law -> stopping -> hold, plus a fault).
+#include "hfvc/localization/proprioceptive_localizer.hpp"
 #include "support/rig.hpp"
 
 #include <gtest/gtest.h>
@@ -10,6 +11,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <new>
+#include <random>
 
 namespace {
 std::atomic<bool> g_counting{false};
@@ -139,6 +141,45 @@ TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationWithTracking) { expectPr
 TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationWithASeedReach) {
   expectProprioceptiveLoopAllocatesNothing(false, 0.04);
   expectProprioceptiveLoopAllocatesNothing(true, 0.04);
+}
+
+// And the search of link 4 as an alternative (lower_alternatives, docs/method.md#lower-links),
+// which runs only when it could make a fix ambiguous: pushes on link 4 (r_5..7 = 0), which a push
+// on link 5 can explain, so the search runs (it evaluates more points than the localizer without
+// it, on the same residual) in every update counted here.
+TEST(RealTimeProprioceptive, TheSearchOfLink4MakesNoHeapAllocation) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  RobotData data(model);
+  ProprioceptiveLocalizerParams off;
+  off.lower_alternatives = false;
+  ProprioceptiveLocalizer loc(model, {}), without(model, off);
+  ProprioceptiveLocalizerState st, st_without;
+  ASSERT_GT(loc.lowerAlternatives(), 0);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-0.85, 0.85);
+  long allocations = 0;
+  int searched = 0;
+  for (int i = 0; i < 500 && searched < 20; i += 7) {
+    Eigen::VectorXd q(7);
+    for (int j = 0; j < 7; ++j) q[j] = u(rng) * model.positionUpper()[j];
+    computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
+    // 15 N along the inward normal at a grid point of link 4 (the first lowerAlternatives())
+    const auto& s = loc.grid()[static_cast<size_t>(i) % static_cast<size_t>(loc.lowerAlternatives())];
+    Eigen::Vector3d p_link, n_link;
+    loc.surface(s, p_link, n_link);
+    computeContactKinematics(model, data, ContactPoint{s.link, p_link});
+    const Eigen::Vector3d F = -15.0 * (data.pin.oMi[static_cast<size_t>(s.link)].rotation() * n_link);
+    const Eigen::VectorXd r = data.J_c.transpose() * F;
+    const int plain = without.update(data, r, st_without).evaluated;
+    g_allocations = 0;
+    g_counting = true;
+    const ProprioceptiveFix& fix = loc.update(data, r, st);
+    g_counting = false;
+    allocations += g_allocations.load();
+    searched += fix.evaluated > plain;
+  }
+  EXPECT_EQ(searched, 20);
+  EXPECT_EQ(allocations, 0);
 }
 
 // The gravity fit (docs/method.md#gravity-fit): fitted once at the end of the tare, then its

@@ -42,7 +42,12 @@ ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, Propri
   params_.validate(model.n());
   cos_cone_ = std::cos(params_.cone_angle);
   const double h = params_.spacing;
-  for (int k = params_.min_link; k <= model.n(); ++k) {
+  // links lower_link..min_link-1 (link 4 with the default min_link 5) are searched as
+  // alternatives only: they cannot fix a point, but a push there can explain r as well as one
+  // on the candidate links (docs/method.md#proprioceptive-limits)
+  lower_link_ = params_.lower_alternatives ? std::min<int>(params_.min_link, static_cast<int>(kUnderdeterminedLinks) + 1)
+                                           : params_.min_link;
+  for (int k = lower_link_; k <= model.n(); ++k) {
     const auto& cyls = model.linkGeometry(k);
     for (int ci = 0; ci < static_cast<int>(cyls.size()); ++ci) {
       const LinkCylinder& c = cyls[static_cast<size_t>(ci)];
@@ -68,9 +73,10 @@ ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, Propri
           for (int b = -n_cap; b <= n_cap; ++b)
             if (std::hypot(a * h, b * h) <= R - 0.25 * h) add({k, ci, patch, a * h, b * h});
     }
+    if (k < params_.min_link) first_candidate_ = grid_.size();
   }
-  if (grid_.empty())
-    throw ConfigError("proprioceptive.min_link: links " + std::to_string(params_.min_link) + ".." +
+  if (grid_.size() == first_candidate_)
+    throw ConfigError("localization.proprioceptive.min_link: links " + std::to_string(params_.min_link) + ".." +
                       std::to_string(model.n()) + " have no collision geometry to locate a contact on");
   // per link: the cylinders' inverse poses and a bounding sphere (link frame), for the
   // inside-the-robot tests
@@ -318,10 +324,11 @@ bool ProprioceptiveLocalizer::touchable(const RobotData& data, const Candidate& 
   return true;
 }
 
-int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from) const noexcept {
+int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from, bool lower) const noexcept {
   int best = -1;
   double best_fit = kInf;
-  for (size_t i = 0; i < scored_.size(); ++i) {
+  const size_t begin = lower ? 0 : first_candidate_, end = lower ? first_candidate_ : scored_.size();
+  for (size_t i = begin; i < end; ++i) {
     if (rejected_[i] || !(scored_[i].fit2 < best_fit)) continue;
     if (away_from && (scored_[i].x - *away_from).norm() <= params_.ambiguity_distance) continue;
     best = static_cast<int>(i);
@@ -342,7 +349,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   }
   prepareLinks(data, r);
   fix_.residual_norm = r_norm_;
-  for (size_t i = 0; i < grid_.size(); ++i) {
+  for (size_t i = first_candidate_; i < grid_.size(); ++i) {  // (the lower links' points: below, if needed)
     scored_[i].s = grid_[i];
     score(data, scored_[i], grid_p_[i], grid_n_[i]);
     rejected_[i] = 0;
@@ -352,7 +359,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   // alternative (the next grid candidates are tried if none of the seeds qualifies)
   int n_seeds = 0;
   for (int tries = 0; tries < 4 * kMaxSeeds && n_seeds < kMaxSeeds; ++tries) {
-    const int i = bestGrid(nullptr);
+    const int i = bestGrid(nullptr, false);
     if (i < 0) break;
     rejected_[static_cast<size_t>(i)] = 1;
     bool near_seed = false;
@@ -372,7 +379,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   bool found = b >= 0;
   if (found) best = seeds_[static_cast<size_t>(b)];
   for (int tries = 0; tries < kMaxTries && !found; ++tries) {
-    const int i = bestGrid(nullptr);
+    const int i = bestGrid(nullptr, false);
     if (i < 0) break;
     rejected_[static_cast<size_t>(i)] = 1;
     best = scored_[static_cast<size_t>(i)];
@@ -380,7 +387,8 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     found = std::isfinite(best.fit2) && touchable(data, best);
   }
   // tracking: the previous valid fix, refined from where it was at this posture. Only a track
-  // that stayed within confirm_distance of its point (link frame) is kept by the relaxed test;
+  // that stayed within confirm_distance of its anchor (link frame: the fix that began the track,
+  // so that a track cannot creep away with a wrong explanation) is kept by the relaxed test;
   // one that the refinement carried farther is an ordinary candidate. A track whose surface
   // point is not one of this localizer's (a foreign state) is dropped.
   Candidate tracked;
@@ -391,12 +399,10 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
                         t.cylinder < static_cast<int>(model_.linkGeometry(t.link).size()) && t.patch >= -1 &&
                         t.patch <= 1 && std::isfinite(t.u) && std::isfinite(t.v);
     if (usable) {
-      Eigen::Vector3d p0, n0;
-      surface(t, p0, n0);
       tracked.s = t;
       refine(data, tracked, kInf);
       have_track = std::isfinite(tracked.fit2) && touchable(data, tracked);
-      stayed = have_track && (data.pin.oMi[static_cast<size_t>(t.link)].actInv(tracked.x) - p0).norm() <=
+      stayed = have_track && (data.pin.oMi[static_cast<size_t>(t.link)].actInv(tracked.x) - state.anchor).norm() <=
                                  params_.confirm_distance;
     } else {
       state.tracking = false;
@@ -417,7 +423,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     }
     // and the best grid candidate not yet refined that lies away from the fix
     for (int tries = 0; tries < kMaxTries; ++tries) {
-      const int i = bestGrid(&best.x);
+      const int i = bestGrid(&best.x, false);
       if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt)) break;
       rejected_[static_cast<size_t>(i)] = 1;
       Candidate c = scored_[static_cast<size_t>(i)];
@@ -461,7 +467,34 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   // So |r_4..n| is that alternative's fit, and a residual it explains about as well as the fix
   // is ambiguous: those links cannot be localized, and the arm must not engage on them.
   // This alternative is never resolved by the track.
-  const double alt_low = r.size() > kUnderdeterminedLinks ? r.tail(r.size() - kUnderdeterminedLinks).norm() : kInf;
+  double alt_low = r.size() > kUnderdeterminedLinks ? r.tail(r.size() - kUnderdeterminedLinks).norm() : kInf;
+  // A push on the links below min_link that have 4 or more equations (link 4 by default: 4
+  // equations for 5 unknowns, a curve of solutions) is searched: the best of their grid points
+  // that lies away from the fix, refined, touchable. It is never a fix, only this alternative.
+  // Its fit is at least |r_min_link..n| (what those links cannot produce), so it is searched only
+  // when that bound could make a fix ambiguous: not when the fix fails on force or fit anyway,
+  // nor when the bound already leaves ambiguity_gap (the status is the same either way; only
+  // alternative_fit may then report a larger alternative).
+  const double lower_bound = first_candidate_ > 0 ? std::sqrt(rest_[static_cast<size_t>(params_.min_link - 2)]) : kInf;
+  const double fit_now = std::sqrt(best.fit2);
+  const bool search_lower = first_candidate_ > 0 && best.F.norm() >= params_.min_force && fit_now <= tol &&
+                            lower_bound - fit_now < params_.ambiguity_gap && lower_bound < alt_low;
+  if (search_lower)
+    for (size_t i = 0; i < first_candidate_; ++i) {
+      scored_[i].s = grid_[i];
+      score(data, scored_[i], grid_p_[i], grid_n_[i]);
+      rejected_[i] = 0;
+    }
+  for (int tries = 0; tries < kMaxTries && search_lower; ++tries) {
+    const int i = bestGrid(&best.x, true);
+    if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt_low)) break;
+    rejected_[static_cast<size_t>(i)] = 1;
+    Candidate c = scored_[static_cast<size_t>(i)];
+    refineLocal(data, c);
+    if ((c.x - best.x).norm() <= params_.ambiguity_distance || !std::isfinite(c.fit2) || !touchable(data, c)) continue;
+    alt_low = std::sqrt(c.fit2);
+    break;
+  }
   fix_.contact = {best.s.link, data.pin.oMi[static_cast<size_t>(best.s.link)].actInv(best.x)};
   fix_.point = best.x;
   fix_.normal = best.n;
@@ -497,6 +530,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     state.last = fix_.contact;
     state.last_point = fix_.point;
     state.tracking = params_.tracking;
+    if (!use_track) state.anchor = fix_.contact.p_link;
     state.track = best.s;
     state.track_misses = 0;
     fix_.tracked = use_track;

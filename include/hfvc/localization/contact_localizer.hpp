@@ -23,7 +23,7 @@ struct LocalizerParams {
     using P = LocalizerParams;
     v(&P::max_distance, {"max_distance", "m", above(0, 1), "reject camera points farther than this from every link surface"});
     v(&P::history, {"history", "s", above(0, 10), "how far back the posture history reaches (at least the camera's latency)"});
-    v(&P::min_link, {"min_link", "", within(1, 1000), "only links min_link..n are candidates (at most n)"});
+    v(&P::min_link, {"min_link", "", within(1, 1000), "the camera path's localizer: only links min_link..n are candidates for the camera's point (at most n); the camera-free localizer has its own, localization.proprioceptive.min_link"});
   }
   void validate(int n) const;  ///< throws ConfigError; min_link must be at most n
 };

@@ -10,12 +10,14 @@
 //      refine_tolerance; with seed_reach > 0, within seed_reach of the grid point);
 //   3. the best refined point is checked: not inside another link, and its approach (the hand
 //      lies along -F) not blocked by the robot; otherwise the next candidate is taken;
-//   4. the best distinct alternative (farther than ambiguity_distance) is refined too.
+//   4. the best distinct alternative (farther than ambiguity_distance) is refined too, and, with
+//      lower_alternatives, the best point of link 4 (the links below min_link with >= 4 joints),
+//      an alternative only, when its fit (>= |r_min_link..n|) could make the fix ambiguous.
 // The fix is valid when |F| >= min_force, the fit explains r (fit <= fit_tolerance +
 // fit_ratio |r|), the alternative is clearly worse (by ambiguity_gap), and the same answer held
 // for confirm_updates updates. With `tracking`, a valid fix is then followed: each update also
-// refines from it, and keeps it (valid at once) if it stayed within confirm_distance and no
-// candidate explains r better by ambiguity_gap: the hysteresis of a tracker, in which the
+// refines from it, and keeps it (valid at once) if it stayed within confirm_distance of where the
+// track began and no candidate explains r better by ambiguity_gap: the hysteresis of a tracker, in which the
 // previous fix resolves a near-ambiguity that appears later. The track survives track_updates
 // updates without a valid fix, and ends when the push falls below min_force (or on invalid
 // input, or with no candidate). Identifiability: k equations for 5 unknowns (F and 2 surface
@@ -55,6 +57,7 @@ struct ProprioceptiveLocalizerParams {
   bool tracking = false;
   int track_updates = 50;
   double seed_reach = 0.0;          ///< [m] 0: unbounded
+  bool lower_alternatives = true;
 
   template <class V>
   static void describe(V& v) {
@@ -72,8 +75,9 @@ struct ProprioceptiveLocalizerParams {
     v(&P::approach_length, {"approach_length", "m", within(0, 1), "the hand's approach, along -F from the point, must be free of the robot for this long"});
     v(&P::confirm_updates, {"confirm_updates", "", within(1, 100000), "a fix is valid after this many consecutive updates agree (same link, within confirm_distance)"});
     v(&P::confirm_distance, {"confirm_distance", "m", above(0, 1), "consecutive fixes closer than this agree"});
-    v(&P::tracking, {"tracking", "", {}, "after a valid fix, refine from it in each update and keep it (valid at once) while it stays within confirm_distance and no candidate explains r better by ambiguity_gap: a near-ambiguity that appears later is resolved by the previous fix; false (the default): every fix must be unambiguous and confirmed on its own. Off by default: it keeps a wrong first fix too (docs/method.md#tracking)"});
+    v(&P::tracking, {"tracking", "", {}, "after a valid fix, refine from it in each update and keep it (valid at once) while it stays within confirm_distance of where the track began and no candidate explains r better by ambiguity_gap: a near-ambiguity that appears later is resolved by the previous fix; false (the default): every fix must be unambiguous and confirmed on its own. Off by default: it keeps a wrong first fix too (docs/method.md#tracking)"});
     v(&P::seed_reach, {"seed_reach", "m", within(0, 10), "the refinement of a grid point (the seeds, the fallback, the alternatives; not the track) stays within this distance of it; 0 (the default): unbounded. A bound finds alternatives that an unbounded descent runs past: fewer wrong fixes, more refusals (docs/method.md#seed-reach)"});
+    v(&P::lower_alternatives, {"lower_alternatives", "", {}, "search the links below min_link that have 4 or more joints before them (link 4 with min_link 5) for a push that explains r as well as the fix: they cannot fix a point, but a push there must not be taken for one on the candidate links (measured: 63 of 500 random link-4 pushes were, without it); false: assume nobody touches them, which gives more fixes on link 5 (docs/method.md#lower-links)"});
     v(&P::track_updates, {"track_updates", "", within(0, 100000), "a track survives this many consecutive updates without a valid fix (unexplained, ambiguous with links 1-3, moved off the tracked point) and resumes if the tracked point explains r again; a push below min_force ends it at once"});
   }
   /// Throws ConfigError naming `at` + the key; min_link must be at most n.
@@ -123,7 +127,10 @@ class ProprioceptiveLocalizer {
 
   const ProprioceptiveFix& fix() const { return fix_; }
   const ProprioceptiveLocalizerParams& params() const { return params_; }
-  int candidates() const { return static_cast<int>(grid_.size()); }
+  /// Grid points on the candidate links (min_link..n), and on the links below min_link searched
+  /// as alternatives only (link 4 with the default min_link 5).
+  int candidates() const { return static_cast<int>(grid_.size() - first_candidate_); }
+  int lowerAlternatives() const { return static_cast<int>(first_candidate_); }
 
   /// A point on a link's collision surface: cylinder c of link k, on its side (u = angle,
   /// v = height) or a cap (u, v = x, y on the cap).
@@ -133,7 +140,7 @@ class ProprioceptiveLocalizer {
   };
   /// Position and outward normal (link frame) of a surface point (clamped onto its patch).
   void surface(const SurfacePoint& s, Eigen::Vector3d& p_link, Eigen::Vector3d& n_link) const;
-  /// The touchable grid (for tests and the accuracy study).
+  /// The grid, alternatives-only points first (for tests and the accuracy study).
   const std::vector<SurfacePoint>& grid() const { return grid_; }
   /// Signed distance [m] from a world point to link k's surface at the posture in `data`.
   double distanceToLink(const RobotData& data, int k, const Eigen::Vector3d& x) const;
@@ -155,11 +162,15 @@ class ProprioceptiveLocalizer {
   void refineLocal(const RobotData& data, Candidate& c) noexcept;
   void wrap(SurfacePoint& s) const noexcept;
   bool touchable(const RobotData& data, const Candidate& c) const noexcept;
-  int bestGrid(const Eigen::Vector3d* away_from) const noexcept;
+  /// The best grid point not yet rejected: of the candidate links, or (lower) of the links
+  /// below min_link searched as alternatives only; away_from: farther than ambiguity_distance.
+  int bestGrid(const Eigen::Vector3d* away_from, bool lower) const noexcept;
 
   const RobotModel& model_;
   ProprioceptiveLocalizerParams params_;
-  std::vector<SurfacePoint> grid_;
+  std::vector<SurfacePoint> grid_;  ///< [0, first_candidate_): links lower_link_..min_link-1, alternatives only
+  size_t first_candidate_ = 0;
+  int lower_link_ = 0;
   std::vector<Eigen::Vector3d> grid_p_, grid_n_;  ///< the grid's points and outward normals (link frame)
   std::vector<std::vector<Eigen::Isometry3d>> inv_pose_;  ///< per link (index k): cylinder <- link
   std::vector<Eigen::Vector3d> bound_c_;                  ///< per link: bounding sphere centre (link frame)
@@ -188,6 +199,7 @@ struct ProprioceptiveLocalizerState {
   int agreeing = 0;
   bool tracking = false;                        ///< a valid fix is being tracked
   ProprioceptiveLocalizer::SurfacePoint track;  ///< its surface point, as last valid
+  Eigen::Vector3d anchor = Eigen::Vector3d::Zero();  ///< where the track began (link frame) [m]
   int track_misses = 0;                         ///< consecutive updates without a valid fix, while tracking
 };
 
