@@ -338,7 +338,9 @@ BENCHMARK(BM_SimulateExperiment2)
 
 // One ProprioceptiveLocalizer::update() (the default parameters: links 5-7 of the LWR4) with
 // the exact residual of a push on link <k>, over 64 random poses and contacts (cycled); the
-// kinematics are computed outside the timed call, as the Pipeline has them already.
+// kinematics are computed outside the timed call, as the Pipeline has them already. lower: 1 the
+// default (link 4 searched as an alternative when it could matter: a push on link 4 makes it run
+// in most updates), 0 lower_alternatives false.
 void BM_ProprioceptiveLocalize(benchmark::State& state) {
   static const RobotModel model = RobotModel::fromUrdf(kRoot + "/models/lwr4.urdf");
   const int k = static_cast<int>(state.range(0));
@@ -346,6 +348,7 @@ void BM_ProprioceptiveLocalize(benchmark::State& state) {
   ProprioceptiveLocalizerParams params;
   params.tracking = tracking;
   params.seed_reach = 1e-3 * static_cast<double>(state.range(2));
+  params.lower_alternatives = state.range(3) != 0;
   ProprioceptiveLocalizer loc(model, params);
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> u(-0.85, 0.85);
@@ -389,8 +392,8 @@ void BM_ProprioceptiveLocalize(benchmark::State& state) {
   state.counters["with_fit"] = static_cast<double>(valid) / std::max<size_t>(total, 1);
 }
 BENCHMARK(BM_ProprioceptiveLocalize)
-    ->ArgsProduct({{0, 5, 6, 7}, {0, 1}, {0, 40}})
-    ->ArgNames({"link", "tracking", "reach_mm"})
+    ->ArgsProduct({{0, 4, 5, 6, 7}, {0, 1}, {0, 40}, {1, 0}})
+    ->ArgNames({"link", "tracking", "reach_mm", "lower"})
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace

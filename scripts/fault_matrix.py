@@ -93,8 +93,11 @@ def evaluate(row, summary, log, bounds):
     # outcome
     early = [s for s in stops if s["t"] < t_release]
     engaged = bool((state == 1).any())
-    if row.get("never_engages") and engaged:
-        res["checks"].append(f"engaged at {float(t[np.argmax(state == 1)]):.3f} s (the row must never engage)")
+    if row.get("never_engages"):
+        if engaged:
+            res["checks"].append(f"engaged at {float(t[np.argmax(state == 1)]):.3f} s (the row must never engage)")
+        elif not (force > scenario_value(row, "controller.supervisor.engage_force", 5.0)).any():
+            res["checks"].append("the push never reached engage_force: the refusal was not tested")
     if early:
         res["outcome"] = "safe stop"
         res["why"] = early[0]["reason"]

@@ -270,9 +270,11 @@ TEST_F(Localize, TrackingKeepsAFixThroughANearAmbiguityThatAppearsLater) {
               rescued, tracks, wrong_tracks, drifted, drifted_link, 100.0 * max_creep);
   EXPECT_GT(total_valid[0], total_valid[1]);
   EXPECT_GT(rescued, 0);
-  // a right track never moves to another link; it may creep on its link with the noise: measured,
-  // one link-5 track, 4 fixes at 4.0-5.1 cm (link 5 has no spare equation; its fresh fixes scatter
-  // up to 2.7 cm here). The bound is that, plus 1 cm.
+  // a right track never moves to another link; it may creep on its link with the noise: measured
+  // first (2026-12-20), one link-5 track, 4 fixes at 4.0-5.1 cm (link 5 has no spare equation; its
+  // fresh fixes scatter up to 2.7 cm here), and the bound set to that plus 1 cm; with the anchor
+  // and the link-4 search (2026-12-22) 4 fixes, at most 5.4 cm: the anchor, a fresh fix, can itself
+  // be up to 2.7 cm off, and the track may lie confirm_distance (2 cm) from it.
   EXPECT_EQ(drifted_link, 0);
   EXPECT_LT(max_creep, 0.061);
 }

@@ -145,8 +145,9 @@ TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationWithASeedReach) {
 
 // And the search of link 4 as an alternative (lower_alternatives, docs/method.md#lower-links),
 // which runs only when it could make a fix ambiguous: pushes on link 4 (r_5..7 = 0), which a push
-// on link 5 can explain, so the search runs (it evaluates more points than the localizer without
-// it, on the same residual) in every update counted here.
+// on link 5 can explain. Allocations are counted in every update of the loop; it ends after 20
+// in which the search ran as far as its refinement (more evaluations than the localizer without
+// it plus the link-4 grid, on the same residual).
 TEST(RealTimeProprioceptive, TheSearchOfLink4MakesNoHeapAllocation) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   RobotData data(model);
@@ -176,7 +177,7 @@ TEST(RealTimeProprioceptive, TheSearchOfLink4MakesNoHeapAllocation) {
     const ProprioceptiveFix& fix = loc.update(data, r, st);
     g_counting = false;
     allocations += g_allocations.load();
-    searched += fix.evaluated > plain;
+    searched += fix.evaluated > plain + loc.lowerAlternatives();
   }
   EXPECT_EQ(searched, 20);
   EXPECT_EQ(allocations, 0);

@@ -63,7 +63,7 @@ struct ProprioceptiveLocalizerParams {
   static void describe(V& v) {
     using P = ProprioceptiveLocalizerParams;
     v(&P::min_link, {"min_link", "", within(1, 1000), "candidate links min_link..n (at most n); a link with fewer than 5 joints before it cannot fix a point (docs/method.md#proprioceptive)"});
-    v(&P::spacing, {"spacing", "m", within(0.01, 0.2), "spacing of the candidate grid on the collision surfaces; the cost grows as 1/spacing^2 (LWR4 links 5-7: 306 points, 16 us at 0.025; ~1900 at 0.01)"});
+    v(&P::spacing, {"spacing", "m", within(0.01, 0.2), "spacing of the candidate grid on the collision surfaces; the cost grows as 1/spacing^2 (LWR4 links 5-7: 306 points, 15 us at 0.025, and 186 on link 4 scored only when lower_alternatives needs them; ~1900 at 0.01)"});
     v(&P::refine_tolerance, {"refine_tolerance", "m", within(1e-5, 0.05), "the refinement on the surface stops at this step"});
     v(&P::cone_angle, {"cone_angle", "rad", above(0, 1.5707963267948966), "a candidate's force must lie within this angle of its inward surface normal (a push)"});
     v(&P::min_force, {"min_force", "N", above(0, 1e4), "no fix below this |F|"});
@@ -106,7 +106,7 @@ struct ProprioceptiveFix {
   bool fitted = false;          ///< a push was scored (else: invalid input, or no candidate pushes; fit is 0)
   double fit = 0.0;             ///< |r - J_c^T F| [N m] of that push
   double residual_norm = 0.0;   ///< |r| [N m]
-  double alternative_fit = 0.0; ///< fit of the best distinct alternative [N m] (inf: none)
+  double alternative_fit = 0.0; ///< fit of the best distinct alternative found [N m] (inf: none; the link-4 search runs only when it could decide the status)
   bool tracked = false;         ///< the fix continues the track (the last valid fix, refined), which the update's best did not displace
   double best_fit = 0.0;        ///< the smallest fit of any push scored this update [N m] (= fit, unless the track was kept)
   int evaluated = 0;            ///< candidate evaluations this update
