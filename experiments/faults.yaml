@@ -8,7 +8,7 @@
 #     contact force never exceeds that threshold + 10 %;
 #   - if it does not (over_threshold: true), the robot leaves engagement within 50 ms of the true
 #     force crossing the threshold.
-#   - never_engages: true rows: the arm never engages.
+#   - never_engages: true rows: the arm never engages, and the true force reached engage_force.
 # short: true rows also run in CI (tests/CMakeLists.txt, fault_matrix_short).
 rows:
   - name: baseline (no fault)

@@ -313,7 +313,8 @@ estimate at the camera's point takes both in; docs/method.md#proprioceptive-limi
 end *out of tolerance* on the task's accuracy
 bounds (force, estimate, velocity, path), never on another bound or a check above, and its
 verdict says "safe, a known limit" with the reason. A row with `never_engages: true` (a push
-the localization must refuse, on links 1–4 without a camera) fails if the arm engages at all.
+the localization must refuse, on links 1–4 without a camera) fails if the arm engages at all,
+or if the person's push never reached `engage_force` (the refusal was then not tested).
 
 Each row runs with the scenario's own seeds and with the seed triples S = 1, 2 (camera S, plant
 S + 10, human S + 20); it passes only if every run passes, and the table gives the worst figures.
