@@ -194,6 +194,20 @@ def test_the_camera_free_robustness_sweep_draws_the_same_samples_without_the_cam
     assert "camera" not in yaml.safe_load(Path(free["base"]).read_text())
 
 
+def test_the_link_4_sweep_is_the_camera_free_sweep_with_its_contact_on_link_4():
+    """sweeps/robustness_lwr4_proprio_link4.yaml (docs/method.md#lower-links) differs from the
+    camera-free sweep only in the contact's link and the sample count: every draw is on link 4,
+    with the same law, bounds, base and posture draws."""
+    free = sweep.load_spec(ROOT / "sweeps" / "robustness_lwr4_proprio.yaml")
+    link4 = sweep.load_spec(ROOT / "sweeps" / "robustness_lwr4_proprio_link4.yaml")
+    assert link4["set"] == free["set"] and link4["bounds"] == free["bounds"] and link4["base"] == free["base"]
+    assert link4["derived"]["contact"] == {**free["derived"]["contact"], "links": [4]}
+    a = sweep.draw_samples({**link4, "samples": 12})
+    b = sweep.draw_samples({**free, "samples": 12})
+    assert all(x["human.link"] == 4 for x in a)
+    assert [x["robot.q0"] for x in a] == [y["robot.q0"] for y in b]
+
+
 def test_a_joint_limit_stop_names_its_joint_and_whether_it_was_a_position_or_a_speed():
     """results.csv's stop_joint and stop_joint_kind come from the measured q and dq of the first
     stopping row, against the scenario's own limits and thresholds."""
