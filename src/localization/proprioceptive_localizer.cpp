@@ -45,9 +45,9 @@ ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, Propri
   // links lower_link..min_link-1 (link 4 with the default min_link 5) are searched as
   // alternatives only: they cannot fix a point, but a push there can explain r as well as one
   // on the candidate links (docs/method.md#proprioceptive-limits)
-  lower_link_ = params_.lower_alternatives ? std::min<int>(params_.min_link, static_cast<int>(kUnderdeterminedLinks) + 1)
+  const int lower_link = params_.lower_alternatives ? std::min<int>(params_.min_link, static_cast<int>(kUnderdeterminedLinks) + 1)
                                            : params_.min_link;
-  for (int k = lower_link_; k <= model.n(); ++k) {
+  for (int k = lower_link; k <= model.n(); ++k) {
     const auto& cyls = model.linkGeometry(k);
     for (int ci = 0; ci < static_cast<int>(cyls.size()); ++ci) {
       const LinkCylinder& c = cyls[static_cast<size_t>(ci)];
@@ -324,6 +324,14 @@ bool ProprioceptiveLocalizer::touchable(const RobotData& data, const Candidate& 
   return true;
 }
 
+void ProprioceptiveLocalizer::scoreGrid(const RobotData& data, size_t begin, size_t end) noexcept {
+  for (size_t i = begin; i < end; ++i) {
+    scored_[i].s = grid_[i];
+    score(data, scored_[i], grid_p_[i], grid_n_[i]);
+    rejected_[i] = 0;
+  }
+}
+
 int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from, bool lower) const noexcept {
   int best = -1;
   double best_fit = kInf;
@@ -349,11 +357,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   }
   prepareLinks(data, r);
   fix_.residual_norm = r_norm_;
-  for (size_t i = first_candidate_; i < grid_.size(); ++i) {  // (the lower links' points: below, if needed)
-    scored_[i].s = grid_[i];
-    score(data, scored_[i], grid_p_[i], grid_n_[i]);
-    rejected_[i] = 0;
-  }
+  scoreGrid(data, first_candidate_, grid_.size());  // (the lower links' points: below, if needed)
   // multi-start: the best grid candidates at least 1.5 spacings apart, each refined; the best
   // touchable one is the fix, the best touchable one farther than ambiguity_distance from it the
   // alternative (the next grid candidates are tried if none of the seeds qualifies)
@@ -479,12 +483,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   const double fit_now = std::sqrt(best.fit2);
   const bool search_lower = first_candidate_ > 0 && best.F.norm() >= params_.min_force && fit_now <= tol &&
                             lower_bound - fit_now < params_.ambiguity_gap && lower_bound < alt_low;
-  if (search_lower)
-    for (size_t i = 0; i < first_candidate_; ++i) {
-      scored_[i].s = grid_[i];
-      score(data, scored_[i], grid_p_[i], grid_n_[i]);
-      rejected_[i] = 0;
-    }
+  if (search_lower) scoreGrid(data, 0, first_candidate_);
   for (int tries = 0; tries < kMaxTries && search_lower; ++tries) {
     const int i = bestGrid(&best.x, true);
     if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt_low)) break;

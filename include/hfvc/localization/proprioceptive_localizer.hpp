@@ -165,12 +165,13 @@ class ProprioceptiveLocalizer {
   /// The best grid point not yet rejected: of the candidate links, or (lower) of the links
   /// below min_link searched as alternatives only; away_from: farther than ambiguity_distance.
   int bestGrid(const Eigen::Vector3d* away_from, bool lower) const noexcept;
+  /// Scores grid points [begin, end) and clears their rejection.
+  void scoreGrid(const RobotData& data, size_t begin, size_t end) noexcept;
 
   const RobotModel& model_;
   ProprioceptiveLocalizerParams params_;
   std::vector<SurfacePoint> grid_;  ///< [0, first_candidate_): links lower_link_..min_link-1, alternatives only
   size_t first_candidate_ = 0;
-  int lower_link_ = 0;
   std::vector<Eigen::Vector3d> grid_p_, grid_n_;  ///< the grid's points and outward normals (link frame)
   std::vector<std::vector<Eigen::Isometry3d>> inv_pose_;  ///< per link (index k): cylinder <- link
   std::vector<Eigen::Vector3d> bound_c_;                  ///< per link: bounding sphere centre (link frame)
