@@ -209,15 +209,20 @@ void Pipeline::addContactFix(const ContactPoint& c) noexcept {
 }
 
 // The proprioceptive fix of this cycle, if it is to be used: valid, after the start-up tare,
-// and (fused) within fused_gate of the latest camera fix at the current posture.
+// and (fused) within fused_gate of the latest camera fix at the current posture, which is also
+// the localizer's prior (docs/method.md#fused).
 bool Pipeline::locateProprioceptive(const Measurements& meas) noexcept {
-  out_.localization = observer_.ready(obs_state_) ? localizer_->update(data_, obs_state_.r, localizer_state_) : ProprioceptiveFix{};
-  if (params_.localization.source == ContactSource::kFused && meas.contact_valid) {
+  const bool fused = params_.localization.source == ContactSource::kFused;
+  if (fused && meas.contact_valid) {
     camera_fix_ = meas.contact;
     has_camera_fix_ = true;
   }
+  const ContactPoint* prior = fused && has_camera_fix_ ? &camera_fix_ : nullptr;
+  out_.localization = observer_.ready(obs_state_)
+                          ? localizer_->update(data_, obs_state_.r, localizer_state_, prior, params_.localization.fused_gate)
+                          : ProprioceptiveFix{};
   bool use = out_.localization.valid();
-  if (use && params_.localization.source == ContactSource::kFused) {
+  if (use && fused) {
     const Eigen::Vector3d cam = data_.pin.oMi[static_cast<size_t>(camera_fix_.link)].act(camera_fix_.p_link);
     use = has_camera_fix_ && (cam - out_.localization.point).norm() <= params_.localization.fused_gate;
   }

@@ -439,6 +439,135 @@ TEST_F(Localize, ATrackIsNeverCarriedOntoAPushOnLinks1To3) {
   EXPECT_EQ(located, 0);
 }
 
+// The prior (fused: the camera's fix) on static pushes from sim::sampleContact, r with 0.02 N m
+// noise, 5 updates with the same r, 200 contacts per link, each located three times: without a
+// prior; with a camera-like prior (the true point moved 1.5 cm in a random direction); with a
+// wrong prior (a touchable point on another random link 5-7, at least 15 cm away). A good prior
+// resolves the ambiguity the residual alone cannot, and its fixes are as accurate; a wrong one
+// may only be used (a valid fix within the gate of it, as the pipeline's gate requires) where a
+// push there explains r about as well as the truth.
+TEST_F(Localize, ACameraPriorResolvesTheAlternativesItRulesOut) {
+  ProprioceptiveLocalizer loc(model, {});
+  constexpr double kGate = 0.05;  // localization.fused_gate's default
+  std::normal_distribution<double> noise(0.0, 0.02);
+  std::uniform_int_distribution<int> other_link(5, 7);
+  for (int k = 5; k <= 7; ++k) {
+    int n = 0, valid[2] = {0, 0}, wrong_link[2] = {0, 0}, far[2] = {0, 0}, used_wrong = 0, from_prior = 0, wrong_tried = 0;
+    std::vector<double> err[2];
+    while (n < 200) {
+      sim::ContactSample c, w;
+      if (!randomContact(k, c) || !sim::sampleContact(model, data, other_link(rng), {}, rng, w) ||
+          (w.point - c.point).norm() < 0.15)
+        continue;
+      ++n;
+      Eigen::VectorXd r = torque(c);
+      for (int j = 0; j < 7; ++j) r[j] += noise(rng);
+      Eigen::Vector3d dir(noise(rng), noise(rng), noise(rng));
+      const auto& oMk = data.pin.oMi[static_cast<size_t>(k)];
+      const Eigen::Vector3d x_good = c.point + 0.015 * dir.normalized();
+      const ContactPoint good{k, oMk.actInv(x_good)};
+      const ContactPoint* priors[3] = {nullptr, &good, &w.contact};
+      ProprioceptiveFix fix[3];
+      for (int m = 0; m < 3; ++m) {
+        ProprioceptiveLocalizerState st;
+        for (int i = 0; i < 5; ++i) fix[m] = loc.update(data, r, st, priors[m], kGate);
+      }
+      for (int m = 0; m < 2; ++m) {
+        if (!fix[m].valid()) continue;
+        ++valid[m];
+        wrong_link[m] += fix[m].contact.link != k;
+        far[m] += (fix[m].point - c.point).norm() > 0.04;
+        err[m].push_back((fix[m].point - c.point).norm());
+      }
+      from_prior += fix[1].valid() && fix[1].from_prior;
+      if (fix[1].valid() && fix[1].from_prior) EXPECT_LE((fix[1].point - x_good).norm(), kGate + 1e-9);
+      const Eigen::Vector3d x_wrong = data.pin.oMi[static_cast<size_t>(w.contact.link)].act(w.contact.p_link);
+      ++wrong_tried;
+      used_wrong += fix[2].valid() && (fix[2].point - x_wrong).norm() <= kGate;
+    }
+    std::printf("link %d: valid %d without a prior, %d with (%d decided by it); wrong link %d and %d; median %.2f and %.2f mm, "
+                "p95 %.2f and %.2f mm; > 4 cm off %d and %d; a wrong prior used in %d of %d\n",
+                k, valid[0], valid[1], from_prior, wrong_link[0], wrong_link[1], 1e3 * percentile(err[0], 0.5),
+                1e3 * percentile(err[1], 0.5), 1e3 * percentile(err[0], 0.95), 1e3 * percentile(err[1], 0.95), far[0], far[1], used_wrong,
+                wrong_tried);
+    // measured (links 5/6/7): valid 95/170/189 without a prior, 192/193/200 with it; fixes more
+    // than 4 cm (ambiguity_distance) off 5/1/0 both ways; on the wrong link 0/3/2 and 2/4/2, all
+    // but 3 the same fix both ways, those 3 on the neighbouring link within 3.7 cm of the truth;
+    // p95 33.8/20.1/10.3 mm with it (38.3/14.6/8.2 without); a wrong prior used 2/1/0 times
+    EXPECT_GE(valid[1], 0.9 * n);
+    EXPECT_GE(valid[1], valid[0]);
+    EXPECT_LE(far[1], far[0]);  // the alternatives it resolves were not taken for the truth
+    EXPECT_LE(wrong_link[1], 0.025 * valid[1]);
+    EXPECT_LT(percentile(err[1], 0.5), 0.01);
+    EXPECT_LT(percentile(err[1], 0.95), 0.04);
+    EXPECT_LE(used_wrong, 0.02 * n);
+  }
+}
+
+// In the Pipeline, at rest with exact torques: the first link-5 push (8-30 N) of the sampler's
+// draws that the residual alone leaves ambiguous. Without a camera the arm never engages on it;
+// fused, with the camera's fix 1.5 cm off the true point, it engages there; fused, with the
+// camera's fix on another link 15 cm or more away where no push explains r, it never engages.
+TEST_F(Localize, FusedEngagesWhereTheCameraResolvesAnAmbiguity) {
+  ProprioceptiveLocalizer loc(model, {});
+  constexpr double kGate = 0.05;
+  std::uniform_int_distribution<int> other_link(6, 7);
+  std::normal_distribution<double> unit(0.0, 1.0);
+  sim::ContactSample c, w;
+  Eigen::VectorXd q, r;
+  ContactPoint good;
+  bool found = false;
+  for (int tries = 0; tries < 2000 && !found; ++tries) {
+    q = randomQ();
+    computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
+    if (!sim::sampleContact(model, data, 5, {}, rng, c) || c.force.norm() < 8.0 ||
+        !sim::sampleContact(model, data, other_link(rng), {}, rng, w) || (w.point - c.point).norm() < 0.15)
+      continue;
+    r = torque(c);
+    const Eigen::Vector3d dir = Eigen::Vector3d(unit(rng), unit(rng), unit(rng)).normalized();
+    const Eigen::Vector3d x_good = c.point + 0.015 * dir;
+    good = {5, data.pin.oMi[5].actInv(x_good)};
+    ProprioceptiveFix alone, with_good, with_wrong;
+    ProprioceptiveLocalizerState s0, s1, s2;
+    for (int i = 0; i < 5; ++i) {
+      alone = loc.update(data, r, s0);
+      with_good = loc.update(data, r, s1, &good, kGate);
+      with_wrong = loc.update(data, r, s2, &w.contact, kGate);
+    }
+    const Eigen::Vector3d x_wrong = data.pin.oMi[static_cast<size_t>(w.contact.link)].act(w.contact.p_link);
+    found = alone.status == LocalizationStatus::kAmbiguous && with_good.valid() && (with_good.point - c.point).norm() < 0.005 &&
+            !(with_wrong.valid() && (with_wrong.point - x_wrong).norm() <= kGate);
+  }
+  ASSERT_TRUE(found);
+  auto run = [&](ContactSource source, const ContactPoint& camera, double& max_error) {
+    PipelineParams p = PipelineParams::defaults(7);
+    p.localization.source = source;
+    Pipeline pipe(model, p, 1e-3);
+    Measurements meas;
+    meas.resize(7);
+    meas.q = q;
+    meas.g_robot = data.g;
+    meas.contact = camera;
+    meas.contact_valid = true;
+    ControlReference ref;
+    int engaged = 0;
+    max_error = 0.0;
+    for (int k = 0; k < 1500; ++k) {
+      meas.tau_msr = data.g - (k < 300 ? Eigen::VectorXd::Zero(7) : r);
+      const PipelineOutput& out = pipe.update(meas, ref);
+      if (out.mode != Mode::kEngaged) continue;
+      ++engaged;
+      max_error = std::max(max_error, (out.x_c - c.point).norm());
+    }
+    return engaged;
+  };
+  double e_alone = 0.0, e_good = 0.0, e_wrong = 0.0;
+  EXPECT_EQ(run(ContactSource::kProprioceptive, good, e_alone), 0);
+  EXPECT_GT(run(ContactSource::kFused, good, e_good), 100);
+  EXPECT_LT(e_good, 0.01);  // the localizer's point, not the camera's 1.5 cm error
+  EXPECT_EQ(run(ContactSource::kFused, w.contact, e_wrong), 0);
+}
+
 // In the Pipeline, without a camera, at rest with exact torques (tau_msr = g - J_c^T F): a light
 // touch on link 7 (4 N: located, below engage_force), 0.3 s without a touch, then 15 N on link 3,
 // which the residual cannot place. The mean of the first touch must not be used to engage on the

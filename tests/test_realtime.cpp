@@ -121,9 +121,10 @@ TEST_P(RealTime, UpdateMakesNoHeapAllocationInAnyMode) {
 }
 
 // The camera-free chain: the proprioceptive localizer runs in every cycle, and finds the push.
-static void expectProprioceptiveLoopAllocatesNothing(bool tracking, double seed_reach = 0.0) {
+static void expectProprioceptiveLoopAllocatesNothing(bool tracking, double seed_reach = 0.0,
+                                                     ContactSource source = ContactSource::kProprioceptive) {
   PipelineParams p = PipelineParams::defaults(7);
-  p.localization.source = ContactSource::kProprioceptive;
+  p.localization.source = source;
   p.localization.proprioceptive.tracking = tracking;
   p.localization.proprioceptive.seed_reach = seed_reach;
   long allocations = 0;
@@ -141,6 +142,12 @@ TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationWithTracking) { expectPr
 TEST(RealTimeProprioceptive, UpdateMakesNoHeapAllocationWithASeedReach) {
   expectProprioceptiveLoopAllocatesNothing(false, 0.04);
   expectProprioceptiveLoopAllocatesNothing(true, 0.04);
+}
+
+// And fused (docs/method.md#fused): the camera's fix (the rig's contact, valid from the push on)
+// is the localizer's prior in every cycle.
+TEST(RealTimeProprioceptive, FusedMakesNoHeapAllocation) {
+  expectProprioceptiveLoopAllocatesNothing(false, 0.0, ContactSource::kFused);
 }
 
 // And the search of link 4 as an alternative (lower_alternatives, docs/method.md#lower-links),

@@ -77,7 +77,7 @@ struct InputBounds {
 enum class ContactSource {
   kCamera,          ///< Measurements::contact: a camera, or any localizer of the caller's
   kProprioceptive,  ///< the residual alone (ProprioceptiveLocalizer); Measurements::contact unused
-  kFused,           ///< proprioceptive, used only near the latest Measurements::contact (gate)
+  kFused,           ///< proprioceptive, started from and used only near the latest Measurements::contact (prior and gate)
 };
 inline constexpr std::array<Choice<ContactSource>, 3> kContactSourceChoices{
     {{"camera", ContactSource::kCamera}, {"proprioceptive", ContactSource::kProprioceptive}, {"fused", ContactSource::kFused}}};
@@ -90,9 +90,9 @@ struct ContactLocalizationParams {
   template <class V>
   static void describe(V& v) {
     using P = ContactLocalizationParams;
-    v(&P::source, {"source", "", {}, "the contact point: camera (Measurements.contact: a camera, or any localizer of yours), proprioceptive (from the residual alone: no camera), fused (proprioceptive, used only within fused_gate of the latest camera fix)"},
+    v(&P::source, {"source", "", {}, "the contact point: camera (Measurements.contact: a camera, or any localizer of yours), proprioceptive (from the residual alone: no camera), fused (proprioceptive, started from the latest camera fix, which resolves the alternatives farther than fused_gate from it, and used only within fused_gate of it; docs/method.md#fused)"},
       std::span<const Choice<ContactSource>>(kContactSourceChoices));
-    v(&P::fused_gate, {"fused_gate", "m", above(0, 1), "fused: a proprioceptive fix farther than this from the latest camera fix (at the current posture) is not used"});
+    v(&P::fused_gate, {"fused_gate", "m", above(0, 1), "fused: how far from the latest camera fix (at the current posture) the push is sought; a proprioceptive fix farther than this is not used"});
     v.group(&P::proprioceptive, "proprioceptive");
   }
 };

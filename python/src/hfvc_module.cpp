@@ -947,11 +947,12 @@ void bindPipelineClass(nb::module_& m) {
             d["alternative_fit"] = f.alternative_fit;
             d["tracked"] = f.tracked;
             d["best_fit"] = f.best_fit;
+            d["from_prior"] = f.from_prior;
             return d;
           },
           "the proprioceptive localizer's answer this cycle (localization.source proprioceptive or fused; else "
           "status 'no_force' and zeros): {status, link, point_link [m, link frame], point [m, world], normal, "
-          "F [N, world], fit and residual_norm [N m], alternative_fit [N m], tracked (the previous valid fix was kept: localization.proprioceptive.tracking), best_fit [N m] (the best single push this cycle; the misfit stop uses it)}")
+          "F [N, world], fit and residual_norm [N m], alternative_fit [N m], tracked (the previous valid fix was kept: localization.proprioceptive.tracking), best_fit [N m] (the best single push this cycle; the misfit stop uses it), from_prior (fused: the camera's fix placed the push)}")
       .def_prop_ro("localization_used", [](const PyOutput& o) { return o.out.localization_used; },
                    "its fix went into the contact mean this cycle (fused: inside the gate)");
 

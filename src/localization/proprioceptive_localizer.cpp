@@ -346,7 +346,8 @@ int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from, bool low
 }
 
 const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r,
-                                                         ProprioceptiveLocalizerState& state) noexcept {
+                                                         ProprioceptiveLocalizerState& state, const ContactPoint* prior,
+                                                         double prior_reach) noexcept {
   fix_ = ProprioceptiveFix{};
   evaluated_ = 0;
   if (data.model != &model_ || r.size() != model_.n() || !r.allFinite() || !data.pin.J.allFinite()) {
@@ -412,13 +413,16 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
       state.tracking = false;
     }
   }
-  if (!found && !have_track) {
+  const bool with_prior = prior && prior_reach > 0.0 && std::isfinite(prior_reach) && prior->link >= 1 &&
+                          prior->link <= model_.n() && prior->p_link.allFinite();
+  auto noPush = [&]() -> const ProprioceptiveFix& {
     fix_.status = LocalizationStatus::kNoForce;
     fix_.evaluated = evaluated_;
     state.agreeing = 0;
     state.tracking = false;
     return fix_;
-  }
+  };
+  if (!found && !have_track && !with_prior) return noPush();
   double alt = kInf;
   if (found) {
     for (int j = 0; j < n_seeds; ++j) {
@@ -465,6 +469,38 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
       alt = std::min(alt, fit_t);
     }
   }
+  // The prior (fused: the camera's fix) places the push within prior_reach of it: the update's
+  // best if it lies there, else the best grid point there, refined, unless a push elsewhere
+  // explains r better by ambiguity_gap. It then resolves the alternatives it rules out, as the
+  // track does (the relaxed test below), those below min_link included: the camera saw the hand
+  // there. A fix is still confirmed, and a tracked one keeps the track's rules.
+  bool use_prior = false;
+  if (with_prior && !use_track) {
+    const bool have_best = found || have_track;
+    const Eigen::Vector3d x_prior = data.pin.oMi[static_cast<size_t>(prior->link)].act(prior->p_link);
+    if (have_best && (best.x - x_prior).norm() <= prior_reach) {
+      use_prior = true;
+    } else {
+      size_t g = scored_.size();
+      for (size_t i = first_candidate_; i < scored_.size(); ++i)
+        if (std::isfinite(scored_[i].fit2) && (scored_[i].x - x_prior).norm() <= prior_reach &&
+            (g == scored_.size() || scored_[i].fit2 < scored_[g].fit2))
+          g = i;
+      if (g < scored_.size()) {
+        Candidate c = scored_[g];
+        refine(data, c, prior_reach);
+        const double fit_p = std::sqrt(c.fit2), fit_b = have_best ? std::sqrt(best.fit2) : kInf;
+        if (std::isfinite(c.fit2) && (c.x - x_prior).norm() <= prior_reach && touchable(data, c) &&
+            (!have_best || (fit_p < fit_b + params_.ambiguity_gap && (fit_p <= tol || fit_b > tol)))) {
+          if (have_best && (c.x - best.x).norm() > params_.ambiguity_distance) alt = std::min(alt, fit_b);
+          fix_.best_fit = std::min(fix_.best_fit, fit_p);
+          best = c;
+          use_prior = true;
+        }
+      }
+    }
+  }
+  if (!found && !have_track && !use_prior) return noPush();
   // A push on links 1-3 is an alternative the grid never holds: with at most 3 equations for 5
   // unknowns, such a push generically explains r_1..r_3 (not always: at q2 = 0 on the LWR4 axes 1
   // and 3 line up; refusing there is conservative), and leaves r_4..r_n unexplained.
@@ -481,8 +517,12 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   // alternative_fit may then report a larger alternative).
   const double lower_bound = first_candidate_ > 0 ? std::sqrt(rest_[static_cast<size_t>(params_.min_link - 2)]) : kInf;
   const double fit_now = std::sqrt(best.fit2);
+  // a fresh fix needs its alternatives worse by ambiguity_gap; a tracked one, or one the prior
+  // placed, none better by it (the links below min_link: only the prior resolves them)
+  const double gap = use_track || use_prior ? -params_.ambiguity_gap : params_.ambiguity_gap;
+  const double gap_low = use_prior ? -params_.ambiguity_gap : params_.ambiguity_gap;
   const bool search_lower = first_candidate_ > 0 && best.F.norm() >= params_.min_force && fit_now <= tol &&
-                            lower_bound - fit_now < params_.ambiguity_gap && lower_bound < alt_low;
+                            lower_bound - fit_now < gap_low && lower_bound < alt_low;
   if (search_lower) scoreGrid(data, 0, first_candidate_);
   for (int tries = 0; tries < kMaxTries && search_lower; ++tries) {
     const int i = bestGrid(&best.x, true);
@@ -502,13 +542,12 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   fix_.fit = std::sqrt(best.fit2);
   fix_.alternative_fit = std::min(alt, alt_low);
   fix_.evaluated = evaluated_;
-  // a fresh fix needs its alternatives worse by ambiguity_gap; a tracked one, none better by it
-  const double gap = use_track ? -params_.ambiguity_gap : params_.ambiguity_gap;
+  fix_.from_prior = use_prior;
   if (best.F.norm() < params_.min_force)
     fix_.status = LocalizationStatus::kNoForce;
   else if (fix_.fit > tol)
     fix_.status = LocalizationStatus::kUnexplained;
-  else if (alt_low - fix_.fit < params_.ambiguity_gap || alt - fix_.fit < gap)
+  else if (alt_low - fix_.fit < gap_low || alt - fix_.fit < gap)
     fix_.status = LocalizationStatus::kAmbiguous;
   else
     fix_.status = LocalizationStatus::kConfirming;

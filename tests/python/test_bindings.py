@@ -225,7 +225,7 @@ def test_the_proprioceptive_answer_is_in_every_output():
         out = pipe.update(Q0, np.zeros(7), data.g, data.g)
     loc = out.localization
     assert set(loc) == {"status", "link", "point_link", "point", "normal", "F", "fit", "residual_norm",
-                        "alternative_fit", "tracked", "best_fit"}
+                        "alternative_fit", "tracked", "best_fit", "from_prior"}
     assert loc["status"] == "no_force" and out.localization_used is False and loc["tracked"] is False
     assert loc["residual_norm"] < 1.0 and loc["point"].shape == (3,) and loc["F"].shape == (3,)
     assert out.engage_blocker == "no_contact"

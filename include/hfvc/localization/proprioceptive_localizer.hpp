@@ -108,7 +108,8 @@ struct ProprioceptiveFix {
   double residual_norm = 0.0;   ///< |r| [N m]
   double alternative_fit = 0.0; ///< fit of the best distinct alternative found [N m] (inf: none; the link-4 search runs only when it could decide the status)
   bool tracked = false;         ///< the fix continues the track (the last valid fix, refined), which the update's best did not displace
-  double best_fit = 0.0;        ///< the smallest fit of any push scored this update [N m] (= fit, unless the track was kept)
+  double best_fit = 0.0;        ///< the smallest fit of any push scored this update [N m] (= fit, unless the track or the prior's push was kept)
+  bool from_prior = false;      ///< the prior decided the answer: the fix lies within prior_reach of it, and its alternatives were resolved by it
   int evaluated = 0;            ///< candidate evaluations this update
 };
 
@@ -122,8 +123,16 @@ class ProprioceptiveLocalizer {
 
   /// One update. `data`: after computeDynamics at the current q (its placements and world
   /// joint Jacobians are read). r: the residual (size n) [N m]. No allocation, never throws.
+  ///
+  /// `prior` (optional; localization.source fused: the latest camera fix): an independent
+  /// estimate of where the push is, trusted to within `prior_reach` [m] (world). The best push
+  /// within prior_reach of it is refined and is the fix unless a push elsewhere explains r
+  /// better by ambiguity_gap; the alternatives it rules out (farther than prior_reach, on links
+  /// 5..n or below min_link) then no longer make the fix ambiguous (docs/method.md#fused). A
+  /// prior on no link of the model, not finite, or with prior_reach <= 0 is ignored.
   const ProprioceptiveFix& update(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r,
-                                  ProprioceptiveLocalizerState& state) noexcept;
+                                  ProprioceptiveLocalizerState& state, const ContactPoint* prior = nullptr,
+                                  double prior_reach = 0.0) noexcept;
 
   const ProprioceptiveFix& fix() const { return fix_; }
   const ProprioceptiveLocalizerParams& params() const { return params_; }
