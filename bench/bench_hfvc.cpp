@@ -18,7 +18,9 @@
 //                           a push on link k (LWR4); k = 0: nobody touches (r = 0: the grid is
 //                           scored, nothing refined); tracking 1: each push already tracked (its
 //                           own state, warmed up), so the track is refined as well; reach_mm:
-//                           seed_reach in mm (0: unbounded, the default)
+//                           seed_reach in mm (0: unbounded, the default); lower: link 4
+//                           searched as an alternative (1, the default); prior: 1 fused, the
+//                           camera's fix (the true point moved 15 mm) is the prior
 //   BM_PlantStep            one period of experiment 2's MuJoCo plant alone (step and readings)
 //   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included (npy, csv)
 //
@@ -340,7 +342,9 @@ BENCHMARK(BM_SimulateExperiment2)
 // the exact residual of a push on link <k>, over 64 random poses and contacts (cycled); the
 // kinematics are computed outside the timed call, as the Pipeline has them already. lower: 1 the
 // default (link 4 searched as an alternative when it could matter: a push on link 4 makes it run
-// in most updates), 0 lower_alternatives false.
+// in most updates), 0 lower_alternatives false. prior: 1, fused (localization.fused_gate 5 cm)
+// with a camera-like fix, the true point moved 15 mm in a random direction. Counters: evaluations
+// is the last update's, max_evaluations the most any timed update made.
 void BM_ProprioceptiveLocalize(benchmark::State& state) {
   static const RobotModel model = RobotModel::fromUrdf(kRoot + "/models/lwr4.urdf");
   const int k = static_cast<int>(state.range(0));
@@ -354,6 +358,9 @@ void BM_ProprioceptiveLocalize(benchmark::State& state) {
   std::uniform_real_distribution<double> u(-0.85, 0.85);
   std::vector<std::unique_ptr<RobotData>> datas;
   std::vector<Eigen::VectorXd> rs;
+  std::vector<ContactPoint> priors;
+  const bool with_prior = state.range(4) != 0;
+  std::normal_distribution<double> unit(0.0, 1.0);
   while (datas.size() < 64) {
     auto d = std::make_unique<RobotData>(model);
     Eigen::VectorXd q(7);
@@ -362,38 +369,51 @@ void BM_ProprioceptiveLocalize(benchmark::State& state) {
     sim::ContactSample c;
     if (k == 0) {  // nobody touches: r = 0, the grid alone
       rs.push_back(Eigen::VectorXd::Zero(7));
+      priors.push_back(ContactPoint{7, Eigen::Vector3d::Zero()});
       datas.push_back(std::move(d));
       continue;
     }
     if (!sim::sampleContact(model, *d, k, {}, rng, c)) continue;
     computeContactKinematics(model, *d, c.contact);
     rs.push_back(d->J_c.transpose() * c.force);
+    const Eigen::Vector3d moved = c.point + 0.015 * Eigen::Vector3d(unit(rng), unit(rng), unit(rng)).normalized();
+    priors.push_back(ContactPoint{k, d->pin.oMi[static_cast<size_t>(k)].actInv(moved)});
     datas.push_back(std::move(d));
   }
+  auto update = [&](size_t j, ProprioceptiveLocalizerState& st) -> const ProprioceptiveFix& {
+    return loc.update(*datas[j], rs[j], st, with_prior ? &priors[j] : nullptr, 0.05);
+  };
   // without tracking one state for all pushes (as before); with it, one per push, warmed up
   std::vector<ProprioceptiveLocalizerState> sts(tracking ? datas.size() : 1);
   size_t tracked = 0;
   if (tracking)
     for (size_t j = 0; j < datas.size(); ++j) {
-      for (int t = 0; t < 10; ++t) loc.update(*datas[j], rs[j], sts[j]);
+      for (int t = 0; t < 10; ++t) update(j, sts[j]);
       tracked += sts[j].tracking;
     }
   size_t i = 0, valid = 0, total = 0;
+  int max_evaluations = 0;
   for (auto _ : state) {
-    const ProprioceptiveFix& f = loc.update(*datas[i], rs[i], sts[tracking ? i : 0]);
+    const ProprioceptiveFix& f = update(i, sts[tracking ? i : 0]);
     benchmark::DoNotOptimize(f.point.data());
     valid += f.status != LocalizationStatus::kNoForce;
+    max_evaluations = std::max(max_evaluations, f.evaluated);
     ++total;
     i = (i + 1) % datas.size();
   }
   state.counters["tracked"] = static_cast<double>(tracked) / static_cast<double>(datas.size());
   state.counters["candidates"] = loc.candidates();
   state.counters["evaluations"] = loc.fix().evaluated;
+  state.counters["max_evaluations"] = max_evaluations;
   state.counters["with_fit"] = static_cast<double>(valid) / std::max<size_t>(total, 1);
 }
 BENCHMARK(BM_ProprioceptiveLocalize)
-    ->ArgsProduct({{0, 4, 5, 6, 7}, {0, 1}, {0, 40}, {1, 0}})
-    ->ArgNames({"link", "tracking", "reach_mm", "lower"})
+    ->ArgsProduct({{0, 4, 5, 6, 7}, {0, 1}, {0, 40}, {1, 0}, {0}})
+    ->ArgNames({"link", "tracking", "reach_mm", "lower", "prior"})
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_ProprioceptiveLocalize)  // fused: the defaults with the camera's fix as the prior
+    ->ArgsProduct({{5, 6, 7}, {0}, {0}, {1}, {1}})
+    ->ArgNames({"link", "tracking", "reach_mm", "lower", "prior"})
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
