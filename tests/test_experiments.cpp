@@ -92,6 +92,27 @@ TEST(Scenario, ErrorsNameTheKeyAndTheAllowedRange) {
 
 // The defaults are the structs' own: a scenario that sets no controller key gets exactly
 // PipelineParams::defaults(n), field by field, and `hfvc params` shows them (scenarioSchema).
+// The camera-free localizer needs collision geometry on its candidate links: a URDF without it
+// on link 7, with min_link 7, is an error at load (hfvc validate), naming the key; with the
+// camera the geometry is not needed and the same scenario loads.
+TEST(Scenario, ALocalizerWithoutGeometryIsAnErrorAtLoad) {
+  std::ifstream in(kRoot + "/models/lwr4.urdf");
+  std::string urdf((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t link7 = urdf.find("<link name=\"link7\">");
+  ASSERT_NE(link7, std::string::npos);
+  const size_t a = urdf.find("<collision>", link7), b = urdf.find("</collision>", link7);
+  ASSERT_TRUE(a != std::string::npos && b != std::string::npos);
+  urdf.erase(a, b + std::string("</collision>").size() - a);
+  const std::string path = writeTemp(urdf);
+  const std::string yaml = "robot:\n  urdf: " + path + "\n  q0: [0, 0.5, 0, -1.2, 0, 0.6, 0]\n";
+  const std::vector<std::pair<std::string, std::string>> proprio = {{"localization.source", "proprioceptive"},
+                                                                    {"localization.proprioceptive.min_link", "7"}};
+  EXPECT_EQ(loadError(yaml, proprio).rfind("localization.proprioceptive.min_link: links 7..7 have no collision geometry", 0), 0u)
+      << loadError(yaml, proprio);
+  EXPECT_EQ(loadError(yaml, {{"localization.proprioceptive.min_link", "7"}}), "");
+  std::remove(path.c_str());
+}
+
 TEST(Scenario, LibraryDefaultsAreTheStructDefaultsEverywhere) {
   const std::string path = ::testing::TempDir() + "/defaults.yaml";
   std::ofstream(path) << "name: defaults\n";

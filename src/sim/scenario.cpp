@@ -1,6 +1,7 @@
 #include "hfvc/sim/scenario.hpp"
 
 #include "hfvc/common/validation.hpp"
+#include "hfvc/localization/proprioceptive_localizer.hpp"
 
 #include <yaml-cpp/yaml.h>
 
@@ -696,8 +697,12 @@ Scenario loadScenario(const std::string& yaml_path, const std::vector<std::pair<
   if (s.human2.touch.link > 0) s.human2.params(s.human).validate("human2.");
   s.camera.validate();
   s.localization.validate(n);
-  if (s.controller.localization.source != ContactSource::kCamera)
+  if (s.controller.localization.source != ContactSource::kCamera) {
     s.controller.localization.proprioceptive.validate(n, "localization.proprioceptive.");
+    // and what needs the model: the candidate links must have collision geometry (hfvc validate
+    // reports it, not only the run's Pipeline)
+    ProprioceptiveLocalizer(*s.model, s.controller.localization.proprioceptive);
+  }
   return s;
 }
 
