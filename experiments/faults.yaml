@@ -9,6 +9,8 @@
 #   - if it does not (over_threshold: true), the robot leaves engagement within 50 ms of the true
 #     force crossing the threshold.
 #   - never_engages: true rows: the arm never engages, and the true force reached engage_force.
+#   - bounds: a row's own bounds (as in acceptance.yaml), checked with the realistic ones; the
+#     run must measure them.
 # short: true rows also run in CI (tests/CMakeLists.txt, fault_matrix_short).
 rows:
   - name: baseline (no fault)
@@ -68,13 +70,17 @@ rows:
     short: true
   - name: the hand slides 2 cm along link 6
     # the contact is not fixed on the link: it moves 2 cm along the link's axis in 0.8 s, in the
-    # first second engaged (before the metrics window, which then checks that the contact point
-    # in use followed it: rms/max_contact_point_error in summary.json)
+    # first second engaged, and ends before the metrics window (engagement + 1 s). There the
+    # contact point in use must have followed it more than half way: RMS error below 1 cm (a
+    # point that stayed behind is 2 cm off). The camera's mean (300 fixes at 30 Hz) follows
+    # slowly, so its maximum is not bounded; without a camera (300 fixes at 1 kHz) it is.
     scenario: exp1_link6_line
     set: {human.slide: "[0.0, 0.0, 0.02]", human.slide_start: 1.0, human.slide_time: 0.8}
+    bounds: {rms_contact_point_error: {op: "<=", value: 0.01}}
   - name: the hand slides 2 cm along link 6, no camera
     scenario: exp1_link6_line_proprio
     set: {human.slide: "[0.0, 0.0, 0.02]", human.slide_start: 1.0, human.slide_time: 0.8}
+    bounds: {rms_contact_point_error: {op: "<=", value: 0.01}, max_contact_point_error: {op: "<=", value: 0.01}}
     short: true
   - name: contact on link 4
     scenario: exp1_link6_line

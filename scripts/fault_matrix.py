@@ -109,7 +109,13 @@ def evaluate(row, summary, log, bounds):
         res["why"] = "refused to engage: " + (BLOCKERS[int(np.bincount(codes).argmax())] if len(codes) else "force below threshold")
     else:
         misses = []
-        for key, b in bounds.items():
+        # a row's own bounds (`bounds:`, as in acceptance.yaml) must be measured: a metric the
+        # run does not report fails the row instead of passing it unchecked
+        for key in row.get("bounds") or {}:
+            m = summary["metrics"].get(key)
+            if m is None or m["value"] is None:
+                res["checks"].append(f"the row's bound on {key}: the run did not measure it")
+        for key, b in {**bounds, **(row.get("bounds") or {})}.items():
             m = summary["metrics"].get(key)
             if m is None or m["value"] is None:
                 continue
@@ -314,7 +320,9 @@ end *out of tolerance* on the task's accuracy
 bounds (force, estimate, velocity, path), never on another bound or a check above, and its
 verdict says "safe, a known limit" with the reason. A row with `never_engages: true` (a push
 the localization must refuse, on links 1–4 without a camera) fails if the arm engages at all,
-or if the person's push never reached `engage_force` (the refusal was then not tested).
+or if the person's push never reached `engage_force` (the refusal was then not tested). A row's
+own `bounds:` (as in `acceptance.yaml`) are checked with the realistic ones, and a metric the run
+did not measure fails the row.
 
 Each row runs with the scenario's own seeds and with the seed triples S = 1, 2 (camera S, plant
 S + 10, human S + 20); it passes only if every run passes, and the table gives the worst figures.
