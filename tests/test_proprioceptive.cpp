@@ -439,6 +439,38 @@ TEST_F(Localize, ATrackIsNeverCarriedOntoAPushOnLinks1To3) {
   EXPECT_EQ(located, 0);
 }
 
+// Nor onto a push on link 4 (searched as an alternative, lower_alternatives): a push that moves
+// from links 5-7 (tracked) to link 4 at once, without lift-off.
+TEST_F(Localize, ATrackIsNeverCarriedOntoAPushOnLink4) {
+  ProprioceptiveLocalizer loc(model, tracking());
+  std::normal_distribution<double> noise(0.0, 0.02);
+  std::uniform_int_distribution<int> first(5, 7);
+  int n = 0, located = 0, near = 0, pushes = 0;
+  while (n < 150) {
+    sim::ContactSample a, b;
+    if (!randomContact(first(rng), a) || !sim::sampleContact(model, data, 4, {}, rng, b)) continue;
+    ProprioceptiveLocalizerState st;
+    const Eigen::VectorXd ra = torque(a), rb = torque(b);
+    bool tracked = false;
+    for (int t = 0; t < 40; ++t) tracked = loc.update(data, ra, st).valid();
+    if (!tracked) continue;
+    ++n;
+    bool any = false;
+    for (int t = 0; t < 40; ++t) {
+      Eigen::VectorXd r = rb;
+      for (int j = 0; j < 7; ++j) r[j] += noise(rng);
+      const ProprioceptiveFix& fix = loc.update(data, r, st);
+      located += fix.valid();
+      near += fix.valid() && (fix.point - b.point).norm() <= 0.04;
+      any = any || fix.valid();
+    }
+    pushes += any;
+  }
+  std::printf("track on links 5-7, then a push on link 4: %d of %d updates located (%d within 4 cm of it), in %d of %d pushes\n",
+              located, 40 * n, near, pushes, n);
+  EXPECT_EQ(located, 0);
+}
+
 // The prior (fused: the camera's fix) on static pushes from sim::sampleContact, r with 0.02 N m
 // noise, 5 updates with the same r, 200 contacts per link, each located three times: without a
 // prior; with a camera-like prior (the true point moved 1.5 cm in a random direction); with a
