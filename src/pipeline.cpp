@@ -240,8 +240,13 @@ void Pipeline::updateContact(const Measurements& meas) noexcept {
   // always reports 0 adds every cycle, which weights each fix by how long it was held)
   const bool proprio = !camera && locateProprioceptive(meas);
   out_.localization_used = proprio;
-  const bool new_fix = camera ? meas.contact_valid && !(meas.contact_age > last_fix_age_) : proprio;
-  const ContactPoint& fix = camera ? meas.contact : proprio_fix_;
+  const bool new_camera_fix = meas.contact_valid && !(meas.contact_age > last_fix_age_);
+  // fused, engaged or stopping: a camera fix keeps the contact when the localizer has none in
+  // the gate, as with the camera alone (engaging still needs the localizer's fix;
+  // docs/method.md#fused)
+  const bool fallback = params_.localization.source == ContactSource::kFused && latched && !proprio && new_camera_fix;
+  const bool new_fix = camera ? new_camera_fix : proprio || fallback;
+  const ContactPoint& fix = camera || fallback ? meas.contact : proprio_fix_;
   if (params_.contact_fixes > 0 && new_fix) {
     // the time since the previous fix, as counted last cycle: a long gap while not engaged
     // means the hand left, and this fix starts a new touch
@@ -252,8 +257,12 @@ void Pipeline::updateContact(const Measurements& meas) noexcept {
   // fix age: the caller's, or counted on here while there is no fix
   if (camera)
     contact_age_ = meas.contact_valid ? meas.contact_age : contact_age_ + dt_;
+  else if (proprio)
+    contact_age_ = 0.0;
+  else if (fallback)
+    contact_age_ = std::min(contact_age_ + dt_, meas.contact_age);
   else
-    contact_age_ = proprio ? 0.0 : contact_age_ + dt_;
+    contact_age_ += dt_;
   // proprioceptive: engaged, the touch's mean stays in use between fixes (its age says how old
   // it is); not engaged, only in a cycle with a fix, so that a stale mean of an earlier touch
   // never engages on a push the localizer cannot place

@@ -681,6 +681,62 @@ TEST(LocalizePipeline, TheCameraFreeChainNeverReadsTheMeasuredContact) {
   EXPECT_GT(differ, 100);
 }
 
+// Fused, engaged, the localizer loses the push (a 1 N m bias on joints 5-7 from 1.2 s engaged on,
+// which no single push explains: unexplained) while the camera still sees the hand: the contact
+// stays, as with the camera alone. With the camera gone as well (a dropout), or without a camera,
+// the arm stops on camera_timeout after 2 s. At rest with exact torques, as above.
+TEST(LocalizePipeline, FusedKeepsAnEngagedContactWhileTheCameraSeesIt) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  RobotData d(model);
+  const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, -0.2, 0.0, 1.8, 0.0, -0.6, 0.0).finished();
+  computeDynamics(model, d, q, Eigen::VectorXd::Zero(7));
+  const ContactPoint truth{7, Eigen::Vector3d(0.045, 0.0, 0.025)};
+  computeContactKinematics(model, d, truth);
+  const Eigen::Vector3d F = -15.0 * (d.pin.oMi[7].rotation() * Eigen::Vector3d(1, 0, 0));
+  const Eigen::VectorXd push = d.J_c.transpose() * F;
+  const Eigen::VectorXd bias = (Eigen::VectorXd(7) << 0.0, 0.0, 0.0, 0.0, 1.0, -1.0, 1.0).finished();
+  struct Result {
+    int engaged_at_end = 0, lost = 0, biased = 0;
+    StopReason stop = StopReason::kNone;
+  };
+  auto run = [&](ContactSource source, bool camera_stays) {
+    PipelineParams p = PipelineParams::defaults(7);
+    p.localization.source = source;
+    Pipeline pipe(model, p, 1e-3);
+    Measurements meas;
+    meas.resize(7);
+    meas.q = q;
+    meas.g_robot = d.g;
+    meas.contact = truth;
+    meas.contact_valid = true;
+    ControlReference ref;
+    Result res;
+    for (int k = 0; k < 5500; ++k) {
+      const bool biased = k >= 1500;
+      meas.contact_valid = !biased || camera_stays;
+      meas.tau_msr = d.g - (k < 300 ? Eigen::VectorXd::Zero(7) : Eigen::VectorXd(push + (biased ? bias : 0.0 * bias)));
+      const PipelineOutput& out = pipe.update(meas, ref);
+      if (biased && k >= 1600) {
+        ++res.biased;
+        res.lost += !out.localization_used;
+      }
+      if (out.mode_changed && out.mode == Mode::kStopping && res.stop == StopReason::kNone) res.stop = out.stop_reason;
+      res.engaged_at_end = out.mode == Mode::kEngaged;
+    }
+    return res;
+  };
+  const Result kept = run(ContactSource::kFused, true);
+  EXPECT_EQ(kept.lost, kept.biased);  // the precondition: the localizer gives no fix to use
+  EXPECT_EQ(kept.engaged_at_end, 1);
+  EXPECT_EQ(kept.stop, StopReason::kNone);
+  const Result dropout = run(ContactSource::kFused, false);
+  EXPECT_EQ(dropout.engaged_at_end, 0);
+  EXPECT_EQ(dropout.stop, StopReason::kCameraTimeout);
+  const Result alone = run(ContactSource::kProprioceptive, true);
+  EXPECT_EQ(alone.lost, alone.biased);
+  EXPECT_EQ(alone.stop, StopReason::kCameraTimeout);
+}
+
 }  // namespace
 
 // seed_reach (docs/method.md#seed-reach): each grid point refined within 4 cm of it.
