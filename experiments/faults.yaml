@@ -30,6 +30,11 @@ rows:
     scenario: exp1_link6_line
     set: {camera.dropout_start: 3.0, camera.dropout_duration: 5.0}
     short: true
+  - name: camera dropout 5 s, fused
+    # localization.source fused: the localizer's fixes keep the contact while the camera is gone
+    # (docs/method.md#fused); with the camera alone the row above stops on camera_timeout
+    scenario: exp1_link6_line
+    set: {camera.dropout_start: 3.0, camera.dropout_duration: 5.0, localization.source: fused}
   - name: 30 % mass error, links 5-7
     scenario: exp1_link6_line
     set: {plant.mass_error: 0.3, plant.mass_error_links: "[5, 6, 7]"}
