@@ -21,6 +21,9 @@
 //                           seed_reach in mm (0: unbounded, the default); lower: link 4
 //                           searched as an alternative (1, the default); prior: 1 fused, the
 //                           camera's fix (the true point moved 15 mm) is the prior
+//   BM_ProprioceptiveLatency/<prior>  10^5 individually timed localizer updates over 1024 noisy
+//                           pushes on links 4-7 (one each, cycled): median, p99, p99.9 and max,
+//                           and the most fit evaluations any update made with its time
 //   BM_PlantStep            one period of experiment 2's MuJoCo plant alone (step and readings)
 //   BM_SimulateExperiment2  the realistic experiment 2 (43.5 s simulated), logging included (npy, csv)
 //
@@ -415,6 +418,75 @@ BENCHMARK(BM_ProprioceptiveLocalize)  // fused: the defaults with the camera's f
     ->ArgsProduct({{5, 6, 7}, {0}, {0}, {1}, {1}})
     ->ArgNames({"link", "tracking", "reach_mm", "lower", "prior"})
     ->Unit(benchmark::kMicrosecond);
+
+// The localizer's tail: 1024 pushes on random links 4-7 (sim::sampleContact, random poses), r
+// with 0.02 N m of noise per joint, so that refusals, fallbacks and the link-4 search all occur;
+// prior 1: fused, the true point moved 15 mm as the camera's fix. Each update is timed on its
+// own (steady_clock around the call). A state per push, warmed up by 5 updates, so that the
+// confirmation and the track are those of a held push. max_us includes whatever the OS did in
+// that call; us_at_max_evaluations is the time of the update with the most evaluations.
+void BM_ProprioceptiveLatency(benchmark::State& state) {
+  static const RobotModel model = RobotModel::fromUrdf(kRoot + "/models/lwr4.urdf");
+  const bool with_prior = state.range(0) != 0;
+  ProprioceptiveLocalizer loc(model, {});
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> u(-0.85, 0.85);
+  std::uniform_int_distribution<int> link(4, 7);
+  std::normal_distribution<double> noise(0.0, 0.02), unit(0.0, 1.0);
+  std::vector<std::unique_ptr<RobotData>> datas;
+  std::vector<Eigen::VectorXd> rs;
+  std::vector<ContactPoint> priors;
+  while (datas.size() < 1024) {
+    auto d = std::make_unique<RobotData>(model);
+    Eigen::VectorXd q(7);
+    for (int i = 0; i < 7; ++i) q[i] = u(rng) * model.positionUpper()[i];
+    computeDynamics(model, *d, q, Eigen::VectorXd::Zero(7));
+    sim::ContactSample c;
+    const int k = link(rng);
+    if (!sim::sampleContact(model, *d, k, {}, rng, c)) continue;
+    computeContactKinematics(model, *d, c.contact);
+    Eigen::VectorXd r = d->J_c.transpose() * c.force;
+    for (int j = 0; j < 7; ++j) r[j] += noise(rng);
+    rs.push_back(r);
+    const Eigen::Vector3d moved = c.point + 0.015 * Eigen::Vector3d(unit(rng), unit(rng), unit(rng)).normalized();
+    priors.push_back(ContactPoint{k, d->pin.oMi[static_cast<size_t>(k)].actInv(moved)});
+    datas.push_back(std::move(d));
+  }
+  std::vector<ProprioceptiveLocalizerState> sts(datas.size());
+  auto update = [&](size_t j) -> const ProprioceptiveFix& {
+    return loc.update(*datas[j], rs[j], sts[j], with_prior ? &priors[j] : nullptr, 0.05);
+  };
+  for (size_t j = 0; j < datas.size(); ++j)
+    for (int t = 0; t < 5; ++t) update(j);
+  std::vector<double> us;
+  us.reserve(static_cast<size_t>(state.max_iterations));
+  int max_evaluations = 0;
+  double us_at_max = 0.0;
+  size_t i = 0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const ProprioceptiveFix& f = update(i);
+    benchmark::DoNotOptimize(f.point.data());
+    const auto t1 = std::chrono::steady_clock::now();
+    state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count());
+    const double dt_us = std::chrono::duration<double, std::micro>(t1 - t0).count();
+    us.push_back(dt_us);
+    if (f.evaluated > max_evaluations) {
+      max_evaluations = f.evaluated;
+      us_at_max = dt_us;
+    }
+    i = (i + 1) % datas.size();
+  }
+  std::sort(us.begin(), us.end());
+  auto pct = [&](double p) { return us[std::min(us.size() - 1, static_cast<size_t>(p * static_cast<double>(us.size())))]; };
+  state.counters["median_us"] = pct(0.5);
+  state.counters["p99_us"] = pct(0.99);
+  state.counters["p999_us"] = pct(0.999);
+  state.counters["max_us"] = us.back();
+  state.counters["max_evaluations"] = max_evaluations;
+  state.counters["us_at_max_evaluations"] = us_at_max;
+}
+BENCHMARK(BM_ProprioceptiveLatency)->Arg(0)->Arg(1)->ArgName("prior")->Iterations(100000)->UseManualTime()->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 
