@@ -66,9 +66,16 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario key for every case")
+    ap.add_argument("--case", action="append", default=[], metavar="NAME",
+                    help="run only this case (repeatable; default: all): " + ", ".join(c for c, _, _ in CASES))
     a = ap.parse_args()
     if a.seeds < 1:
         sys.exit(f"seed_sweep.py: --seeds must be >= 1 (got {a.seeds})")
+    names = [c for c, _, _ in CASES]
+    for c in a.case:
+        if c not in names:
+            sys.exit(f"seed_sweep.py: --case must be one of {', '.join(names)} (got '{c}')")
+    cases = [c for c in CASES if not a.case or c[0] in a.case]
     common = {}
     for item in a.set:
         key, eq, value = item.partition("=")
@@ -81,13 +88,13 @@ def main():
     if common:  # a bad key or value fails here, before any run, with hfvc validate's error
         import hfvc
 
-        for _, scenario, extra in CASES:
+        for _, scenario, extra in cases:
             try:
                 hfvc.load(ROOT / "experiments" / f"{scenario}.yaml", {**common, **extra})
             except Exception as e:  # noqa: BLE001 (the library's message names the key and its range)
                 sys.exit(f"seed_sweep.py: {e}")
     bounds, _ = load_bounds()
-    jobs = [(c, s, e, seed, common) for c, s, e in CASES for seed in [None] + list(range(1, a.seeds + 1))]
+    jobs = [(c, s, e, seed, common) for c, s, e in cases for seed in [None] + list(range(1, a.seeds + 1))]
     with mp.get_context("fork").Pool(a.workers) as pool:
         results = pool.map(run_one, jobs, chunksize=1)
     by_case = {}
@@ -95,7 +102,7 @@ def main():
         by_case.setdefault(case, {})[seed] = m
     passed = failed = 0
     rows, failures = [], []
-    for case, _, _ in CASES:
+    for case, _, _ in cases:
         runs = by_case[case]
         for key, (op, bound, unit) in bounds.items():
             if key not in runs[None]:
@@ -113,7 +120,7 @@ def main():
     w = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
     print(f"Realistic acceptance over {a.seeds} seed triples (camera S, plant S+10, human S+20; S = 1..{a.seeds})"
           + "".join(f" --set {shlex.quote(f'{k}={v}')}" for k, v in common.items()))
-    for case, _, extra in CASES:
+    for case, _, extra in cases:
         kept = sorted(set(extra) & set(common))
         if kept:
             print(f"  ({case} keeps its own {', '.join(f'{k}={extra[k]}' for k in kept)})")

@@ -44,3 +44,10 @@ def test_a_variant_runs_every_case_and_is_named_in_the_table():
 def test_a_key_a_case_sets_itself_keeps_the_case_value_and_the_table_says_so():
     r = run("--seeds", "1", "--workers", "2", "--set", "human.stiffness=800")
     assert "(exp1 stiff hand 5000 N/m keeps its own human.stiffness=5000)" in r.stdout, r.stdout[:3000]
+
+
+def test_an_unknown_case_is_refused_naming_the_cases():
+    r = run("--seeds", "1", "--case", "exp3")
+    assert r.returncode != 0
+    assert "--case must be one of exp1_link6_line, exp2_link7_circle" in r.stderr and "(got 'exp3')" in r.stderr
+    assert "passed" not in r.stdout
