@@ -69,6 +69,7 @@ void Pipeline::reset() noexcept {
   last_fix_age_ = std::numeric_limits<double>::infinity();
   localizer_state_ = ProprioceptiveLocalizerState{};
   has_camera_fix_ = false;
+  camera_fix_age_ = 0.0;
   Eigen::VectorXd tau = std::move(out_.tau);
   out_ = PipelineOutput{};
   out_.tau = std::move(tau);
@@ -211,20 +212,28 @@ void Pipeline::addContactFix(const ContactPoint& c) noexcept {
 // The proprioceptive fix of this cycle, if it is to be used: valid, after the start-up tare,
 // and (fused) within fused_gate of the latest camera fix at the current posture, which is also
 // the localizer's prior (docs/method.md#fused).
-bool Pipeline::locateProprioceptive(const Measurements& meas) noexcept {
+bool Pipeline::locateProprioceptive(const Measurements& meas, bool latched) noexcept {
   const bool fused = params_.localization.source == ContactSource::kFused;
-  if (fused && meas.contact_valid) {
-    camera_fix_ = meas.contact;
-    has_camera_fix_ = true;
+  if (fused) {
+    if (meas.contact_valid) {
+      camera_fix_ = meas.contact;
+      camera_fix_age_ = meas.contact_age;
+      has_camera_fix_ = true;
+    } else {
+      camera_fix_age_ += dt_;
+    }
   }
-  const ContactPoint* prior = fused && has_camera_fix_ ? &camera_fix_ : nullptr;
+  // the camera's fix, as prior and gate: not engaged, only one the camera alone could engage on
+  // (at most camera_timeout old); engaged, the latest, however old (the same touch)
+  const bool camera_ok = has_camera_fix_ && (latched || camera_fix_age_ <= params_.supervisor.camera_timeout);
+  const ContactPoint* prior = fused && camera_ok ? &camera_fix_ : nullptr;
   out_.localization = observer_.ready(obs_state_)
                           ? localizer_->update(data_, obs_state_.r, localizer_state_, prior, params_.localization.fused_gate)
                           : ProprioceptiveFix{};
   bool use = out_.localization.valid();
   if (use && fused) {
     const Eigen::Vector3d cam = data_.pin.oMi[static_cast<size_t>(camera_fix_.link)].act(camera_fix_.p_link);
-    use = has_camera_fix_ && (cam - out_.localization.point).norm() <= params_.localization.fused_gate;
+    use = camera_ok && (cam - out_.localization.point).norm() <= params_.localization.fused_gate;
   }
   if (use) proprio_fix_ = out_.localization.contact;
   return use;
@@ -238,13 +247,14 @@ void Pipeline::updateContact(const Measurements& meas) noexcept {
   const bool camera = params_.localization.source == ContactSource::kCamera;
   // a fix this cycle, and whether it is new (the camera's: its age restarted; a caller that
   // always reports 0 adds every cycle, which weights each fix by how long it was held)
-  const bool proprio = !camera && locateProprioceptive(meas);
+  const bool proprio = !camera && locateProprioceptive(meas, latched);
   out_.localization_used = proprio;
   const bool new_camera_fix = meas.contact_valid && !(meas.contact_age > last_fix_age_);
-  // fused, engaged or stopping: a camera fix keeps the contact when the localizer has none in
-  // the gate, as with the camera alone (engaging still needs the localizer's fix;
-  // docs/method.md#fused)
-  const bool fallback = params_.localization.source == ContactSource::kFused && latched && !proprio && new_camera_fix;
+  // fused, engaged or stopping: a camera fix keeps the contact when the localizer has no fix, as
+  // with the camera alone (engaging still needs the localizer's fix; a valid fix outside the gate
+  // is not overridden: the contact-jump check sees it; docs/method.md#fused)
+  const bool fallback = params_.localization.source == ContactSource::kFused && latched &&
+                        !out_.localization.valid() && new_camera_fix;
   const bool new_fix = camera ? new_camera_fix : proprio || fallback;
   const ContactPoint& fix = camera || fallback ? meas.contact : proprio_fix_;
   if (params_.contact_fixes > 0 && new_fix) {
@@ -322,7 +332,8 @@ Mode Pipeline::supervise(const Measurements& meas, const ControlReference& ref) 
   // input, or no candidate pushes)
   in.misfit = localizer_ && out_.localization.fitted ? out_.localization.best_fit : -1.0;
   // a proprioceptive fix this cycle, against the contact in use (its kinematics: estimateForce)
-  in.contact_jump = out_.localization_used && out_.contact_available ? (out_.localization.point - data_.x_c).norm() : 0.0;
+  // (fused: a valid fix outside the gate too, which the camera's fix contradicts)
+  in.contact_jump = out_.localization.valid() && out_.contact_available ? (out_.localization.point - data_.x_c).norm() : 0.0;
   // into the person is along -w (w: the force on the robot); no frame, no travel
   if (out_.contact_available && out_.frame_status != FrameStatus::kNoFrame) {
     const double along_w = out_.R.col(2).dot(data_.xdot_c);

@@ -255,7 +255,7 @@ class Pipeline {
                   const Eigen::VectorXd& target);
   void brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq);
   void addContactFix(const ContactPoint& c) noexcept;
-  bool locateProprioceptive(const Measurements& meas) noexcept;  ///< true: a fix to use this cycle
+  bool locateProprioceptive(const Measurements& meas, bool latched) noexcept;  ///< true: a fix to use this cycle
   void clearContactMean() noexcept;
 
   const RobotModel& model_;
@@ -296,7 +296,8 @@ class Pipeline {
   int mean_link_ = 0;  ///< the link with the most fixes (0: none yet)
   double last_fix_age_ = std::numeric_limits<double>::infinity();  ///< previous cycle's contact_age
   bool has_hold_ = false;
-  ContactPoint camera_fix_;       ///< fused: the latest camera fix (the gate)
+  ContactPoint camera_fix_;       ///< fused: the latest camera fix (the prior and the gate)
+  double camera_fix_age_ = 0.0;   ///< [s] its age (Measurements::contact_age, counted on without one)
   bool has_camera_fix_ = false;
   ContactPoint proprio_fix_;      ///< the latest proprioceptive fix used (contact_fixes = 0)
 };

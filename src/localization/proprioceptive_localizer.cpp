@@ -332,13 +332,15 @@ void ProprioceptiveLocalizer::scoreGrid(const RobotData& data, size_t begin, siz
   }
 }
 
-int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from, bool lower) const noexcept {
+int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from, bool lower, const Eigen::Vector3d* near,
+                                      double radius, bool skip_rejected) const noexcept {
   int best = -1;
   double best_fit = kInf;
   const size_t begin = lower ? 0 : first_candidate_, end = lower ? first_candidate_ : scored_.size();
   for (size_t i = begin; i < end; ++i) {
-    if (rejected_[i] || !(scored_[i].fit2 < best_fit)) continue;
+    if ((skip_rejected && rejected_[i]) || !(scored_[i].fit2 < best_fit)) continue;
     if (away_from && (scored_[i].x - *away_from).norm() <= params_.ambiguity_distance) continue;
+    if (near && (scored_[i].x - *near).norm() > radius) continue;
     best = static_cast<int>(i);
     best_fit = scored_[i].fit2;
   }
@@ -396,9 +398,14 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   // so that a track cannot creep away with a wrong explanation) is kept by the relaxed test;
   // one that the refinement carried farther is an ordinary candidate. A track whose surface
   // point is not one of this localizer's (a foreign state) is dropped.
+  // the prior (fused: the camera's fix), on a candidate link; with it the track is not used
+  const bool with_prior = prior && prior_reach > 0.0 && std::isfinite(prior_reach) &&
+                          prior->link >= params_.min_link && prior->link <= model_.n() && prior->p_link.allFinite();
+  const Eigen::Vector3d x_prior =
+      with_prior ? Eigen::Vector3d(data.pin.oMi[static_cast<size_t>(prior->link)].act(prior->p_link)) : Eigen::Vector3d::Zero();
   Candidate tracked;
   bool have_track = false, stayed = false;
-  if (params_.tracking && state.tracking) {
+  if (params_.tracking && state.tracking && !with_prior) {
     const SurfacePoint& t = state.track;
     const bool usable = t.link >= params_.min_link && t.link <= model_.n() && t.cylinder >= 0 &&
                         t.cylinder < static_cast<int>(model_.linkGeometry(t.link).size()) && t.patch >= -1 &&
@@ -413,8 +420,6 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
       state.tracking = false;
     }
   }
-  const bool with_prior = prior && prior_reach > 0.0 && std::isfinite(prior_reach) && prior->link >= 1 &&
-                          prior->link <= model_.n() && prior->p_link.allFinite();
   auto noPush = [&]() -> const ProprioceptiveFix& {
     fix_.status = LocalizationStatus::kNoForce;
     fix_.evaluated = evaluated_;
@@ -424,6 +429,8 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   };
   if (!found && !have_track && !with_prior) return noPush();
   double alt = kInf;
+  Candidate refined_alt;  // the grid candidate refined as the alternative, if any (its fit2: inf if none)
+  refined_alt.fit2 = kInf;
   if (found) {
     for (int j = 0; j < n_seeds; ++j) {
       const Candidate& c = seeds_[static_cast<size_t>(j)];
@@ -439,9 +446,11 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
       if ((c.x - best.x).norm() <= params_.ambiguity_distance || !std::isfinite(c.fit2) || !touchable(data, c)) continue;
       if (c.fit2 < best.fit2) {  // better than the seeds' best: it is the fix, and that the alternative
         alt = std::sqrt(best.fit2);
+        refined_alt = best;
         best = c;
       } else {
         alt = std::min(alt, std::sqrt(c.fit2));
+        refined_alt = c;
       }
       break;
     }
@@ -470,35 +479,57 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     }
   }
   // The prior (fused: the camera's fix) places the push within prior_reach of it: the update's
-  // best if it lies there, else the best grid point there, refined, unless a push elsewhere
-  // explains r better by ambiguity_gap. It then resolves the alternatives it rules out, as the
-  // track does (the relaxed test below), those below min_link included: the camera saw the hand
-  // there. A fix is still confirmed, and a tracked one keeps the track's rules.
+  // best if it lies there, else the best grid point there, refined, unless the update's best
+  // explains r better by ambiguity_gap (the residual then contradicts the camera, and the
+  // update's answer stands). The camera rules out the alternatives outside prior_reach; those
+  // inside it are searched as without a prior (below), and the fix is still confirmed.
   bool use_prior = false;
-  if (with_prior && !use_track) {
-    const bool have_best = found || have_track;
-    const Eigen::Vector3d x_prior = data.pin.oMi[static_cast<size_t>(prior->link)].act(prior->p_link);
-    if (have_best && (best.x - x_prior).norm() <= prior_reach) {
+  if (with_prior) {
+    if (found && (best.x - x_prior).norm() <= prior_reach) {
       use_prior = true;
     } else {
-      size_t g = scored_.size();
-      for (size_t i = first_candidate_; i < scored_.size(); ++i)
-        if (std::isfinite(scored_[i].fit2) && (scored_[i].x - x_prior).norm() <= prior_reach &&
-            (g == scored_.size() || scored_[i].fit2 < scored_[g].fit2))
-          g = i;
-      if (g < scored_.size()) {
-        Candidate c = scored_[g];
+      const int g = bestGrid(nullptr, false, &x_prior, prior_reach, false);
+      if (g >= 0) {
+        Candidate c = scored_[static_cast<size_t>(g)];
         refine(data, c, prior_reach);
-        const double fit_p = std::sqrt(c.fit2), fit_b = have_best ? std::sqrt(best.fit2) : kInf;
+        const double fit_p = std::sqrt(c.fit2), fit_b = found ? std::sqrt(best.fit2) : kInf;
         if (std::isfinite(c.fit2) && (c.x - x_prior).norm() <= prior_reach && touchable(data, c) &&
-            (!have_best || (fit_p < fit_b + params_.ambiguity_gap && (fit_p <= tol || fit_b > tol)))) {
-          if (have_best && (c.x - best.x).norm() > params_.ambiguity_distance) alt = std::min(alt, fit_b);
+            (!found || (fit_p < fit_b + params_.ambiguity_gap && (fit_p <= tol || fit_b > tol)))) {
           fix_.best_fit = std::min(fix_.best_fit, fit_p);
           best = c;
           use_prior = true;
         }
       }
     }
+  }
+  if (use_prior) {
+    // the distinct alternatives inside prior_reach: the seeds there, and the best grid point
+    // there not yet refined (if it refines to a better push, that is the fix)
+    alt = kInf;
+    auto inside = [&](const Candidate& c) {
+      return std::isfinite(c.fit2) && (c.x - best.x).norm() > params_.ambiguity_distance && (c.x - x_prior).norm() <= prior_reach;
+    };
+    for (int j = 0; j < n_seeds; ++j)
+      if (inside(seeds_[static_cast<size_t>(j)])) alt = std::min(alt, std::sqrt(seeds_[static_cast<size_t>(j)].fit2));
+    if (inside(refined_alt)) alt = std::min(alt, std::sqrt(refined_alt.fit2));
+    for (int tries = 0; tries < kMaxTries; ++tries) {
+      const int i = bestGrid(&best.x, false, &x_prior, prior_reach);
+      if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt)) break;
+      rejected_[static_cast<size_t>(i)] = 1;
+      Candidate c = scored_[static_cast<size_t>(i)];
+      refineLocal(data, c);
+      if ((c.x - best.x).norm() <= params_.ambiguity_distance || (c.x - x_prior).norm() > prior_reach ||
+          !std::isfinite(c.fit2) || !touchable(data, c))
+        continue;
+      if (c.fit2 < best.fit2) {
+        alt = std::sqrt(best.fit2);
+        best = c;
+      } else {
+        alt = std::min(alt, std::sqrt(c.fit2));
+      }
+      break;
+    }
+    fix_.best_fit = std::min(fix_.best_fit, std::sqrt(best.fit2));
   }
   if (!found && !have_track && !use_prior) return noPush();
   // A push on links 1-3 is an alternative the grid never holds: with at most 3 equations for 5
@@ -508,6 +539,12 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   // is ambiguous: those links cannot be localized, and the arm must not engage on them.
   // This alternative is never resolved by the track.
   double alt_low = r.size() > kUnderdeterminedLinks ? r.tail(r.size() - kUnderdeterminedLinks).norm() : kInf;
+  if (use_prior) {  // (the camera rules them out unless its fix lies within prior_reach of them)
+    bool near_upper = false;
+    for (int k = 1; k <= std::min<int>(static_cast<int>(kUnderdeterminedLinks), model_.n()) && !near_upper; ++k)
+      near_upper = distanceToLink(data, k, x_prior) <= prior_reach;
+    if (!near_upper) alt_low = kInf;
+  }
   // A push on the links below min_link that have 4 or more equations (link 4 by default: 4
   // equations for 5 unknowns, a curve of solutions) is searched: the best of their grid points
   // that lies away from the fix, refined, touchable. It is never a fix, only this alternative.
@@ -517,20 +554,20 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   // alternative_fit may then report a larger alternative).
   const double lower_bound = first_candidate_ > 0 ? std::sqrt(rest_[static_cast<size_t>(params_.min_link - 2)]) : kInf;
   const double fit_now = std::sqrt(best.fit2);
-  // a fresh fix needs its alternatives worse by ambiguity_gap; a tracked one, or one the prior
-  // placed, none better by it (the links below min_link: only the prior resolves them)
-  const double gap = use_track || use_prior ? -params_.ambiguity_gap : params_.ambiguity_gap;
-  const double gap_low = use_prior ? -params_.ambiguity_gap : params_.ambiguity_gap;
+  // (with a prior: only its points within prior_reach of the prior)
   const bool search_lower = first_candidate_ > 0 && best.F.norm() >= params_.min_force && fit_now <= tol &&
-                            lower_bound - fit_now < gap_low && lower_bound < alt_low;
+                            lower_bound - fit_now < params_.ambiguity_gap && lower_bound < alt_low;
   if (search_lower) scoreGrid(data, 0, first_candidate_);
+  const Eigen::Vector3d* near = use_prior ? &x_prior : nullptr;
   for (int tries = 0; tries < kMaxTries && search_lower; ++tries) {
-    const int i = bestGrid(&best.x, true);
+    const int i = bestGrid(&best.x, true, near, prior_reach);
     if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt_low)) break;
     rejected_[static_cast<size_t>(i)] = 1;
     Candidate c = scored_[static_cast<size_t>(i)];
     refineLocal(data, c);
-    if ((c.x - best.x).norm() <= params_.ambiguity_distance || !std::isfinite(c.fit2) || !touchable(data, c)) continue;
+    if ((c.x - best.x).norm() <= params_.ambiguity_distance || (near && (c.x - *near).norm() > prior_reach) ||
+        !std::isfinite(c.fit2) || !touchable(data, c))
+      continue;
     alt_low = std::sqrt(c.fit2);
     break;
   }
@@ -543,11 +580,13 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   fix_.alternative_fit = std::min(alt, alt_low);
   fix_.evaluated = evaluated_;
   fix_.from_prior = use_prior;
+  // a fresh fix needs its alternatives worse by ambiguity_gap; a tracked one, none better by it
+  const double gap = use_track ? -params_.ambiguity_gap : params_.ambiguity_gap;
   if (best.F.norm() < params_.min_force)
     fix_.status = LocalizationStatus::kNoForce;
   else if (fix_.fit > tol)
     fix_.status = LocalizationStatus::kUnexplained;
-  else if (alt_low - fix_.fit < gap_low || alt - fix_.fit < gap)
+  else if (alt_low - fix_.fit < params_.ambiguity_gap || alt - fix_.fit < gap)
     fix_.status = LocalizationStatus::kAmbiguous;
   else
     fix_.status = LocalizationStatus::kConfirming;

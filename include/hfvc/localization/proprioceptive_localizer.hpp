@@ -109,7 +109,7 @@ struct ProprioceptiveFix {
   double alternative_fit = 0.0; ///< fit of the best distinct alternative found [N m] (inf: none; the link-4 search runs only when it could decide the status)
   bool tracked = false;         ///< the fix continues the track (the last valid fix, refined), which the update's best did not displace
   double best_fit = 0.0;        ///< the smallest fit of any push scored this update [N m] (= fit, unless the track or the prior's push was kept)
-  bool from_prior = false;      ///< the prior decided the answer: the fix lies within prior_reach of it, and its alternatives were resolved by it
+  bool from_prior = false;      ///< the prior placed the fix (within prior_reach of it), and ruled out the alternatives outside that
   int evaluated = 0;            ///< candidate evaluations this update
 };
 
@@ -126,10 +126,12 @@ class ProprioceptiveLocalizer {
   ///
   /// `prior` (optional; localization.source fused: the latest camera fix): an independent
   /// estimate of where the push is, trusted to within `prior_reach` [m] (world). The best push
-  /// within prior_reach of it is refined and is the fix unless a push elsewhere explains r
-  /// better by ambiguity_gap; the alternatives it rules out (farther than prior_reach, on links
-  /// 5..n or below min_link) then no longer make the fix ambiguous (docs/method.md#fused). A
-  /// prior on no link of the model, not finite, or with prior_reach <= 0 is ignored.
+  /// within prior_reach of it is the fix unless a push elsewhere explains r better by
+  /// ambiguity_gap. The alternatives farther than prior_reach from it (on any link, links 1-3
+  /// included when the prior is farther than that from them) are ruled out; those within it are
+  /// searched and judged as without a prior, and the fix is confirmed as usual
+  /// (docs/method.md#fused). With a prior the track is not used. A prior on a link outside
+  /// min_link..n, not finite, or with prior_reach <= 0 is ignored.
   const ProprioceptiveFix& update(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r,
                                   ProprioceptiveLocalizerState& state, const ContactPoint* prior = nullptr,
                                   double prior_reach = 0.0) noexcept;
@@ -171,9 +173,11 @@ class ProprioceptiveLocalizer {
   void refineLocal(const RobotData& data, Candidate& c) noexcept;
   void wrap(SurfacePoint& s) const noexcept;
   bool touchable(const RobotData& data, const Candidate& c) const noexcept;
-  /// The best grid point not yet rejected: of the candidate links, or (lower) of the links
-  /// below min_link searched as alternatives only; away_from: farther than ambiguity_distance.
-  int bestGrid(const Eigen::Vector3d* away_from, bool lower) const noexcept;
+  /// The best grid point not yet rejected (skip_rejected): of the candidate links, or (lower) of
+  /// the links below min_link searched as alternatives only; away_from: farther than
+  /// ambiguity_distance from it; near: within radius of it.
+  int bestGrid(const Eigen::Vector3d* away_from, bool lower, const Eigen::Vector3d* near = nullptr, double radius = 0.0,
+               bool skip_rejected = true) const noexcept;
   /// Scores grid points [begin, end) and clears their rejection.
   void scoreGrid(const RobotData& data, size_t begin, size_t end) noexcept;
 
