@@ -115,7 +115,8 @@ def evaluate(row, summary, log, bounds):
             m = summary["metrics"].get(key)
             if m is None or m["value"] is None:
                 res["checks"].append(f"the row's bound on {key}: the run did not measure it")
-        for key, b in {**bounds, **(row.get("bounds") or {})}.items():
+        # (a row's bound on a key the realistic bounds have too is checked in addition: it tightens)
+        for key, b in [*bounds.items(), *(row.get("bounds") or {}).items()]:
             m = summary["metrics"].get(key)
             if m is None or m["value"] is None:
                 continue

@@ -190,6 +190,53 @@ TEST(RealTimeProprioceptive, TheSearchOfLink4MakesNoHeapAllocation) {
   EXPECT_EQ(allocations, 0);
 }
 
+// And the prior's own branches (docs/method.md#fused), on pushes on links 5-7: a prior 1.5 cm
+// from the true point (the answer placed by it, its alternatives searched within the gate) and
+// a prior on another link 15 cm or more away (its grid point refined there). Allocations are
+// counted in every update; the test ends after 20 updates of each kind in which those branches
+// ran (from_prior; more evaluations than the same update without a prior).
+TEST(RealTimeProprioceptive, ThePriorMakesNoHeapAllocation) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  RobotData data(model);
+  ProprioceptiveLocalizer loc(model, {});
+  ProprioceptiveLocalizerState st, st_plain;
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-0.85, 0.85);
+  std::uniform_int_distribution<size_t> point(static_cast<size_t>(loc.lowerAlternatives()), loc.grid().size() - 1);
+  long allocations = 0;
+  int placed = 0, refined_far = 0;
+  for (int i = 0; i < 2000 && (placed < 20 || refined_far < 20); ++i) {
+    Eigen::VectorXd q(7);
+    for (int j = 0; j < 7; ++j) q[j] = u(rng) * model.positionUpper()[j];
+    computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
+    // 15 N along the inward normal at a grid point of links 5-7; the far prior another one
+    const auto& s = loc.grid()[point(rng)];
+    const auto& o = loc.grid()[point(rng)];
+    Eigen::Vector3d p_link, n_link, o_link, o_n;
+    loc.surface(s, p_link, n_link);
+    loc.surface(o, o_link, o_n);
+    const Eigen::Vector3d x = data.pin.oMi[static_cast<size_t>(s.link)].act(p_link);
+    if ((data.pin.oMi[static_cast<size_t>(o.link)].act(o_link) - x).norm() < 0.15) continue;
+    computeContactKinematics(model, data, ContactPoint{s.link, p_link});
+    const Eigen::Vector3d F = -15.0 * (data.pin.oMi[static_cast<size_t>(s.link)].rotation() * n_link);
+    const Eigen::VectorXd r = data.J_c.transpose() * F;
+    const ContactPoint near{s.link, p_link + 0.015 * Eigen::Vector3d(0.6, 0.0, 0.8)};
+    const ContactPoint far{o.link, o_link};
+    const int plain = loc.update(data, r, st_plain).evaluated;
+    g_allocations = 0;
+    g_counting = true;
+    const bool from_near = loc.update(data, r, st, &near, 0.05).from_prior;
+    const int with_far = loc.update(data, r, st, &far, 0.05).evaluated;
+    g_counting = false;
+    allocations += g_allocations.load();
+    placed += from_near;
+    refined_far += with_far > plain;
+  }
+  EXPECT_GE(placed, 20);
+  EXPECT_GE(refined_far, 20);
+  EXPECT_EQ(allocations, 0);
+}
+
 // The gravity fit (docs/method.md#gravity-fit): fitted once at the end of the tare, then its
 // regressor and dg in every cycle.
 TEST(RealTimeGravityFit, UpdateMakesNoHeapAllocationInAnyMode) {

@@ -50,3 +50,10 @@ def test_a_row_bound_on_a_metric_the_run_did_not_measure_fails():
     r = fm.evaluate({"name": "plain", "scenario": "exp1_link6_line"}, summary(rms_force_error=0.1), log(),
                     {"circle_laps": {"op": ">=", "value": 3.5}})
     assert r["ok"]
+
+
+def test_a_row_bound_adds_to_the_realistic_bound_on_the_same_key():
+    realistic = {"rms_force_error": {"op": "<=", "value": 1.5}}
+    looser = {"name": "loose", "scenario": "exp1_link6_line", "bounds": {"rms_force_error": {"op": "<=", "value": 5.0}}}
+    r = fm.evaluate(looser, summary(rms_force_error=2.0), log(), realistic)
+    assert not r["ok"] and "rms_force_error = 2 (bound <= 1.5)" in r["why"]
