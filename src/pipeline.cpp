@@ -47,8 +47,8 @@ Pipeline::Pipeline(const RobotModel& model, PipelineParams params, double dt)
   tau_in_ = beta_ = cdq_delayed_ = g_used_ = g_residual_ = q_hold_ = q_brake_ = acc_ = tau_applied_prev_ = Eigen::VectorXd::Zero(n);
   // >= 0: the rule hold.brake_gain <= hold.damping (validated above)
   brake_lead_ = ((params_.hold.damping.array() - params_.hold.brake_gain) / params_.hold.stiffness.array()).matrix();
-  fix_mean_ = Eigen::Matrix3Xd::Zero(3, n);
-  fix_count_ = Eigen::VectorXd::Zero(n);
+  fixes_.resize(n);
+  camera_fixes_.resize(n);
   controller_.reset(ctrl_state_, Eigen::VectorXd::Zero(n));  // sizes the state once
 }
 
@@ -70,6 +70,7 @@ void Pipeline::reset() noexcept {
   localizer_state_ = ProprioceptiveLocalizerState{};
   has_camera_fix_ = false;
   camera_fix_age_ = 0.0;
+  last_camera_age_ = std::numeric_limits<double>::infinity();
   Eigen::VectorXd tau = std::move(out_.tau);
   out_ = PipelineOutput{};
   out_.tau = std::move(tau);
@@ -192,21 +193,32 @@ void Pipeline::updateResidual(const Measurements& meas) noexcept {
 
 // ---------------------------------------------------------------- contact point
 
-void Pipeline::clearContactMean() noexcept {
-  fix_count_.setZero();
-  mean_link_ = 0;
+void Pipeline::ContactMean::resize(int n) {
+  mean = Eigen::Matrix3Xd::Zero(3, n);
+  count = Eigen::VectorXd::Zero(n);
+  link = 0;
 }
 
-void Pipeline::addContactFix(const ContactPoint& c) noexcept {
+void Pipeline::ContactMean::clear() noexcept {
+  count.setZero();
+  link = 0;
+}
+
+void Pipeline::ContactMean::add(const ContactPoint& c, int memory) noexcept {
   const int k = c.link - 1;
-  fix_count_[k] += 1.0;
-  if (fix_count_[k] == 1.0) {
-    fix_mean_.col(k) = c.p_link;
+  count[k] += 1.0;
+  if (count[k] == 1.0) {
+    mean.col(k) = c.p_link;
   } else {
-    const double weight = 1.0 / std::min(fix_count_[k], static_cast<double>(params_.contact_fixes));
-    fix_mean_.col(k) += weight * (c.p_link - fix_mean_.col(k));
+    const double weight = 1.0 / std::min(count[k], static_cast<double>(std::max(memory, 1)));
+    mean.col(k) += weight * (c.p_link - mean.col(k));
   }
-  if (mean_link_ == 0 || fix_count_[k] > fix_count_[mean_link_ - 1]) mean_link_ = c.link;
+  if (link == 0 || count[k] > count[link - 1]) link = c.link;
+}
+
+void Pipeline::clearContactMean() noexcept {
+  fixes_.clear();
+  camera_fixes_.clear();
 }
 
 // The proprioceptive fix of this cycle, if it is to be used: valid, after the start-up tare,
@@ -215,15 +227,24 @@ void Pipeline::addContactFix(const ContactPoint& c) noexcept {
 bool Pipeline::locateProprioceptive(const Measurements& meas, bool latched) noexcept {
   const bool fused = params_.localization.source == ContactSource::kFused;
   if (fused) {
+    // the camera's fixes of this touch, averaged as the camera alone would (contact_fixes; a
+    // gap longer than contact_gap while not engaged starts a new touch): a single camera fix is
+    // noisier than the gate is wide
+    const bool new_camera_fix = meas.contact_valid && !(meas.contact_age > last_camera_age_);
+    if (new_camera_fix && params_.contact_fixes > 0) {
+      if (!latched && camera_fix_age_ + dt_ > params_.contact_gap) camera_fixes_.clear();
+      camera_fixes_.add(meas.contact, params_.contact_fixes);
+    }
+    last_camera_age_ = meas.contact_valid ? meas.contact_age : std::numeric_limits<double>::infinity();
     if (meas.contact_valid) {
-      camera_fix_ = meas.contact;
+      camera_fix_ = params_.contact_fixes > 0 && camera_fixes_.link > 0 ? camera_fixes_.point() : meas.contact;
       camera_fix_age_ = meas.contact_age;
       has_camera_fix_ = true;
     } else {
       camera_fix_age_ += dt_;
     }
   }
-  // the camera's fix, as prior and gate: not engaged, only one the camera alone could engage on
+  // the camera's point, as prior and gate: not engaged, only one the camera alone could engage on
   // (at most camera_timeout old); engaged, the latest, however old (the same touch)
   const bool camera_ok = has_camera_fix_ && (latched || camera_fix_age_ <= params_.supervisor.camera_timeout);
   const ContactPoint* prior = fused && camera_ok ? &camera_fix_ : nullptr;
@@ -260,8 +281,8 @@ void Pipeline::updateContact(const Measurements& meas) noexcept {
   if (params_.contact_fixes > 0 && new_fix) {
     // the time since the previous fix, as counted last cycle: a long gap while not engaged
     // means the hand left, and this fix starts a new touch
-    if (!latched && contact_age_ + dt_ > params_.contact_gap) clearContactMean();
-    addContactFix(fix);
+    if (!latched && contact_age_ + dt_ > params_.contact_gap) fixes_.clear();
+    fixes_.add(fix, params_.contact_fixes);
   }
   last_fix_age_ = meas.contact_valid ? meas.contact_age : std::numeric_limits<double>::infinity();
   // fix age: the caller's, or counted on here while there is no fix
@@ -279,8 +300,8 @@ void Pipeline::updateContact(const Measurements& meas) noexcept {
   const bool available = camera ? meas.contact_valid : proprio;
   out_.contact_available = latched || available;
   if (out_.contact_available) {
-    if (params_.contact_fixes > 0 && mean_link_ > 0)
-      out_.contact = ContactPoint{mean_link_, fix_mean_.col(mean_link_ - 1)};
+    if (params_.contact_fixes > 0 && fixes_.link > 0)
+      out_.contact = fixes_.point();
     else
       out_.contact = latched ? latched_ : fix;
   }

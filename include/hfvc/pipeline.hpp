@@ -254,9 +254,20 @@ class Pipeline {
   void holdTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq,
                   const Eigen::VectorXd& target);
   void brakeTorque(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq);
-  void addContactFix(const ContactPoint& c) noexcept;
   bool locateProprioceptive(const Measurements& meas, bool latched) noexcept;  ///< true: a fix to use this cycle
   void clearContactMean() noexcept;
+
+  /// A running mean of one touch's fixes per link (link frame), and their counts; the link with
+  /// the most fixes is the mean's. Sized at configuration; add() and clear() do not allocate.
+  struct ContactMean {
+    Eigen::Matrix3Xd mean;
+    Eigen::VectorXd count;
+    int link = 0;  ///< the link with the most fixes (0: none yet)
+    void resize(int n);
+    void clear() noexcept;
+    void add(const ContactPoint& c, int memory) noexcept;  ///< memory: contact_fixes
+    ContactPoint point() const noexcept { return ContactPoint{link, mean.col(link - 1)}; }
+  };
 
   const RobotModel& model_;
   PipelineParams params_;
@@ -290,14 +301,13 @@ class Pipeline {
   bool saturated_prev_ = false;  ///< the last torque was clipped: the law's anti-windup input
   double contact_age_ = 0.0;  ///< [s] age of the camera fix (see Measurements::contact_age)
   ContactPoint latched_;
-  // running mean of the camera fixes of the current touch, per link (link frame), and the counts
-  Eigen::Matrix3Xd fix_mean_;
-  Eigen::VectorXd fix_count_;
-  int mean_link_ = 0;  ///< the link with the most fixes (0: none yet)
+  ContactMean fixes_;  ///< the current touch's fixes (the camera's, or the localizer's): the contact used
   double last_fix_age_ = std::numeric_limits<double>::infinity();  ///< previous cycle's contact_age
   bool has_hold_ = false;
-  ContactPoint camera_fix_;       ///< fused: the latest camera fix (the prior and the gate)
+  ContactPoint camera_fix_;       ///< fused: the latest camera fix
+  ContactMean camera_fixes_;      ///< fused: the touch's camera fixes, whose mean is the prior and the gate
   double camera_fix_age_ = 0.0;   ///< [s] its age (Measurements::contact_age, counted on without one)
+  double last_camera_age_ = std::numeric_limits<double>::infinity();  ///< fused: previous cycle's contact_age
   bool has_camera_fix_ = false;
   ContactPoint proprio_fix_;      ///< the latest proprioceptive fix used (contact_fixes = 0)
 };
