@@ -77,7 +77,7 @@ struct InputBounds {
 enum class ContactSource {
   kCamera,          ///< Measurements::contact: a camera, or any localizer of the caller's
   kProprioceptive,  ///< the residual alone (ProprioceptiveLocalizer); Measurements::contact unused
-  kFused,           ///< proprioceptive, started from and used only near the latest Measurements::contact (prior and gate)
+  kFused,           ///< proprioceptive, with the mean of the Measurements::contact fixes as prior and gate
 };
 inline constexpr std::array<Choice<ContactSource>, 3> kContactSourceChoices{
     {{"camera", ContactSource::kCamera}, {"proprioceptive", ContactSource::kProprioceptive}, {"fused", ContactSource::kFused}}};
@@ -90,9 +90,9 @@ struct ContactLocalizationParams {
   template <class V>
   static void describe(V& v) {
     using P = ContactLocalizationParams;
-    v(&P::source, {"source", "", {}, "the contact point: camera (Measurements.contact: a camera, or any localizer of yours), proprioceptive (from the residual alone: no camera), fused (proprioceptive, started from the latest camera fix, which resolves the alternatives farther than fused_gate from it, and used only within fused_gate of it; docs/method.md#fused)"},
+    v(&P::source, {"source", "", {}, "the contact point: camera (Measurements.contact: a camera, or any localizer of yours), proprioceptive (from the residual alone: no camera), fused (proprioceptive, with the camera's point, the mean of the touch's camera fixes, as its prior: it rules out the alternatives farther than fused_gate from it, a fix is used only within fused_gate of it, and engaged the camera keeps the contact while the localizer has no fix; docs/method.md#fused)"},
       std::span<const Choice<ContactSource>>(kContactSourceChoices));
-    v(&P::fused_gate, {"fused_gate", "m", above(0, 1), "fused: how far from the latest camera fix (at the current posture) the push is sought; a proprioceptive fix farther than this is not used"});
+    v(&P::fused_gate, {"fused_gate", "m", above(0, 1), "fused: how far from the camera's point (the mean of the touch's camera fixes, at the current posture) the push is sought; a proprioceptive fix farther than this is not used"});
     v.group(&P::proprioceptive, "proprioceptive");
   }
 };

@@ -24,6 +24,10 @@
 // coordinates), so a link needs k >= 5 joints before it (min_link); on k = 5 nothing is left to
 // check the fit with, and on k >= 6 the spare equations detect a second contact.
 //
+// With a prior (fused: the camera's point), the alternatives farther than prior_reach from it are
+// ruled out, and the best push within it is the fix unless a push elsewhere explains r better by
+// ambiguity_gap (docs/method.md#fused).
+//
 // Model/data: the parameters and the grid are constant after construction; update() writes only
 // the preallocated workspace and the caller's state. No allocation, no exception, bounded time
 // (the grid size is fixed at construction).
