@@ -484,7 +484,7 @@ TEST_F(Localize, ACameraPriorResolvesTheAlternativesItRulesOut) {
   std::normal_distribution<double> noise(0.0, 0.02);
   std::uniform_int_distribution<int> other_link(5, 7);
   for (int k = 5; k <= 7; ++k) {
-    int n = 0, valid[2] = {0, 0}, wrong_link[2] = {0, 0}, far[2] = {0, 0}, used_wrong = 0, from_prior = 0, wrong_tried = 0;
+    int n = 0, valid[2] = {0, 0}, wrong_link[2] = {0, 0}, far[2] = {0, 0}, edge_valid = 0, edge_far = 0, used_wrong = 0, from_prior = 0, wrong_tried = 0;
     std::vector<double> err[2];
     while (n < 200) {
       sim::ContactSample c, w;
@@ -498,9 +498,10 @@ TEST_F(Localize, ACameraPriorResolvesTheAlternativesItRulesOut) {
       const auto& oMk = data.pin.oMi[static_cast<size_t>(k)];
       const Eigen::Vector3d x_good = c.point + 0.015 * dir.normalized();
       const ContactPoint good{k, oMk.actInv(x_good)};
-      const ContactPoint* priors[3] = {nullptr, &good, &w.contact};
-      ProprioceptiveFix fix[3];
-      for (int m = 0; m < 3; ++m) {
+      const ContactPoint edge{k, oMk.actInv(Eigen::Vector3d(c.point + 0.04 * dir.normalized()))};
+      const ContactPoint* priors[4] = {nullptr, &good, &w.contact, &edge};
+      ProprioceptiveFix fix[4];
+      for (int m = 0; m < 4; ++m) {
         ProprioceptiveLocalizerState st;
         for (int i = 0; i < 5; ++i) fix[m] = loc.update(data, r, st, priors[m], kGate);
       }
@@ -511,6 +512,8 @@ TEST_F(Localize, ACameraPriorResolvesTheAlternativesItRulesOut) {
         far[m] += (fix[m].point - c.point).norm() > 0.04;
         err[m].push_back((fix[m].point - c.point).norm());
       }
+      edge_valid += fix[3].valid();
+      edge_far += fix[3].valid() && (fix[3].point - c.point).norm() > 0.04;
       from_prior += fix[1].valid() && fix[1].from_prior;
       if (fix[1].valid() && fix[1].from_prior) EXPECT_LE((fix[1].point - x_good).norm(), kGate + 1e-9);
       const Eigen::Vector3d x_wrong = data.pin.oMi[static_cast<size_t>(w.contact.link)].act(w.contact.p_link);
@@ -524,7 +527,8 @@ TEST_F(Localize, ACameraPriorResolvesTheAlternativesItRulesOut) {
                 wrong_tried);
     // measured (links 5/6/7): valid 95/170/189 without a prior, 178/192/196 with it; fixes more
     // than 4 cm (ambiguity_distance) off 5/1/0 both ways; on the wrong link 0/3/2 and 2/4/2;
-    // p95 35.5/19.2/9.3 mm with it (38.3/14.6/8.2 without); a wrong prior used 2/1/0 times
+    // p95 35.5/19.2/9.3 mm with it (38.3/14.6/8.2 without); a wrong prior used 2/1/0 times;
+    // a prior 4 cm off (the same direction): valid 170/190/197, > 4 cm off 6/1/0
     EXPECT_GE(valid[1], 0.85 * n);
     EXPECT_GE(valid[1], valid[0]);
     EXPECT_LE(far[1], far[0]);  // the alternatives it resolves were not taken for the truth
@@ -532,6 +536,8 @@ TEST_F(Localize, ACameraPriorResolvesTheAlternativesItRulesOut) {
     EXPECT_LT(percentile(err[1], 0.5), 0.01);
     EXPECT_LT(percentile(err[1], 0.95), 0.04);
     EXPECT_LE(used_wrong, 0.02 * n);
+    std::printf("  a prior 4 cm off (near the gate's edge): valid %d, > 4 cm off %d\n", edge_valid, edge_far);
+    EXPECT_LE(edge_far, far[0] + 0.01 * n);
   }
 }
 
