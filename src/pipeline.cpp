@@ -222,7 +222,7 @@ void Pipeline::clearContactMean() noexcept {
 }
 
 // The proprioceptive fix of this cycle, if it is to be used: valid, after the start-up tare,
-// and (fused) within fused_gate of the latest camera fix at the current posture, which is also
+// and (fused) within fused_gate of the camera's point (the mean of its fixes) at the current posture, which is also
 // the localizer's prior (docs/method.md#fused).
 bool Pipeline::locateProprioceptive(const Measurements& meas, bool latched) noexcept {
   const bool fused = params_.localization.source == ContactSource::kFused;

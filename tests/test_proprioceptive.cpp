@@ -525,10 +525,10 @@ TEST_F(Localize, ACameraPriorResolvesTheAlternativesItRulesOut) {
                 k, valid[0], valid[1], from_prior, wrong_link[0], wrong_link[1], 1e3 * percentile(err[0], 0.5),
                 1e3 * percentile(err[1], 0.5), 1e3 * percentile(err[0], 0.95), 1e3 * percentile(err[1], 0.95), far[0], far[1], used_wrong,
                 wrong_tried);
-    // measured (links 5/6/7): valid 95/170/189 without a prior, 178/192/196 with it; fixes more
+    // measured (links 5/6/7): valid 95/170/189 without a prior, 179/192/196 with it; fixes more
     // than 4 cm (ambiguity_distance) off 5/1/0 both ways; on the wrong link 0/3/2 and 2/4/2;
-    // p95 35.5/19.2/9.3 mm with it (38.3/14.6/8.2 without); a wrong prior used 2/1/0 times;
-    // a prior 4 cm off (the same direction): valid 170/190/197, > 4 cm off 6/1/0
+    // p95 36.1/19.2/9.3 mm with it (38.3/14.6/8.2 without); a wrong prior used 2/2/0 times;
+    // a prior 4 cm off (the same direction): valid 173/190/197, > 4 cm off 7/1/0
     EXPECT_GE(valid[1], 0.85 * n);
     EXPECT_GE(valid[1], valid[0]);
     EXPECT_LE(far[1], far[0]);  // the alternatives it resolves were not taken for the truth
@@ -546,13 +546,12 @@ TEST_F(Localize, ACameraPriorResolvesTheAlternativesItRulesOut) {
 // ignored): the link-4 search runs within the gate as without a prior, so the prior adds no fix
 // far from the push. 1000 pushes, 0.02 N m noise, 5 updates. Measured: located 10 of 1000
 // without a prior (8 more than 4 cm away, 7 of them 15-40 cm: PushOnLink4IsNotTakenForOneOnLinks5To7 saw 0 of 500
-// at its draws), 10 with the prior on link 4, 16 with it on link 5; the 6 more all on link 5
-// within 3 cm of the true point (a link-4 point within ambiguity_distance of the fix is the
-// same contact to the search).
+// at its draws), 10 with the prior on link 4, 16 with it on link 5, of which 7 more than 4 cm
+// off but none within the gate of the prior (what fused would use), against 1 without.
 TEST_F(Localize, APriorAddsNoFarFixOfAPushOnLink4) {
   ProprioceptiveLocalizer loc(model, {});
   std::normal_distribution<double> noise(0.0, 0.02), unit(0.0, 1.0);
-  int n = 0, located[3] = {0, 0, 0}, far[3] = {0, 0, 0};
+  int n = 0, located[3] = {0, 0, 0}, far[3] = {0, 0, 0}, used_far[3] = {0, 0, 0};
   while (n < 1000) {
     sim::ContactSample c;
     if (!randomContact(4, c)) continue;
@@ -567,11 +566,15 @@ TEST_F(Localize, APriorAddsNoFarFixOfAPushOnLink4) {
       for (int i = 0; i < 5; ++i) fix = loc.update(data, r, st, m < 2 ? &priors[m] : nullptr, 0.05);
       located[m] += fix.valid();
       far[m] += fix.valid() && (fix.point - c.point).norm() > 0.04;
+      // what fused would use (within the gate of the camera's point) although far from the push
+      used_far[m] += fix.valid() && (fix.point - c.point).norm() > 0.04 && (fix.point - x).norm() <= 0.05;
     }
   }
-  std::printf("link 4 with a prior: %d of %d located with it on link 5 (%d > 4 cm off), %d on link 4 (%d), %d without (%d)\n",
-              located[0], n, far[0], located[1], far[1], located[2], far[2]);
+  std::printf("link 4 with a prior: %d of %d located with it on link 5 (%d > 4 cm off, %d of them in the gate), %d on link 4 "
+              "(%d), %d without (%d, %d)\n",
+              located[0], n, far[0], used_far[0], located[1], far[1], located[2], far[2], used_far[2]);
   EXPECT_LE(far[0], far[2]);
+  EXPECT_LE(used_far[0], used_far[2]);
   EXPECT_EQ(located[1], located[2]);  // a prior below min_link is ignored
   EXPECT_LE(located[2], 0.015 * n);
 }

@@ -304,7 +304,7 @@ class Pipeline {
   ContactMean fixes_;  ///< the current touch's fixes (the camera's, or the localizer's): the contact used
   double last_fix_age_ = std::numeric_limits<double>::infinity();  ///< previous cycle's contact_age
   bool has_hold_ = false;
-  ContactPoint camera_fix_;       ///< fused: the latest camera fix
+  ContactPoint camera_fix_;       ///< fused: the camera's point (the mean of the touch's fixes; the latest with contact_fixes 0)
   ContactMean camera_fixes_;      ///< fused: the touch's camera fixes, whose mean is the prior and the gate
   double camera_fix_age_ = 0.0;   ///< [s] its age (Measurements::contact_age, counted on without one)
   double last_camera_age_ = std::numeric_limits<double>::infinity();  ///< fused: previous cycle's contact_age

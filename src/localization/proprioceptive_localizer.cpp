@@ -422,6 +422,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   }
   auto noPush = [&]() -> const ProprioceptiveFix& {
     fix_.status = LocalizationStatus::kNoForce;
+    fix_.best_fit = 0.0;
     fix_.evaluated = evaluated_;
     state.agreeing = 0;
     state.tracking = false;
@@ -488,17 +489,27 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     if (found && (best.x - x_prior).norm() <= prior_reach) {
       use_prior = true;
     } else {
+      // the best push already refined inside the gate (a seed, the alternative), or the best
+      // grid point there, refined
+      Candidate c;
+      c.fit2 = kInf;
+      for (int j = 0; j < n_seeds; ++j) {
+        const Candidate& sj = seeds_[static_cast<size_t>(j)];
+        if (sj.fit2 < c.fit2 && (sj.x - x_prior).norm() <= prior_reach) c = sj;
+      }
+      if (refined_alt.fit2 < c.fit2 && (refined_alt.x - x_prior).norm() <= prior_reach) c = refined_alt;
       const int g = bestGrid(nullptr, false, &x_prior, prior_reach, false);
       if (g >= 0) {
-        Candidate c = scored_[static_cast<size_t>(g)];
-        refine(data, c, prior_reach);
-        const double fit_p = std::sqrt(c.fit2), fit_b = found ? std::sqrt(best.fit2) : kInf;
-        if (std::isfinite(c.fit2) && (c.x - x_prior).norm() <= prior_reach && touchable(data, c) &&
-            (!found || (fit_p < fit_b + params_.ambiguity_gap && (fit_p <= tol || fit_b > tol)))) {
-          fix_.best_fit = std::min(fix_.best_fit, fit_p);
-          best = c;
-          use_prior = true;
-        }
+        Candidate cg = scored_[static_cast<size_t>(g)];
+        rejected_[static_cast<size_t>(g)] = 1;
+        refine(data, cg, prior_reach);
+        if (std::isfinite(cg.fit2) && (cg.x - x_prior).norm() <= prior_reach && cg.fit2 < c.fit2 && touchable(data, cg)) c = cg;
+      }
+      const double fit_p = std::sqrt(c.fit2), fit_b = found ? std::sqrt(best.fit2) : kInf;
+      if (std::isfinite(c.fit2) && (!found || (fit_p < fit_b + params_.ambiguity_gap && (fit_p <= tol || fit_b > tol)))) {
+        fix_.best_fit = std::min(fix_.best_fit, fit_p);
+        best = c;
+        use_prior = true;
       }
     }
   }
@@ -542,7 +553,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   if (use_prior) {  // (the camera rules them out unless its fix lies within prior_reach of them)
     bool near_upper = false;
     for (int k = 1; k <= std::min<int>(static_cast<int>(kUnderdeterminedLinks), model_.n()) && !near_upper; ++k)
-      near_upper = distanceToLink(data, k, x_prior) <= prior_reach;
+      near_upper = model_.linkGeometry(k).empty() || distanceToLink(data, k, x_prior) <= prior_reach;  // (no geometry: near)
     if (!near_upper) alt_low = kInf;
   }
   // A push on the links below min_link that have 4 or more equations (link 4 by default: 4

@@ -128,7 +128,7 @@ class ProprioceptiveLocalizer {
   /// One update. `data`: after computeDynamics at the current q (its placements and world
   /// joint Jacobians are read). r: the residual (size n) [N m]. No allocation, never throws.
   ///
-  /// `prior` (optional; localization.source fused: the latest camera fix): an independent
+  /// `prior` (optional; localization.source fused: the camera's point, the mean of its fixes): an independent
   /// estimate of where the push is, trusted to within `prior_reach` [m] (world). The best push
   /// within prior_reach of it is the fix unless a push elsewhere explains r better by
   /// ambiguity_gap. The alternatives farther than prior_reach from it (on any link, links 1-3
