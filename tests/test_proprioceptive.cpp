@@ -90,6 +90,18 @@ struct Localize : ::testing::Test {
   }
 };
 
+/// The Pipeline's inputs with the arm at rest at q (the robot's gravity g; tau_msr is the
+/// caller's), and `camera` as a valid camera fix.
+Measurements atRest(const Eigen::VectorXd& q, const Eigen::VectorXd& g, const ContactPoint& camera) {
+  Measurements meas;
+  meas.resize(7);
+  meas.q = q;
+  meas.g_robot = g;
+  meas.contact = camera;
+  meas.contact_valid = true;
+  return meas;
+}
+
 ProprioceptiveLocalizerParams tracking() {
   ProprioceptiveLocalizerParams p;
   p.tracking = true;
@@ -618,12 +630,7 @@ TEST_F(Localize, FusedEngagesWhereTheCameraResolvesAnAmbiguity) {
     PipelineParams p = PipelineParams::defaults(7);
     p.localization.source = source;
     Pipeline pipe(model, p, 1e-3);
-    Measurements meas;
-    meas.resize(7);
-    meas.q = q;
-    meas.g_robot = data.g;
-    meas.contact = camera;
-    meas.contact_valid = true;
+    Measurements meas = atRest(q, data.g, camera);
     ControlReference ref;
     int engaged = 0;
     max_error = 0.0;
@@ -746,18 +753,13 @@ TEST(LocalizePipeline, FusedKeepsAnEngagedContactWhileTheCameraSeesIt) {
     PipelineParams p = PipelineParams::defaults(7);
     p.localization.source = source;
     Pipeline pipe(model, p, 1e-3);
-    Measurements meas;
-    meas.resize(7);
-    meas.q = q;
-    meas.g_robot = d.g;
-    meas.contact = truth;
-    meas.contact_valid = true;
+    Measurements meas = atRest(q, d.g, truth);
     ControlReference ref;
     Result res;
     for (int k = 0; k < 5500; ++k) {
       const bool biased = k >= 1500;
       meas.contact_valid = !biased || camera_stays;
-      meas.tau_msr = d.g - (k < 300 ? Eigen::VectorXd::Zero(7) : Eigen::VectorXd(push + (biased ? bias : 0.0 * bias)));
+      meas.tau_msr = d.g - (k < 300 ? Eigen::VectorXd::Zero(7) : biased ? Eigen::VectorXd(push + bias) : push);
       const PipelineOutput& out = pipe.update(meas, ref);
       if (biased && k >= 1600) {
         ++res.biased;

@@ -507,8 +507,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
       }
       const double fit_p = std::sqrt(c.fit2), fit_b = found ? std::sqrt(best.fit2) : kInf;
       if (std::isfinite(c.fit2) && (!found || (fit_p < fit_b + params_.ambiguity_gap && (fit_p <= tol || fit_b > tol)))) {
-        fix_.best_fit = std::min(fix_.best_fit, fit_p);
-        best = c;
+        best = c;  // (best_fit takes it below)
         use_prior = true;
       }
     }
