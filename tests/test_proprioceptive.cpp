@@ -10,7 +10,10 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <functional>
 #include <iostream>
+#include <limits>
 #include <random>
 
 using namespace hfvc;
@@ -87,6 +90,43 @@ struct Localize : ::testing::Test {
     for (int j = 0; j < 7; ++j) r[j] += noise(rng);
     truth = oMk.act(m.c.contact.p_link);
     return r;
+  }
+  /// At rest (q; computeDynamics at q done), exact torques r of a link-5 push c (8-30 N) that the
+  /// residual alone leaves ambiguous, but with the prior `good` (1.5 cm off c's point) a valid
+  /// fix within 5 mm of it, and with the prior w (a contact on link 6 or 7, 15 cm or more away,
+  /// where no push explains r) no fix within the 5 cm gate of w. The first such draw.
+  struct AmbiguousPush {
+    Eigen::VectorXd q, r;
+    sim::ContactSample c, w;
+    ContactPoint good;
+  };
+  bool ambiguousLink5Push(AmbiguousPush& a) {
+    ProprioceptiveLocalizer loc(model, {});
+    constexpr double kGate = 0.05;
+    std::uniform_int_distribution<int> other_link(6, 7);
+    std::normal_distribution<double> unit(0.0, 1.0);
+    for (int tries = 0; tries < 2000; ++tries) {
+      a.q = randomQ();
+      computeDynamics(model, data, a.q, Eigen::VectorXd::Zero(7));
+      if (!sim::sampleContact(model, data, 5, {}, rng, a.c) || a.c.force.norm() < 8.0 ||
+          !sim::sampleContact(model, data, other_link(rng), {}, rng, a.w) || (a.w.point - a.c.point).norm() < 0.15)
+        continue;
+      a.r = torque(a.c);
+      const Eigen::Vector3d dir = Eigen::Vector3d(unit(rng), unit(rng), unit(rng)).normalized();
+      a.good = {5, data.pin.oMi[5].actInv(Eigen::Vector3d(a.c.point + 0.015 * dir))};
+      ProprioceptiveFix alone, with_good, with_wrong;
+      ProprioceptiveLocalizerState s0, s1, s2;
+      for (int i = 0; i < 5; ++i) {
+        alone = loc.update(data, a.r, s0);
+        with_good = loc.update(data, a.r, s1, &a.good, kGate);
+        with_wrong = loc.update(data, a.r, s2, &a.w.contact, kGate);
+      }
+      const Eigen::Vector3d x_wrong = data.pin.oMi[static_cast<size_t>(a.w.contact.link)].act(a.w.contact.p_link);
+      if (alone.status == LocalizationStatus::kAmbiguous && with_good.valid() && (with_good.point - a.c.point).norm() < 0.005 &&
+          !(with_wrong.valid() && (with_wrong.point - x_wrong).norm() <= kGate))
+        return true;
+    }
+    return false;
   }
 };
 
@@ -596,36 +636,11 @@ TEST_F(Localize, APriorAddsNoFarFixOfAPushOnLink4) {
 // fused, with the camera's fix 1.5 cm off the true point, it engages there; fused, with the
 // camera's fix on another link 15 cm or more away where no push explains r, it never engages.
 TEST_F(Localize, FusedEngagesWhereTheCameraResolvesAnAmbiguity) {
-  ProprioceptiveLocalizer loc(model, {});
-  constexpr double kGate = 0.05;
-  std::uniform_int_distribution<int> other_link(6, 7);
-  std::normal_distribution<double> unit(0.0, 1.0);
-  sim::ContactSample c, w;
-  Eigen::VectorXd q, r;
-  ContactPoint good;
-  bool found = false;
-  for (int tries = 0; tries < 2000 && !found; ++tries) {
-    q = randomQ();
-    computeDynamics(model, data, q, Eigen::VectorXd::Zero(7));
-    if (!sim::sampleContact(model, data, 5, {}, rng, c) || c.force.norm() < 8.0 ||
-        !sim::sampleContact(model, data, other_link(rng), {}, rng, w) || (w.point - c.point).norm() < 0.15)
-      continue;
-    r = torque(c);
-    const Eigen::Vector3d dir = Eigen::Vector3d(unit(rng), unit(rng), unit(rng)).normalized();
-    const Eigen::Vector3d x_good = c.point + 0.015 * dir;
-    good = {5, data.pin.oMi[5].actInv(x_good)};
-    ProprioceptiveFix alone, with_good, with_wrong;
-    ProprioceptiveLocalizerState s0, s1, s2;
-    for (int i = 0; i < 5; ++i) {
-      alone = loc.update(data, r, s0);
-      with_good = loc.update(data, r, s1, &good, kGate);
-      with_wrong = loc.update(data, r, s2, &w.contact, kGate);
-    }
-    const Eigen::Vector3d x_wrong = data.pin.oMi[static_cast<size_t>(w.contact.link)].act(w.contact.p_link);
-    found = alone.status == LocalizationStatus::kAmbiguous && with_good.valid() && (with_good.point - c.point).norm() < 0.005 &&
-            !(with_wrong.valid() && (with_wrong.point - x_wrong).norm() <= kGate);
-  }
-  ASSERT_TRUE(found);
+  AmbiguousPush a;
+  ASSERT_TRUE(ambiguousLink5Push(a));
+  const Eigen::VectorXd &q = a.q, &r = a.r;
+  const sim::ContactSample &c = a.c, &w = a.w;
+  const ContactPoint& good = a.good;
   auto run = [&](ContactSource source, const ContactPoint& camera, double& max_error) {
     PipelineParams p = PipelineParams::defaults(7);
     p.localization.source = source;
@@ -648,6 +663,190 @@ TEST_F(Localize, FusedEngagesWhereTheCameraResolvesAnAmbiguity) {
   EXPECT_GT(run(ContactSource::kFused, good, e_good), 100);
   EXPECT_LT(e_good, 0.01);  // the localizer's point, not the camera's 1.5 cm error
   EXPECT_EQ(run(ContactSource::kFused, w.contact, e_wrong), 0);
+}
+
+// A fused Pipeline at rest at q with exact torques: g - tau_ext(k) measured in cycle k, and a
+// camera at 30 Hz (a frame every 33 cycles; frame(i, fix) gives frame i's fix, false: nothing
+// seen, as until the next frame). What the supervisor did, and the contact point's largest error
+// from `truth` (world) while engaged.
+struct FusedRun {
+  int engaged = 0, first_engaged = -1, first_near = -1, stop_at = -1;  ///< first_near: engaged within 1 cm of truth
+  StopReason stop = StopReason::kNone;
+  double max_error = 0.0;
+};
+FusedRun runFused(const RobotModel& model, const PipelineParams& p, const Eigen::VectorXd& q, const Eigen::VectorXd& g,
+                  int cycles, const std::function<const Eigen::VectorXd&(int)>& tau_ext,
+                  const std::function<bool(int, ContactPoint&)>& frame, const Eigen::Vector3d& truth) {
+  Pipeline pipe(model, p, 1e-3);
+  Measurements meas = atRest(q, g, ContactPoint{});
+  meas.contact_valid = false;
+  ControlReference ref;
+  FusedRun res;
+  for (int k = 0; k < cycles; ++k) {
+    if (k % 33 == 0) {
+      meas.contact_valid = frame(k / 33, meas.contact);
+      meas.contact_age = 0.0;
+    } else {
+      meas.contact_age += 1e-3;
+    }
+    meas.tau_msr = g - tau_ext(k);
+    const PipelineOutput& out = pipe.update(meas, ref);
+    if (out.mode_changed && out.mode == Mode::kStopping && res.stop == StopReason::kNone) {
+      res.stop = out.stop_reason;
+      res.stop_at = k;
+    }
+    if (out.mode != Mode::kEngaged) continue;
+    if (res.first_engaged < 0) res.first_engaged = k;
+    if (res.first_near < 0 && (out.x_c - truth).norm() < 0.01) res.first_near = k;
+    ++res.engaged;
+    res.max_error = std::max(res.max_error, (out.x_c - truth).norm());
+  }
+  return res;
+}
+
+PipelineParams fusedParams() {
+  PipelineParams p = PipelineParams::defaults(7);
+  p.localization.source = ContactSource::kFused;
+  return p;
+}
+
+// The prior is the mean of the touch's camera fixes, not the latest one (docs/method.md#fused).
+// The ambiguous link-5 push above, from 0.3 s on; the camera's fixes alternate 8 cm to either side
+// of `good` (each 6.5-9.5 cm from the push, outside the 5 cm gate; their mean within 1.5 cm +
+// 8 cm / (the fixes so far) of it). With the mean as the prior the arm engages at the push; with
+// the latest fix as the prior (contact_fixes 0) the localizer's point at the push is never inside
+// the gate, and the arm never engages within 4 cm of it.
+TEST_F(Localize, FusedUsesTheMeanOfTheCameraFixesAsItsPrior) {
+  AmbiguousPush a;
+  ASSERT_TRUE(ambiguousLink5Push(a));
+  const Eigen::Vector3d side = Eigen::Vector3d(0.3, -0.5, 0.8).normalized();  // link frame
+  auto frame = [&](int i, ContactPoint& fix) {
+    fix = {5, a.good.p_link + (i % 2 ? -0.08 : 0.08) * side};
+    return true;
+  };
+  const Eigen::VectorXd none = Eigen::VectorXd::Zero(7);
+  auto push = [&](int k) -> const Eigen::VectorXd& { return k < 300 ? none : a.r; };
+  const FusedRun mean = runFused(model, fusedParams(), a.q, data.g, 1500, push, frame, a.c.point);
+  EXPECT_GT(mean.engaged, 100);
+  EXPECT_LT(mean.max_error, 0.01);  // the localizer's point, not the camera's
+  PipelineParams latest_p = fusedParams();
+  latest_p.contact_fixes = 0;
+  const FusedRun latest = runFused(model, latest_p, a.q, data.g, 1500, push, frame, a.c.point);
+  std::printf("camera fixes 8 cm to either side: engaged %d cycles with their mean as prior (first at %d ms, max error "
+              "%.1f mm), %d with the latest fix\n",
+              mean.engaged, mean.first_engaged, 1e3 * mean.max_error, latest.engaged);
+  EXPECT_TRUE(latest.engaged == 0 || latest.max_error > 0.04);
+}
+
+// A camera gap longer than contact_gap while not engaged starts a new camera mean. The camera
+// first sees a point of link 5's surface 15-20 cm from `good` (no push), then, after a gap of 0.33 s
+// (contact_gap 0.2 s), `good`, from its frame at 0.627 s on, when the ambiguous push begins. The
+// new mean is `good` from its first fix on, so the arm engages in the same cycle as with a camera
+// that saw `good` from the start. Without the gap (the camera saw the far point up to 0.594 s: 19
+// fixes) the touch's mean lies d x 19 / (19 + n) from `good` after n fixes of it (d: the far
+// point's distance, 15-20 cm); the localizer's point at the push (1.5 cm from `good`) lies within
+// the 5 cm gate of that mean only once it is within 6.5 cm of `good`, after n >= 25 fixes (0.8 s):
+// no engagement at the push before then.
+TEST_F(Localize, FusedStartsANewCameraMeanAfterAGap) {
+  AmbiguousPush a;
+  ASSERT_TRUE(ambiguousLink5Push(a));
+  // the far point: the surface point of link 5 (of the localizer's grid) nearest to 15 cm from `good`, not nearer
+  const ProprioceptiveLocalizer loc(model, {});
+  ContactPoint far{5, Eigen::Vector3d::Zero()};
+  double d_far = std::numeric_limits<double>::infinity();
+  for (const auto& g : loc.grid()) {
+    if (g.link != 5) continue;
+    Eigen::Vector3d p, n;
+    loc.surface(g, p, n);
+    const double d = (p - a.good.p_link).norm();
+    if (d >= 0.15 && d < d_far) d_far = d, far.p_link = p;
+  }
+  ASSERT_LT(d_far, 0.2);
+  constexpr int kPush = 627;  // frame 19
+  // fixes of `good` needed before the mean of the 19 far ones and them lies within 6.5 cm of it
+  const int n_min = static_cast<int>(std::ceil(19.0 * d_far / 0.065 - 19.0));
+  const Eigen::VectorXd none = Eigen::VectorXd::Zero(7);
+  auto push = [&](int k) -> const Eigen::VectorXd& { return k < kPush ? none : a.r; };
+  auto run = [&](int far_until, int gap_until) {
+    auto frame = [=, &a, &far](int i, ContactPoint& fix) {
+      const int k = 33 * i;
+      fix = k < far_until ? far : a.good;
+      return !(k >= far_until && k < gap_until);
+    };
+    return runFused(model, fusedParams(), a.q, data.g, 2500, push, frame, a.c.point);
+  };
+  const FusedRun fresh = run(0, 0), with_gap = run(300, kPush), without_gap = run(kPush, kPush);
+  std::printf("engaged %d ms after the push with the camera at it from the start; %d ms after a gap; without one %d ms "
+              "(%d ms within 1 cm of it, max error %.1f cm)\n",
+              fresh.first_engaged - kPush, with_gap.first_engaged - kPush, without_gap.first_engaged - kPush,
+              without_gap.first_near - kPush, 1e2 * without_gap.max_error);
+  ASSERT_GE(fresh.first_engaged, kPush);
+  EXPECT_EQ(with_gap.first_engaged, fresh.first_engaged);
+  EXPECT_LT(with_gap.max_error, 0.01);
+  EXPECT_TRUE(without_gap.first_near < 0 || without_gap.first_near >= kPush + 33 * (n_min - 1));
+}
+
+// Not engaged, the camera's point counts only while its latest fix is at most camera_timeout (2 s)
+// old, the oldest the camera alone could engage on. The camera sees `good` for 0.3 s and then
+// nothing; the ambiguous push begins 1 s after its last fix (the arm engages) or 2.1 s after it
+// (the prior has expired, and the residual alone never engages on this push).
+TEST_F(Localize, FusedIgnoresACameraPointOlderThanCameraTimeout) {
+  AmbiguousPush a;
+  ASSERT_TRUE(ambiguousLink5Push(a));
+  auto frame = [&](int i, ContactPoint& fix) {
+    fix = a.good;
+    return 33 * i < 300;
+  };
+  const Eigen::VectorXd none = Eigen::VectorXd::Zero(7);
+  const int last_fix = 297;  // the cycle of the camera's last frame
+  auto after = [&](int start) {
+    auto push = [&, start](int k) -> const Eigen::VectorXd& { return k < start ? none : a.r; };
+    return runFused(model, fusedParams(), a.q, data.g, start + 1000, push, frame, a.c.point);
+  };
+  const FusedRun fresh = after(last_fix + 1000), stale = after(last_fix + 2100);
+  EXPECT_GT(fresh.engaged, 100);
+  EXPECT_LT(fresh.max_error, 0.01);
+  EXPECT_EQ(stale.engaged, 0);
+}
+
+// Fused, engaged on link 7 while the camera sees the push there; then the push jumps to a point
+// on link 6 at least 10 cm away (a second hand took over), which the localizer places (a valid fix
+// outside the gate, so not used) while the camera still reports link 7. The contact-jump check
+// sees that fix and stops the arm within 0.2 s; without it the contact in use would stay at the
+// camera's point.
+TEST(LocalizePipeline, FusedStopsOnAValidFixFarFromTheContactInUse) {
+  const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
+  RobotData d(model);
+  const Eigen::VectorXd q = (Eigen::VectorXd(7) << 0.0, -0.2, 0.0, 1.8, 0.0, -0.6, 0.0).finished();
+  computeDynamics(model, d, q, Eigen::VectorXd::Zero(7));
+  auto push = [&](const ContactPoint& c, const Eigen::Vector3d& n_link) {
+    computeContactKinematics(model, d, c);
+    return Eigen::VectorXd(d.J_c.transpose() * (-15.0 * (d.pin.oMi[static_cast<size_t>(c.link)].rotation() * n_link)));
+  };
+  const ContactPoint on7{7, Eigen::Vector3d(0.045, 0.0, 0.025)}, on6{6, Eigen::Vector3d(0.0, -0.065, 0.04)};
+  const Eigen::VectorXd first = push(on7, Eigen::Vector3d(1, 0, 0)), second = push(on6, Eigen::Vector3d(0, -1, 0));
+  const Eigen::Vector3d x7 = d.pin.oMi[7].act(on7.p_link), x6 = d.pin.oMi[6].act(on6.p_link);
+  ASSERT_GT((x7 - x6).norm(), 0.1);
+  {  // the precondition: the localizer places the second push, with the camera's point as the prior
+    ProprioceptiveLocalizer loc(model, {});
+    ProprioceptiveLocalizerState st;
+    ProprioceptiveFix fix;
+    for (int i = 0; i < 5; ++i) fix = loc.update(d, second, st, &on7, 0.05);
+    ASSERT_TRUE(fix.valid());
+    ASSERT_LT((fix.point - x6).norm(), 0.01);
+  }
+  const Eigen::VectorXd none = Eigen::VectorXd::Zero(7);
+  auto tau = [&](int k) -> const Eigen::VectorXd& { return k < 300 ? none : k < 1500 ? first : second; };
+  auto frame = [&](int, ContactPoint& fix) {
+    fix = on7;
+    return true;
+  };
+  const FusedRun run = runFused(model, fusedParams(), q, d.g, 2500, tau, frame, x7);
+  ASSERT_GE(run.first_engaged, 300);
+  ASSERT_LT(run.first_engaged, 1500);
+  EXPECT_EQ(run.stop, StopReason::kContactJump);
+  EXPECT_GE(run.stop_at, 1500);
+  EXPECT_LT(run.stop_at, 1700);
 }
 
 // In the Pipeline, without a camera, at rest with exact torques (tau_msr = g - J_c^T F): a light

@@ -133,6 +133,7 @@ std::vector<Column> columns(int n) {
   });
   add("loc_fit", [](const Sample& s) { return s.out.localization.fit; });
   add("loc_used", [](const Sample& s) { return s.out.localization_used ? 1.0 : 0.0; });
+  add("loc_from_prior", [](const Sample& s) { return s.out.localization.from_prior ? 1.0 : 0.0; });
   add("K_hat", [](const Sample& s) { return s.engaged() ? s.out.control.K_hat : kNaN; });
   add("k_f_scale", [](const Sample& s) { return s.engaged() ? s.out.control.k_f_scale : kNaN; });
   joints("q_true", [](const Sample& s, int i) { return s.tr.q[i]; });
