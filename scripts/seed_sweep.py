@@ -29,6 +29,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 from summarize import load_bounds  # noqa: E402
 
+FUSED = {"localization.source": "fused", "controller.observer.gravity_fit.load": "true",
+         "controller.observer.gravity_fit.scale": "true"}
+
 # (case name, scenario, extra --set) — the shipped realistic experiments (camera and camera-free)
 # and the stiff-hand row
 CASES = [
@@ -38,6 +41,10 @@ CASES = [
     ("exp1 stiff hand 5000 N/m", "exp1_link6_line", {"human.stiffness": 5000}),
     ("exp1_link6_line_proprio", "exp1_link6_line_proprio", {}),
     ("exp2_link7_circle_proprio", "exp2_link7_circle_proprio", {}),
+    # fused (the camera's point as the localizer's prior and gate), with the gravity fit it needs
+    # as the camera-free variant does (docs/method.md#fused)
+    ("exp1_link6_line_fused", "exp1_link6_line", FUSED),
+    ("exp2_link7_circle_fused", "exp2_link7_circle", FUSED),
 ]
 
 

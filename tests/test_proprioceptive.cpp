@@ -122,7 +122,7 @@ struct Localize : ::testing::Test {
         with_wrong = loc.update(data, a.r, s2, &a.w.contact, kGate);
       }
       const Eigen::Vector3d x_wrong = data.pin.oMi[static_cast<size_t>(a.w.contact.link)].act(a.w.contact.p_link);
-      if (alone.status == LocalizationStatus::kAmbiguous && with_good.valid() && (with_good.point - a.c.point).norm() < 0.005 &&
+      if ((alone.status == LocalizationStatus::kAmbiguous || alone.status == LocalizationStatus::kUnlocalizable) && with_good.valid() && (with_good.point - a.c.point).norm() < 0.005 &&
           !(with_wrong.valid() && (with_wrong.point - x_wrong).norm() <= kGate))
         return true;
     }
@@ -192,7 +192,7 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
 TEST_F(Localize, PushOnLinks1To3IsNeverLocated) {
   ProprioceptiveLocalizer loc(model, {});
   std::normal_distribution<double> noise(0.0, 0.02);
-  int n = 0, located = 0;
+  int n = 0, located = 0, unlocalizable = 0, other[7] = {0, 0, 0, 0, 0, 0, 0};
   for (int k = 1; k <= 3; ++k)
     for (int i = 0; i < 150;) {
       sim::ContactSample c;
@@ -202,10 +202,17 @@ TEST_F(Localize, PushOnLinks1To3IsNeverLocated) {
       for (int j = 0; j < 7; ++j) r[j] += noise(rng);
       const ProprioceptiveFix fix = locate(loc, r);
       located += fix.valid();
+      unlocalizable += fix.status == LocalizationStatus::kUnlocalizable;
+      ++other[static_cast<int>(fix.status)];
       if (fix.valid()) ADD_FAILURE() << "link " << k << ": taken for a push on link " << fix.contact.link;
     }
-  std::printf("links 1-3: %d of %d taken for a push on links 5-7\n", located, n);
+  std::printf("links 1-3: %d of %d taken for a push on links 5-7; refused as unlocalizable %d (no_force %d, unexplained %d, "
+              "ambiguous %d, confirming %d)\n",
+              located, n, unlocalizable, other[1], other[2], other[3], other[4]);
   EXPECT_EQ(located, 0);
+  // reported as what it is (measured 142 and 308 of 450): a push a link below min_link explains,
+  // or no push of min_force on the candidate links; never one of theirs, ambiguous or unexplained
+  EXPECT_EQ(unlocalizable + other[static_cast<int>(LocalizationStatus::kNoForce)], n);
 }
 
 // Link 4 (4 equations for 5 unknowns: a curve of solutions) is not a candidate with min_link 5,
@@ -223,7 +230,7 @@ TEST_F(Localize, PushOnLink4IsNotTakenForOneOnLinks5To7) {
   EXPECT_EQ(unsearched.lowerAlternatives(), 0);
   EXPECT_EQ(loc.candidates(), unsearched.candidates());
   std::normal_distribution<double> noise(0.0, 0.02);
-  int n = 0, located[2] = {0, 0};
+  int n = 0, located[2] = {0, 0}, unlocalizable = 0;
   while (n < 500) {
     sim::ContactSample c;
     if (!randomContact(4, c)) continue;
@@ -232,10 +239,12 @@ TEST_F(Localize, PushOnLink4IsNotTakenForOneOnLinks5To7) {
     for (int j = 0; j < 7; ++j) r[j] += noise(rng);
     const ProprioceptiveFix fix = locate(loc, r);
     located[0] += fix.valid();
+    unlocalizable += fix.status == LocalizationStatus::kUnlocalizable;
     if (fix.valid()) ADD_FAILURE() << "a link-4 push taken for one on link " << fix.contact.link;
     located[1] += locate(unsearched, r).valid();
   }
-  std::printf("link 4: %d of %d located, %d without the search of link 4\n", located[0], n, located[1]);
+  std::printf("link 4: %d of %d located (refused as unlocalizable %d), %d without the search of link 4\n", located[0], n,
+              unlocalizable, located[1]);
   EXPECT_EQ(located[0], 0);
   EXPECT_GT(located[1], 25);  // the case this guards against is real (measured 63)
 }
@@ -672,6 +681,7 @@ TEST_F(Localize, FusedEngagesWhereTheCameraResolvesAnAmbiguity) {
 struct FusedRun {
   int engaged = 0, first_engaged = -1, first_near = -1, stop_at = -1;  ///< first_near: engaged within 1 cm of truth
   StopReason stop = StopReason::kNone;
+  ProprioceptiveFix stop_fix;  ///< the localizer's answer in the cycle of the first stop
   double max_error = 0.0;
 };
 FusedRun runFused(const RobotModel& model, const PipelineParams& p, const Eigen::VectorXd& q, const Eigen::VectorXd& g,
@@ -694,6 +704,7 @@ FusedRun runFused(const RobotModel& model, const PipelineParams& p, const Eigen:
     if (out.mode_changed && out.mode == Mode::kStopping && res.stop == StopReason::kNone) {
       res.stop = out.stop_reason;
       res.stop_at = k;
+      res.stop_fix = out.localization;
     }
     if (out.mode != Mode::kEngaged) continue;
     if (res.first_engaged < 0) res.first_engaged = k;
@@ -714,8 +725,8 @@ PipelineParams fusedParams() {
 // The ambiguous link-5 push above, from 0.3 s on; the camera's fixes alternate 8 cm to either side
 // of `good` (each 6.5-9.5 cm from the push, outside the 5 cm gate; their mean within 1.5 cm +
 // 8 cm / (the fixes so far) of it). With the mean as the prior the arm engages at the push; with
-// the latest fix as the prior (contact_fixes 0) the localizer's point at the push is never inside
-// the gate, and the arm never engages within 4 cm of it.
+// the latest fix as the prior (contact_fixes 0) the localizer's point at the push (within 5 mm of
+// it) is never inside the gate, so the arm never engages there, and at this draw not at all.
 TEST_F(Localize, FusedUsesTheMeanOfTheCameraFixesAsItsPrior) {
   AmbiguousPush a;
   ASSERT_TRUE(ambiguousLink5Push(a));
@@ -735,7 +746,8 @@ TEST_F(Localize, FusedUsesTheMeanOfTheCameraFixesAsItsPrior) {
   std::printf("camera fixes 8 cm to either side: engaged %d cycles with their mean as prior (first at %d ms, max error "
               "%.1f mm), %d with the latest fix\n",
               mean.engaged, mean.first_engaged, 1e3 * mean.max_error, latest.engaged);
-  EXPECT_TRUE(latest.engaged == 0 || latest.max_error > 0.04);
+  EXPECT_LT(latest.first_near, 0);
+  EXPECT_EQ(latest.engaged, 0);
 }
 
 // A camera gap longer than contact_gap while not engaged starts a new camera mean. The camera
@@ -783,13 +795,15 @@ TEST_F(Localize, FusedStartsANewCameraMeanAfterAGap) {
   ASSERT_GE(fresh.first_engaged, kPush);
   EXPECT_EQ(with_gap.first_engaged, fresh.first_engaged);
   EXPECT_LT(with_gap.max_error, 0.01);
-  EXPECT_TRUE(without_gap.first_near < 0 || without_gap.first_near >= kPush + 33 * (n_min - 1));
+  EXPECT_GE(without_gap.first_engaged, kPush + 33 * (n_min - 1));  // not before, anywhere
+  EXPECT_EQ(without_gap.first_near, without_gap.first_engaged);       // and then at the push
 }
 
 // Not engaged, the camera's point counts only while its latest fix is at most camera_timeout (2 s)
 // old, the oldest the camera alone could engage on. The camera sees `good` for 0.3 s and then
-// nothing; the ambiguous push begins 1 s after its last fix (the arm engages) or 2.1 s after it
-// (the prior has expired, and the residual alone never engages on this push).
+// nothing; the ambiguous push begins 1.9 s after its last fix (the arm engages within 0.1 s,
+// before the prior expires, and engaged it is kept) or 2.1 s after it (the prior has expired, and
+// the residual alone never engages on this push).
 TEST_F(Localize, FusedIgnoresACameraPointOlderThanCameraTimeout) {
   AmbiguousPush a;
   ASSERT_TRUE(ambiguousLink5Push(a));
@@ -803,7 +817,8 @@ TEST_F(Localize, FusedIgnoresACameraPointOlderThanCameraTimeout) {
     auto push = [&, start](int k) -> const Eigen::VectorXd& { return k < start ? none : a.r; };
     return runFused(model, fusedParams(), a.q, data.g, start + 1000, push, frame, a.c.point);
   };
-  const FusedRun fresh = after(last_fix + 1000), stale = after(last_fix + 2100);
+  const FusedRun fresh = after(last_fix + 1900), stale = after(last_fix + 2100);
+  EXPECT_LT(fresh.first_engaged, last_fix + 2000);
   EXPECT_GT(fresh.engaged, 100);
   EXPECT_LT(fresh.max_error, 0.01);
   EXPECT_EQ(stale.engaged, 0);
@@ -812,8 +827,8 @@ TEST_F(Localize, FusedIgnoresACameraPointOlderThanCameraTimeout) {
 // Fused, engaged on link 7 while the camera sees the push there; then the push jumps to a point
 // on link 6 at least 10 cm away (a second hand took over), which the localizer places (a valid fix
 // outside the gate, so not used) while the camera still reports link 7. The contact-jump check
-// sees that fix and stops the arm within 0.2 s; without it the contact in use would stay at the
-// camera's point.
+// sees such a fix and stops the arm within 0.2 s. (With the check fed only the fixes used, tried
+// once on 2026-12-22, the arm stayed engaged on the camera's point to the end of the run.)
 TEST(LocalizePipeline, FusedStopsOnAValidFixFarFromTheContactInUse) {
   const RobotModel model = RobotModel::fromUrdf(test::lwr4Urdf());
   RobotData d(model);
@@ -847,6 +862,14 @@ TEST(LocalizePipeline, FusedStopsOnAValidFixFarFromTheContactInUse) {
   EXPECT_EQ(run.stop, StopReason::kContactJump);
   EXPECT_GE(run.stop_at, 1500);
   EXPECT_LT(run.stop_at, 1700);
+  // The fix that stopped it: valid, on link 6, outside the gate of the camera's point and at least
+  // max_contact_jump (6 cm) from the contact in use (both at x7). It is a fix of the residual in
+  // transition (it moves from the first push to the second with the observer's 20 ms time
+  // constant): measured 4.2 cm from x6, nearer to it than to x7.
+  EXPECT_TRUE(run.stop_fix.valid());
+  EXPECT_EQ(run.stop_fix.contact.link, 6);
+  EXPECT_GE((run.stop_fix.point - x7).norm(), 0.06);
+  EXPECT_LT((run.stop_fix.point - x6).norm(), (run.stop_fix.point - x7).norm());
 }
 
 // In the Pipeline, without a camera, at rest with exact torques (tau_msr = g - J_c^T F): a light
@@ -1017,7 +1040,7 @@ TEST_F(Localize, ABoundedSeedReachGivesFewerWrongFixesAndMoreRefusals) {
         for (const auto& ri : r) fix = loc[m].update(data, ri, st);
         valid[m] += fix.valid();
         wrong[m] += fix.valid() && (fix.contact.link != k || (fix.point - c.point).norm() > 0.04);
-        ambiguous[m] += fix.status == LocalizationStatus::kAmbiguous;
+        ambiguous[m] += fix.status == LocalizationStatus::kAmbiguous || fix.status == LocalizationStatus::kUnlocalizable;
       }
     }
     std::printf("link %d, %d pushes: valid %d unbounded, %d with seed_reach 0.04; wrong %d and %d; ambiguous %d and %d\n", k, n,

@@ -27,6 +27,7 @@ const char* localizationStatusName(LocalizationStatus s) {
     case LocalizationStatus::kAmbiguous: return "ambiguous";
     case LocalizationStatus::kConfirming: return "confirming";
     case LocalizationStatus::kInvalidInput: return "invalid_input";
+    case LocalizationStatus::kUnlocalizable: return "unlocalizable";
   }
   return "?";
 }
@@ -594,9 +595,11 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   const double gap = use_track ? -params_.ambiguity_gap : params_.ambiguity_gap;
   if (best.F.norm() < params_.min_force)
     fix_.status = LocalizationStatus::kNoForce;
-  else if (fix_.fit > tol)
-    fix_.status = LocalizationStatus::kUnexplained;
-  else if (alt_low - fix_.fit < params_.ambiguity_gap || alt - fix_.fit < gap)
+  else if (fix_.fit > tol)  // (unlocalizable if a push below min_link explains r: it may be there)
+    fix_.status = alt_low <= tol ? LocalizationStatus::kUnlocalizable : LocalizationStatus::kUnexplained;
+  else if (alt_low - fix_.fit < params_.ambiguity_gap)  // (reported first: the push may be where no point can be fixed)
+    fix_.status = LocalizationStatus::kUnlocalizable;
+  else if (alt - fix_.fit < gap)
     fix_.status = LocalizationStatus::kAmbiguous;
   else
     fix_.status = LocalizationStatus::kConfirming;

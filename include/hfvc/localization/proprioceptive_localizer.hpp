@@ -92,10 +92,11 @@ struct ProprioceptiveLocalizerParams {
 enum class LocalizationStatus {
   kValid = 0,
   kNoForce = 1,      ///< |F| < min_force at the best candidate, or no candidate pushes
-  kUnexplained = 2,  ///< no single push explains r (two contacts, a contact on an excluded link, ...)
-  kAmbiguous = 3,    ///< a distinct alternative explains r about as well
+  kUnexplained = 2,  ///< no single push explains r (two contacts, a contact on a link without geometry or outside the cone, ...)
+  kAmbiguous = 3,    ///< a distinct alternative on the candidate links explains r about as well
   kConfirming = 4,   ///< a good fix, not yet confirmed by confirm_updates updates
   kInvalidInput = 5, ///< r or the state not finite, or a wrong size
+  kUnlocalizable = 6, ///< a push on a link that cannot fix a point (links 1-3; link 4 with lower_alternatives) explains r about as well as the fix, or where no candidate does: it may be there
 };
 const char* localizationStatusName(LocalizationStatus s);
 
