@@ -132,8 +132,10 @@ rows:
   - name: two hands, links 6 and 4, no camera
     scenario: exp1_link6_line_proprio
     set: {human2.link: 4, human2.point: "[0.0, -0.07, 0.1]", human2.direction: "[0.05, 1.0, -0.05]"}
-    # one push on link 5 explains both (link 5 has no equation to spare): the arm engages on it,
-    # and stops on contact_jump when the extra push at 7.5 s moves the explanation (docs/safety.md#contact-jump)
+    # one push on link 5 explains both (link 5 has no equation to spare): the arm engages on it;
+    # it stops first on camera_timeout when those fixes turn ambiguous, engages again, and stops
+    # on contact_jump or camera_timeout when the extra push at 7.5 s moves the explanation
+    # (docs/method.md#proprioceptive-limits, docs/safety.md#contact-jump)
     short: true
   - name: two hands, links 6 and 7, no camera
     scenario: exp1_link6_line_proprio
