@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
-"""Acceptance over many seeds: each shipped realistic experiment, and the stiff-hand row, over
-N seed triples, every run held to the realistic bounds of experiments/acceptance.yaml.
+"""Acceptance over many seeds: each shipped realistic experiment, the stiff-hand row, and
+experiments 1 and 2 with localization.source fused, over N seed triples, every run held to the
+realistic bounds of experiments/acceptance.yaml.
 
 usage: seed_sweep.py [--seeds N] [--workers W] [--json PATH] [--set KEY=VALUE ...]
 
@@ -14,7 +15,8 @@ convention of the issue that found the seed sensitivity. Each run is the library
 through the Python bindings. Prints, per case and bounded metric: the default-seed value, the
 median, the worst over the seeds, and how many seeds pass; then "P passed, F failed" over all
 (case, seed, metric) checks. Exit code 1 if any run leaves a bound. Replay one run with
-  hfvc run experiments/CASE.yaml --out DIR --set camera.seed=S --set plant.seed=S+10 --set human.seed=S+20
+  hfvc run experiments/SCENARIO.yaml --out DIR [the case's --set ...] --set camera.seed=S --set plant.seed=S+10 --set human.seed=S+20
+(each failing run's line prints its command).
 """
 import argparse
 import json
@@ -41,8 +43,8 @@ CASES = [
     ("exp1 stiff hand 5000 N/m", "exp1_link6_line", {"human.stiffness": 5000}),
     ("exp1_link6_line_proprio", "exp1_link6_line_proprio", {}),
     ("exp2_link7_circle_proprio", "exp2_link7_circle_proprio", {}),
-    # fused (the camera's point as the localizer's prior and gate), with the gravity fit it needs
-    # as the camera-free variant does (docs/method.md#fused)
+    # fused (the camera's point as the localizer's prior and gate), with the gravity fit it needs,
+    # as exp2_link7_circle_proprio has (docs/method.md#fused)
     ("exp1_link6_line_fused", "exp1_link6_line", FUSED),
     ("exp2_link7_circle_fused", "exp2_link7_circle", FUSED),
 ]

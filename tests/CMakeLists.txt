@@ -56,8 +56,8 @@ add_test(NAME fault_matrix_short
                  ${CMAKE_BINARY_DIR}/fault_matrix_short --short)
 set_tests_properties(fault_matrix_short PROPERTIES TIMEOUT 600)
 
-# The acceptance bounds over 20 seed triples: every shipped realistic experiment and the stiff
-# hand (scripts/seed_sweep.py; the main job prints the same table).
+# The acceptance bounds over 20 seed triples: every shipped realistic experiment, the stiff
+# hand, and experiments 1 and 2 with fused (scripts/seed_sweep.py; the main job prints the same table).
 add_test(NAME seed_robustness
          COMMAND ${HFVC_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/seed_sweep.py --seeds 20 --workers 2)
 set_tests_properties(seed_robustness PROPERTIES TIMEOUT 900)

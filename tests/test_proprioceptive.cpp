@@ -122,7 +122,11 @@ struct Localize : ::testing::Test {
         with_wrong = loc.update(data, a.r, s2, &a.w.contact, kGate);
       }
       const Eigen::Vector3d x_wrong = data.pin.oMi[static_cast<size_t>(a.w.contact.link)].act(a.w.contact.p_link);
-      if ((alone.status == LocalizationStatus::kAmbiguous || alone.status == LocalizationStatus::kUnlocalizable) && with_good.valid() && (with_good.point - a.c.point).norm() < 0.005 &&
+      // (refused for an alternative, as kAmbiguous was before kUnlocalizable split it: the fit within the tolerance)
+      const bool alternative = alone.status == LocalizationStatus::kAmbiguous ||
+                               (alone.status == LocalizationStatus::kUnlocalizable &&
+                                alone.fit <= loc.params().fit_tolerance + loc.params().fit_ratio * alone.residual_norm);
+      if (alternative && with_good.valid() && (with_good.point - a.c.point).norm() < 0.005 &&
           !(with_wrong.valid() && (with_wrong.point - x_wrong).norm() <= kGate))
         return true;
     }
@@ -158,7 +162,7 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
   ProprioceptiveLocalizer loc(model, {});
   for (int k = 5; k <= 7; ++k) {
     std::vector<double> err;
-    int correct = 0, valid = 0, n = 0, status[6] = {0, 0, 0, 0, 0, 0};
+    int correct = 0, valid = 0, n = 0, status[7] = {0, 0, 0, 0, 0, 0, 0};  // (one per LocalizationStatus)
     while (n < 200) {
       sim::ContactSample c;
       if (!randomContact(k, c)) continue;
@@ -171,12 +175,15 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
       err.push_back((fix.point - c.point).norm());
     }
     ASSERT_GT(valid, 0);
-    std::printf("link %d: valid %d/200, correct link %d, median %.2f mm, p95 %.2f mm; no_force %d unexplained %d ambiguous %d\n",
-                k, valid, correct, 1e3 * percentile(err, 0.5), 1e3 * percentile(err, 0.95), status[1], status[2], status[3]);
+    std::printf("link %d: valid %d/200, correct link %d, median %.2f mm, p95 %.2f mm; no_force %d unexplained %d ambiguous %d "
+                "unlocalizable %d\n",
+                k, valid, correct, 1e3 * percentile(err, 0.5), 1e3 * percentile(err, 0.95), status[1], status[2], status[3],
+                status[6]);
     // exact torques: the true point explains r exactly, so a fix is the truth to the refinement's
     // tolerance (0.5 mm), on the right link; links 6-7 fix >= 90 % (measured 93 and 94 %), link
-    // 5 (no spare equation) is refused more often as ambiguous: measured 49.5 %, 84 % without
-    // the link-4 alternative (lower_alternatives; PushOnLink4IsNotTakenForOneOnLinks5To7)
+    // 5 (no spare equation) is refused more often, as ambiguous or, a push on link 4 explaining
+    // r as well, unlocalizable: measured 49.5 % valid, 84 % without the link-4 alternative
+    // (lower_alternatives; PushOnLink4IsNotTakenForOneOnLinks5To7)
     EXPECT_GE(correct, 0.99 * valid);
     EXPECT_LT(percentile(err, 0.5), 1e-3);
     EXPECT_LT(percentile(err, 0.95), 5e-3);
@@ -680,6 +687,7 @@ TEST_F(Localize, FusedEngagesWhereTheCameraResolvesAnAmbiguity) {
 // from `truth` (world) while engaged.
 struct FusedRun {
   int engaged = 0, first_engaged = -1, first_near = -1, stop_at = -1;  ///< first_near: engaged within 1 cm of truth
+  int last_used = -1;  ///< the last cycle whose localizer fix was used (inside the gate)
   StopReason stop = StopReason::kNone;
   ProprioceptiveFix stop_fix;  ///< the localizer's answer in the cycle of the first stop
   double max_error = 0.0;
@@ -701,6 +709,7 @@ FusedRun runFused(const RobotModel& model, const PipelineParams& p, const Eigen:
     }
     meas.tau_msr = g - tau_ext(k);
     const PipelineOutput& out = pipe.update(meas, ref);
+    if (out.localization_used) res.last_used = k;
     if (out.mode_changed && out.mode == Mode::kStopping && res.stop == StopReason::kNone) {
       res.stop = out.stop_reason;
       res.stop_at = k;
@@ -756,9 +765,10 @@ TEST_F(Localize, FusedUsesTheMeanOfTheCameraFixesAsItsPrior) {
 // new mean is `good` from its first fix on, so the arm engages in the same cycle as with a camera
 // that saw `good` from the start. Without the gap (the camera saw the far point up to 0.594 s: 19
 // fixes) the touch's mean lies d x 19 / (19 + n) from `good` after n fixes of it (d: the far
-// point's distance, 15-20 cm); the localizer's point at the push (1.5 cm from `good`) lies within
-// the 5 cm gate of that mean only once it is within 6.5 cm of `good`, after n >= 25 fixes (0.8 s):
-// no engagement at the push before then.
+// point's distance, 15-20 cm); a fix within 1 cm of the push (which is 1.5 cm from `good`) lies
+// within the 5 cm gate of that mean only once the mean is within 7.5 cm of `good`, after n >= 19
+// fixes (0.63 s): no engagement at the push before then. (That it engages nowhere else before
+// then either is measured, not derived.)
 TEST_F(Localize, FusedStartsANewCameraMeanAfterAGap) {
   AmbiguousPush a;
   ASSERT_TRUE(ambiguousLink5Push(a));
@@ -775,8 +785,8 @@ TEST_F(Localize, FusedStartsANewCameraMeanAfterAGap) {
   }
   ASSERT_LT(d_far, 0.2);
   constexpr int kPush = 627;  // frame 19
-  // fixes of `good` needed before the mean of the 19 far ones and them lies within 6.5 cm of it
-  const int n_min = static_cast<int>(std::ceil(19.0 * d_far / 0.065 - 19.0));
+  // fixes of `good` needed before the mean of the 19 far ones and them lies within 7.5 cm of it
+  const int n_min = static_cast<int>(std::ceil(19.0 * d_far / 0.075 - 19.0));
   const Eigen::VectorXd none = Eigen::VectorXd::Zero(7);
   auto push = [&](int k) -> const Eigen::VectorXd& { return k < kPush ? none : a.r; };
   auto run = [&](int far_until, int gap_until) {
@@ -795,7 +805,8 @@ TEST_F(Localize, FusedStartsANewCameraMeanAfterAGap) {
   ASSERT_GE(fresh.first_engaged, kPush);
   EXPECT_EQ(with_gap.first_engaged, fresh.first_engaged);
   EXPECT_LT(with_gap.max_error, 0.01);
-  EXPECT_GE(without_gap.first_engaged, kPush + 33 * (n_min - 1));  // not before, anywhere
+  EXPECT_GE(without_gap.first_near, kPush + 33 * (n_min - 1));     // not at the push before then
+  EXPECT_GE(without_gap.first_engaged, kPush + 33 * (n_min - 1));  // nor anywhere (measured)
   EXPECT_EQ(without_gap.first_near, without_gap.first_engaged);       // and then at the push
 }
 
@@ -819,6 +830,7 @@ TEST_F(Localize, FusedIgnoresACameraPointOlderThanCameraTimeout) {
   };
   const FusedRun fresh = after(last_fix + 1900), stale = after(last_fix + 2100);
   EXPECT_LT(fresh.first_engaged, last_fix + 2000);
+  EXPECT_GE(fresh.last_used, last_fix + 2500);  // engaged, the expired camera point still gates
   EXPECT_GT(fresh.engaged, 100);
   EXPECT_LT(fresh.max_error, 0.01);
   EXPECT_EQ(stale.engaged, 0);

@@ -74,7 +74,7 @@ struct ProprioceptiveLocalizerParams {
     v(&P::fit_tolerance, {"fit_tolerance", "N m", within(0, 1e4), "a fix must leave |r - J_c^T F| <= fit_tolerance + fit_ratio |r| (else: no single contact explains r)"});
     v(&P::fit_ratio, {"fit_ratio", "", within(0, 1), "the share of |r| a fix may leave unexplained, on top of fit_tolerance"});
     v(&P::ambiguity_distance, {"ambiguity_distance", "m", above(0, 10), "alternatives farther than this from the fix are distinct contacts"});
-    v(&P::ambiguity_gap, {"ambiguity_gap", "N m", within(0, 1e4), "the best distinct alternative must leave at least this much more unexplained (else: ambiguous, no fix)"});
+    v(&P::ambiguity_gap, {"ambiguity_gap", "N m", within(0, 1e4), "the best distinct alternative must leave at least this much more unexplained (else no fix: ambiguous, or unlocalizable when the alternative is a push on links 1-3 or on a searched link 4)"});
     v(&P::clearance, {"clearance", "m", within(0, 0.1), "a point inside or within this of another link's (or cylinder's) surface is not touchable"});
     v(&P::approach_length, {"approach_length", "m", within(0, 1), "the hand's approach, along -F from the point, must be free of the robot for this long"});
     v(&P::confirm_updates, {"confirm_updates", "", within(1, 100000), "a fix is valid after this many consecutive updates agree (same link, within confirm_distance)"});
@@ -82,7 +82,7 @@ struct ProprioceptiveLocalizerParams {
     v(&P::tracking, {"tracking", "", {}, "after a valid fix, refine from it in each update and keep it (valid at once) while it stays within confirm_distance of where the track began and no candidate explains r better by ambiguity_gap: a near-ambiguity that appears later is resolved by the previous fix; false (the default): every fix must be unambiguous and confirmed on its own. Off by default: it keeps a wrong first fix too (docs/method.md#tracking)"});
     v(&P::seed_reach, {"seed_reach", "m", within(0, 10), "the refinement of a grid point (the seeds, the fallback, the alternatives; not the track) stays within this distance of it; 0 (the default): unbounded. A bound finds alternatives that an unbounded descent runs past: fewer wrong fixes, more refusals (docs/method.md#seed-reach)"});
     v(&P::lower_alternatives, {"lower_alternatives", "", {}, "search the links below min_link that have 4 or more joints before them (link 4 with min_link 5) for a push that explains r as well as the fix: they cannot fix a point, but a push there must not be taken for one on the candidate links (measured: 63 of 500 random link-4 pushes were, without it); false: assume nobody touches them, which gives more fixes on link 5 (docs/method.md#lower-links)"});
-    v(&P::track_updates, {"track_updates", "", within(0, 100000), "a track survives this many consecutive updates without a valid fix (unexplained, ambiguous with links 1-3, moved off the tracked point) and resumes if the tracked point explains r again; a push below min_force ends it at once"});
+    v(&P::track_updates, {"track_updates", "", within(0, 100000), "a track survives this many consecutive updates without a valid fix (unexplained, ambiguous, unlocalizable, moved off the tracked point) and resumes if the tracked point explains r again; a push below min_force ends it at once"});
   }
   /// Throws ConfigError naming `at` + the key; min_link must be at most n.
   void validate(int n, const std::string& at = "proprioceptive.") const;
@@ -96,7 +96,7 @@ enum class LocalizationStatus {
   kAmbiguous = 3,    ///< a distinct alternative on the candidate links explains r about as well
   kConfirming = 4,   ///< a good fix, not yet confirmed by confirm_updates updates
   kInvalidInput = 5, ///< r or the state not finite, or a wrong size
-  kUnlocalizable = 6, ///< a push on a link that cannot fix a point (links 1-3; link 4 with lower_alternatives) explains r about as well as the fix, or where no candidate does: it may be there
+  kUnlocalizable = 6, ///< a push on a link that cannot fix a point (links 1-3; link 4 with lower_alternatives) explains r about as well as the fix, or (links 1-3) within the fit tolerance where no candidate does: it may be there
 };
 const char* localizationStatusName(LocalizationStatus s);
 
