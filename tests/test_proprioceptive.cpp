@@ -191,6 +191,64 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
   }
 }
 
+// The refinement's derivative of the fit residual e(s) = r - J_p^T F(p) along the two surface
+// coordinates is analytic (variable projection: F moves with p); here it is checked against
+// central differences of e, on both patches (side, caps) of every link 4-7, at random postures
+// and residuals (a push elsewhere plus noise, so e and F are not zero). Central differences err
+// by ~h^2 |e'''| plus rounding, which grows as 1/h (F = Q^-1 b is ill-conditioned on links 4-5):
+// measured worst |analytic - central| / (1 + |de|) 1.8e-6 at h = 10 um, 3.9e-5 at 1 um, 1.6e-4 at
+// 0.1 um, so the bound 1e-5 at 10 um; a term of the derivative left out (the force's own change,
+// dF) fails all 800 comparisons (checked: with dF = 0 the worst ratio is 9e2).
+TEST_F(Localize, TheRefinementsDerivativeMatchesFiniteDifferences) {
+  ProprioceptiveLocalizer loc(model, {});
+  std::uniform_int_distribution<size_t> pick(0, loc.grid().size() - 1);
+  std::uniform_int_distribution<int> link(4, 7);
+  std::uniform_real_distribution<double> jitter(-0.002, 0.002);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  constexpr double h = 1e-5;
+  Eigen::VectorXd e(7), ep(7), em(7);
+  Eigen::MatrixXd de(7, 2), dummy(7, 2);
+  int side = 0, caps = 0;
+  double worst = 0.0, largest = 0.0;
+  for (int trial = 0; trial < 400; ++trial) {
+    sim::ContactSample c;
+    if (!randomContact(link(rng), c)) continue;
+    Eigen::VectorXd r = torque(c);
+    for (int j = 0; j < 7; ++j) r[j] += noise(rng);
+    ProprioceptiveLocalizer::SurfacePoint s = loc.grid()[pick(rng)];
+    const LinkCylinder& cyl = model.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)];
+    s.u += s.patch == 0 ? jitter(rng) / cyl.radius : jitter(rng);
+    s.v += jitter(rng);
+    // (away from the rims, where surface() clamps)
+    if (s.patch == 0 ? std::abs(s.v) > 0.5 * cyl.length - 1e-4 : std::hypot(s.u, s.v) > cyl.radius - 1e-4) continue;
+    ASSERT_TRUE(loc.fitResidual(data, r, s, e, de));
+    ASSERT_TRUE(e.allFinite() && de.allFinite());
+    const double scale = s.patch == 0 ? cyl.radius : 1.0;  // the side's u is arc length R u
+    for (int d = 0; d < 2; ++d) {
+      ProprioceptiveLocalizer::SurfacePoint sp = s, sm = s;
+      (d == 0 ? sp.u : sp.v) += (d == 0 ? h / scale : h);
+      (d == 0 ? sm.u : sm.v) -= (d == 0 ? h / scale : h);
+      ASSERT_TRUE(loc.fitResidual(data, r, sp, ep, dummy));
+      ASSERT_TRUE(loc.fitResidual(data, r, sm, em, dummy));
+      const Eigen::VectorXd fd = (ep - em) / (2.0 * h);
+      const double err = (de.col(d) - fd).cwiseAbs().maxCoeff(), mag = fd.cwiseAbs().maxCoeff();
+      worst = std::max(worst, err / (1.0 + mag));
+      largest = std::max(largest, mag);
+      EXPECT_LE(err, 1e-5 * (1.0 + mag)) << "link " << s.link << " patch " << s.patch << " coordinate " << d;
+    }
+    ++(s.patch == 0 ? side : caps);
+  }
+  std::printf("derivative: %d side and %d cap points, worst |analytic - central| / (1 + |de|) %.2e, largest |de| %.1f N m/m\n",
+              side, caps, worst, largest);
+  EXPECT_GE(side, 100);
+  EXPECT_GE(caps, 20);
+  EXPECT_GT(largest, 1.0);  // (the derivative is not trivially zero)
+  // (and a wrong input is refused, not read)
+  ProprioceptiveLocalizer::SurfacePoint bad = loc.grid()[0];
+  bad.cylinder = 99;
+  EXPECT_FALSE(loc.fitResidual(data, Eigen::VectorXd::Zero(7), bad, e, de));
+}
+
 // Links 1-3 (k < 5 joints for 5 unknowns): a push there leaves joints 4-7 at zero torque, which
 // a link-5 push (no spare equation) or a link-6 push through the wrist centre can also give.
 // Before links 1-3 were an alternative (|r_4..7| is their fit), 40 of 450 (8.9 %) were taken for

@@ -129,6 +129,32 @@ void ProprioceptiveLocalizer::surface(const SurfacePoint& s, Eigen::Vector3d& p_
   n_link = c.pose_in_link.linear() * nrm;
 }
 
+void ProprioceptiveLocalizer::surfaceTangents(const SurfacePoint& s, Eigen::Vector3d& du_link,
+                                              Eigen::Vector3d& dv_link) const noexcept {
+  // the derivatives of surface()'s point along the refinement's two coordinates, in metres (the
+  // side's u as arc length R u); where surface() clamps, those of the clamped point, as a step
+  // outwards sees them
+  const LinkCylinder& c = model_.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)];
+  const double R = c.radius, half = 0.5 * c.length;
+  Eigen::Vector3d du, dv;
+  if (s.patch == 0) {
+    du << -std::sin(s.u), std::cos(s.u), 0.0;
+    dv << 0.0, 0.0, s.v >= half ? 0.0 : 1.0;
+  } else {
+    const double rho = std::hypot(s.u, s.v);
+    if (rho >= R && rho > 0.0) {  // on the rim: the projection onto the circle, R/rho (I - e e^T)
+      const double ex = s.u / rho, ey = s.v / rho, f = R / rho;
+      du << f * (1.0 - ex * ex), -f * ex * ey, 0.0;
+      dv << -f * ex * ey, f * (1.0 - ey * ey), 0.0;
+    } else {
+      du << 1.0, 0.0, 0.0;
+      dv << 0.0, 1.0, 0.0;
+    }
+  }
+  du_link = c.pose_in_link.linear() * du;
+  dv_link = c.pose_in_link.linear() * dv;
+}
+
 double ProprioceptiveLocalizer::distanceToLink(const RobotData& data, int k, const Eigen::Vector3d& x) const {
   const Eigen::Vector3d p = data.pin.oMi[static_cast<size_t>(k)].actInv(x);
   double d = kInf;
@@ -182,6 +208,43 @@ void ProprioceptiveLocalizer::score(const RobotData& data, Candidate& c) noexcep
   score(data, c, p_link, n_link);
 }
 
+namespace {
+
+// Q = G^T H G and b = G^T h at the world point x, G = [I; [x]x]:
+// Q = A + Bm P - P Bm^T - P C P with P = [x]x (P^T = -P), by cross products; b = h1 - P h2
+[[gnu::always_inline]] inline void normalEquations(const Eigen::Matrix<double, 6, 6>& H, const Eigen::Matrix<double, 6, 1>& h,
+                            const Eigen::Vector3d& x, Eigen::Matrix3d& Q, Eigen::Vector3d& b) noexcept {
+  Eigen::Matrix3d BP, PC;
+  for (int i = 0; i < 3; ++i) {
+    BP.row(i) = -x.cross(Eigen::Vector3d(H.block<1, 3>(i, 3).transpose())).transpose();  // Bm.row(i) P
+    PC.col(i) = x.cross(Eigen::Vector3d(H.block<3, 1>(3, 3 + i)));                       // P C.col(i)
+  }
+  Q = H.topLeftCorner<3, 3>() + BP + BP.transpose();
+  for (int i = 0; i < 3; ++i) Q.row(i) += x.cross(Eigen::Vector3d(PC.row(i).transpose())).transpose();  // - (P C) P
+  b = h.head<3>() - x.cross(Eigen::Vector3d(h.tail<3>()));
+}
+
+// The adjugate of Q + eps I (Q symmetric positive semi-definite; a rank-deficient Q, a link with
+// fewer than 3 joints before it, is regularized towards the minimum-norm force): its six
+// distinct entries a00 a01 a02 a11 a12 a22, and det (<= 0 or not finite: no solution);
+// (Q + eps I)^-1 = adj / det.
+struct Adjugate {
+  double a00, a01, a02, a11, a12, a22, det;
+  [[gnu::always_inline]] explicit Adjugate(const Eigen::Matrix3d& Q) noexcept {
+    const double eps = 1e-12 * (Q.trace() + 1.0);
+    const double q00 = Q(0, 0) + eps, q11 = Q(1, 1) + eps, q22 = Q(2, 2) + eps, q01 = Q(0, 1), q02 = Q(0, 2), q12 = Q(1, 2);
+    a00 = q11 * q22 - q12 * q12, a01 = q02 * q12 - q01 * q22, a02 = q01 * q12 - q02 * q11;
+    a11 = q00 * q22 - q02 * q02, a12 = q01 * q02 - q00 * q12, a22 = q00 * q11 - q01 * q01;
+    det = q00 * a00 + q01 * a01 + q02 * a02;
+  }
+  /// adj v (divide by det for (Q + eps I)^-1 v)
+  Eigen::Vector3d times(const Eigen::Vector3d& v) const noexcept {
+    return {a00 * v[0] + a01 * v[1] + a02 * v[2], a01 * v[0] + a11 * v[1] + a12 * v[2], a02 * v[0] + a12 * v[1] + a22 * v[2]};
+  }
+};
+
+}  // namespace
+
 void ProprioceptiveLocalizer::score(const RobotData& data, Candidate& c, const Eigen::Vector3d& p_link,
                                     const Eigen::Vector3d& n_link) noexcept {
   ++evaluated_;
@@ -189,35 +252,59 @@ void ProprioceptiveLocalizer::score(const RobotData& data, Candidate& c, const E
   c.x = T.act(p_link);
   c.n = T.rotation() * n_link;
   const size_t k = static_cast<size_t>(c.s.link - 1);
-  const Eigen::Matrix<double, 6, 6>& H = H_[k];
-  // Q = A + Bm P - P Bm^T - P C P with P = [x]x (P^T = -P), by cross products; b = h1 - P h2
-  const Eigen::Vector3d& x = c.x;
-  Eigen::Matrix3d BP, PC;
-  for (int i = 0; i < 3; ++i) {
-    BP.row(i) = -x.cross(Eigen::Vector3d(H.block<1, 3>(i, 3).transpose())).transpose();  // Bm.row(i) P
-    PC.col(i) = x.cross(Eigen::Vector3d(H.block<3, 1>(3, 3 + i)));                       // P C.col(i)
-  }
-  Eigen::Matrix3d Q = H.topLeftCorner<3, 3>() + BP + BP.transpose();
-  for (int i = 0; i < 3; ++i) Q.row(i) += x.cross(Eigen::Vector3d(PC.row(i).transpose())).transpose();  // - (P C) P
-  const Eigen::Vector3d b = h_[k].head<3>() - x.cross(Eigen::Vector3d(h_[k].tail<3>()));
-  // F = Q^-1 b by the adjugate (Q symmetric positive semi-definite); a rank-deficient Q (a link
-  // with fewer than 3 joints before it) is regularized towards the minimum-norm force
-  const double eps = 1e-12 * (Q.trace() + 1.0);
-  const double q00 = Q(0, 0) + eps, q11 = Q(1, 1) + eps, q22 = Q(2, 2) + eps, q01 = Q(0, 1), q02 = Q(0, 2), q12 = Q(1, 2);
-  const double a00 = q11 * q22 - q12 * q12, a01 = q02 * q12 - q01 * q22, a02 = q01 * q12 - q02 * q11;
-  const double a11 = q00 * q22 - q02 * q02, a12 = q01 * q02 - q00 * q12, a22 = q00 * q11 - q01 * q01;
-  const double det = q00 * a00 + q01 * a01 + q02 * a02;
-  if (!(det > 0.0)) {
+  Eigen::Matrix3d Q;
+  Eigen::Vector3d b;
+  normalEquations(H_[k], h_[k], c.x, Q, b);
+  const Adjugate adj(Q);
+  if (!(adj.det > 0.0)) {
     c.F.setZero();
     c.fit2 = kInf;
     return;
   }
-  c.F << a00 * b[0] + a01 * b[1] + a02 * b[2], a01 * b[0] + a11 * b[1] + a12 * b[2], a02 * b[0] + a12 * b[1] + a22 * b[2];
-  c.F /= det;
+  c.F = adj.times(b);
+  c.F /= adj.det;
   // fit^2 = |r|^2 - 2 F.b + F.Q F = |r|^2 - F.b at the minimum
   c.fit2 = std::max(rr_[k] - c.F.dot(b) + rest_[k], 0.0);
-  const double f = c.F.norm();
-  if (!(f > 0.0) || -c.F.dot(c.n) < f * cos_cone_ || !std::isfinite(c.fit2)) c.fit2 = kInf;
+  // a push: F within cone_angle (< pi/2) of the inward normal, -F.n >= |F| cos(cone_angle), squared
+  const double f2 = c.F.squaredNorm(), in = -c.F.dot(c.n);
+  if (!(f2 > 0.0) || !(in >= 0.0) || in * in < f2 * cos_cone_ * cos_cone_ || !std::isfinite(c.fit2)) c.fit2 = kInf;
+}
+
+// d e / d s for e(s) = r - J_p^T F(p), F(p) the least-squares force at the surface point p(s)
+// (variable projection: F moves with p). With w = G F, G = [I; [x]x], Q F = b:
+//   dF = Q^-1 (db - dQ F) = Q^-1 (dx x ((H w)_2 - h_2) - G^T H [0; dx x F]),
+//   dw = [dF; dx x F + x x dF],  de_j = -S_j . dw  (joints j before the link; 0 after it).
+void ProprioceptiveLocalizer::fitJacobian(const RobotData& data, const Candidate& c,
+                                          Eigen::Ref<Eigen::MatrixXd> Je) const noexcept {
+  Je.setZero();
+  const size_t k = static_cast<size_t>(c.s.link - 1);
+  const Eigen::Matrix<double, 6, 6>& H = H_[k];
+  Eigen::Matrix3d Q;
+  Eigen::Vector3d b;
+  normalEquations(H, h_[k], c.x, Q, b);
+  const Adjugate adj(Q);
+  if (!(adj.det > 0.0) || !std::isfinite(adj.det)) return;
+  const Eigen::Vector3d& x = c.x;
+  const Eigen::Vector3d& F = c.F;
+  Eigen::Matrix<double, 6, 1> w;
+  w << F, x.cross(F);
+  const Eigen::Matrix<double, 6, 1> Hw = H * w;
+  const Eigen::Vector3d g2 = Hw.tail<3>() - h_[k].tail<3>();
+  Eigen::Vector3d t_link[2];
+  surfaceTangents(c.s, t_link[0], t_link[1]);
+  const auto& R = data.pin.oMi[static_cast<size_t>(c.s.link)].rotation();
+  for (int d = 0; d < 2; ++d) {
+    const Eigen::Vector3d dx = R * t_link[d];
+    const Eigen::Vector3d t = dx.cross(F);
+    const Eigen::Matrix<double, 6, 1> u = H.rightCols<3>() * t;
+    const Eigen::Vector3d rhs = dx.cross(g2) - (u.head<3>() - x.cross(Eigen::Vector3d(u.tail<3>())));
+    const Eigen::Vector3d dF = adj.times(rhs) / adj.det;
+    const Eigen::Vector3d dm = t + x.cross(dF);
+    for (int j = 0; j < c.s.link; ++j) {
+      const auto S = data.pin.J.col(j);
+      Je(j, d) = -(S.head<3>().dot(dF) + S.tail<3>().dot(dm));
+    }
+  }
 }
 
 // Moves a surface point that left its patch onto the neighbouring one (side <-> cap), so that the
@@ -247,11 +334,10 @@ void ProprioceptiveLocalizer::wrap(SurfacePoint& s) const noexcept {
 
 // Gauss-Newton / Levenberg-Marquardt on the fit's residual vector e(s) = r - J_p^T F(p) over the
 // two surface coordinates (in metres: R angle and height on the side, x and y on a cap), with
-// forward-difference derivatives; F(p) is re-solved at each point (variable projection). A step
+// analytic derivatives (fitJacobian); F(p) is re-solved at each point (variable projection). A step
 // that would take p farther than `reach` from where it started is refused, as a step that does
 // not improve the fit is (docs/method.md#seed-reach).
 void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double reach) noexcept {
-  constexpr double kH = 1e-5;  // [m] finite-difference step
   const int n = model_.n();
   auto residual = [&](Candidate& x, Eigen::Ref<Eigen::VectorXd> e) {
     score(data, x);
@@ -271,12 +357,7 @@ void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double
   for (int it = 0; it < kMaxRefineIterations; ++it) {
     if (!std::isfinite(c.fit2)) return;
     const double sc = scale(c.s);
-    for (int d = 0; d < 2; ++d) {
-      trial = c;
-      (d == 0 ? trial.s.u : trial.s.v) += (d == 0 ? kH / sc : kH);
-      residual(trial, e1_);
-      Je_.col(d) = (e1_ - e0_) / kH;
-    }
+    fitJacobian(data, c, Je_);
     const Eigen::Matrix2d A = Je_.transpose() * Je_;
     const Eigen::Vector2d g = Je_.transpose() * e0_;
     bool improved = false;
@@ -311,6 +392,27 @@ void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double
 // (docs/method.md#seed-reach); 0: unbounded.
 void ProprioceptiveLocalizer::refineLocal(const RobotData& data, Candidate& c) noexcept {
   refine(data, c, params_.seed_reach > 0.0 ? params_.seed_reach : kInf);
+}
+
+bool ProprioceptiveLocalizer::fitResidual(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r,
+                                          const SurfacePoint& s, Eigen::Ref<Eigen::VectorXd> e,
+                                          Eigen::Ref<Eigen::MatrixXd> de) noexcept {
+  const int n = model_.n();
+  if (data.model != &model_ || r.size() != n || !r.allFinite() || e.size() != n || de.rows() != n || de.cols() != 2 ||
+      s.link < 1 || s.link > n || s.cylinder < 0 || s.cylinder >= static_cast<int>(model_.linkGeometry(s.link).size()) ||
+      s.patch < -1 || s.patch > 1 || !std::isfinite(s.u) || !std::isfinite(s.v))
+    return false;
+  prepareLinks(data, r);
+  Candidate c;
+  c.s = s;
+  score(data, c);
+  const Eigen::Vector3d m = c.x.cross(c.F);
+  for (int j = 0; j < n; ++j) {
+    const auto S = data.pin.J.col(j);
+    e[j] = r[j] - (j < s.link ? S.head<3>().dot(c.F) + S.tail<3>().dot(m) : 0.0);
+  }
+  fitJacobian(data, c, de);
+  return true;
 }
 
 bool ProprioceptiveLocalizer::touchable(const RobotData& data, const Candidate& c) const noexcept {

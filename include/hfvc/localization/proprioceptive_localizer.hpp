@@ -115,7 +115,7 @@ struct ProprioceptiveFix {
   bool tracked = false;         ///< the fix continues the track (the last valid fix, refined), which the update's best did not displace
   double best_fit = 0.0;        ///< the smallest fit of any push scored this update [N m] (= fit, unless the track or the prior's push was kept)
   bool from_prior = false;      ///< the prior placed the fix (within prior_reach of it), and ruled out the alternatives outside that
-  int evaluated = 0;            ///< candidate evaluations this update
+  int evaluated = 0;            ///< candidate (fit) evaluations this update; the refinement's analytic derivatives are not counted
 };
 
 struct ProprioceptiveLocalizerState;
@@ -158,6 +158,13 @@ class ProprioceptiveLocalizer {
   void surface(const SurfacePoint& s, Eigen::Vector3d& p_link, Eigen::Vector3d& n_link) const;
   /// The grid, alternatives-only points first (for tests and the accuracy study).
   const std::vector<SurfacePoint>& grid() const { return grid_; }
+  /// The fit's residual e = r - J_p^T F(p) [N m] at surface point s (F(p): the least-squares force
+  /// there, not restricted to pushes) and its derivative along the refinement's two coordinates
+  /// (metres; the side's u as arc length R u), as the refinement uses them; for the consistency
+  /// test against finite differences. e: size n, de: n x 2. `data` as for update(). Returns false
+  /// (e, de untouched) for an invalid link, cylinder or input.
+  bool fitResidual(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r, const SurfacePoint& s,
+                   Eigen::Ref<Eigen::VectorXd> e, Eigen::Ref<Eigen::MatrixXd> de) noexcept;
   /// Signed distance [m] from a world point to link k's surface at the posture in `data`.
   double distanceToLink(const RobotData& data, int k, const Eigen::Vector3d& x) const;
   /// True if x (world) is inside or within `margin` of any link other than `except_link`'s
@@ -174,6 +181,10 @@ class ProprioceptiveLocalizer {
   void prepareLinks(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r) noexcept;
   void score(const RobotData& data, Candidate& c) noexcept;
   void score(const RobotData& data, Candidate& c, const Eigen::Vector3d& p_link, const Eigen::Vector3d& n_link) noexcept;
+  /// d e / d(u, v) of the fit's residual e = r - J_p^T F(p) at a scored candidate (n x 2).
+  void fitJacobian(const RobotData& data, const Candidate& c, Eigen::Ref<Eigen::MatrixXd> Je) const noexcept;
+  /// d p_link / d(u, v) of surface(), in metres (the side's u as arc length).
+  void surfaceTangents(const SurfacePoint& s, Eigen::Vector3d& du_link, Eigen::Vector3d& dv_link) const noexcept;
   void refine(const RobotData& data, Candidate& c, double reach) noexcept;
   void refineLocal(const RobotData& data, Candidate& c) noexcept;
   void wrap(SurfacePoint& s) const noexcept;
@@ -205,7 +216,7 @@ class ProprioceptiveLocalizer {
   std::vector<double> rr_, rest_;
   double r_norm_ = 0.0, cos_cone_ = 0.0;
   Eigen::VectorXd r_, e0_, e1_;  ///< the residual; the refinement's fit residuals
-  Eigen::MatrixXd Je_;           ///< n x 2 their derivatives
+  Eigen::MatrixXd Je_;           ///< n x 2 their derivatives (analytic)
   ProprioceptiveFix fix_;
   int evaluated_ = 0;
 };
