@@ -7,6 +7,7 @@
 #include "support/ideal_plant.hpp"
 #include "support/rig.hpp"
 
+#include <Eigen/SVD>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -192,61 +193,94 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
 }
 
 // The refinement's derivative of the fit residual e(s) = r - J_p^T F(p) along the two surface
-// coordinates is analytic (variable projection: F moves with p); here it is checked against
-// central differences of e, on both patches (side, caps) of every link 4-7, at random postures
-// and residuals (a push elsewhere plus noise, so e and F are not zero). Central differences err
-// by ~h^2 |e'''| plus rounding, which grows as 1/h (F = Q^-1 b is ill-conditioned on links 4-5):
-// measured worst |analytic - central| / (1 + |de|) 1.8e-6 at h = 10 um, 3.9e-5 at 1 um, 1.6e-4 at
-// 0.1 um, so the bound 1e-5 at 10 um; a term of the derivative left out (the force's own change,
-// dF) fails all 800 comparisons (checked: with dF = 0 the worst ratio is 9e2).
-TEST_F(Localize, TheRefinementsDerivativeMatchesFiniteDifferences) {
-  ProprioceptiveLocalizer loc(model, {});
-  std::uniform_int_distribution<size_t> pick(0, loc.grid().size() - 1);
-  std::uniform_int_distribution<int> link(4, 7);
-  std::uniform_real_distribution<double> jitter(-0.002, 0.002);
-  std::normal_distribution<double> noise(0.0, 0.05);
-  constexpr double h = 1e-5;
-  Eigen::VectorXd e(7), ep(7), em(7);
-  Eigen::MatrixXd de(7, 2), dummy(7, 2);
-  int side = 0, caps = 0;
-  double worst = 0.0, largest = 0.0;
-  for (int trial = 0; trial < 400; ++trial) {
-    sim::ContactSample c;
-    if (!randomContact(link(rng), c)) continue;
-    Eigen::VectorXd r = torque(c);
-    for (int j = 0; j < 7; ++j) r[j] += noise(rng);
-    ProprioceptiveLocalizer::SurfacePoint s = loc.grid()[pick(rng)];
-    const LinkCylinder& cyl = model.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)];
-    s.u += s.patch == 0 ? jitter(rng) / cyl.radius : jitter(rng);
-    s.v += jitter(rng);
-    // (away from the rims, where surface() clamps)
-    if (s.patch == 0 ? std::abs(s.v) > 0.5 * cyl.length - 1e-4 : std::hypot(s.u, s.v) > cyl.radius - 1e-4) continue;
-    ASSERT_TRUE(loc.fitResidual(data, r, s, e, de));
-    ASSERT_TRUE(e.allFinite() && de.allFinite());
-    const double scale = s.patch == 0 ? cyl.radius : 1.0;  // the side's u is arc length R u
-    for (int d = 0; d < 2; ++d) {
-      ProprioceptiveLocalizer::SurfacePoint sp = s, sm = s;
-      (d == 0 ? sp.u : sp.v) += (d == 0 ? h / scale : h);
-      (d == 0 ? sm.u : sm.v) -= (d == 0 ? h / scale : h);
-      ASSERT_TRUE(loc.fitResidual(data, r, sp, ep, dummy));
-      ASSERT_TRUE(loc.fitResidual(data, r, sm, em, dummy));
-      const Eigen::VectorXd fd = (ep - em) / (2.0 * h);
-      const double err = (de.col(d) - fd).cwiseAbs().maxCoeff(), mag = fd.cwiseAbs().maxCoeff();
-      worst = std::max(worst, err / (1.0 + mag));
-      largest = std::max(largest, mag);
-      EXPECT_LE(err, 1e-5 * (1.0 + mag)) << "link " << s.link << " patch " << s.patch << " coordinate " << d;
+// coordinates is analytic (variable projection: F moves with p); here it is checked against a
+// five-point central difference of e, on both patches (side, caps) of links 4-7, at random
+// postures and residuals (a push elsewhere plus noise, so e and F are not zero). The difference
+// errs by ~h^4 |e^(5)| plus rounding, which grows as 1/h and with the force's conditioning (F =
+// Q^-1 b); measured worst |analytic - difference| / (1 + |de|) at h = 30 um: 1.5e-5 on the LWR4,
+// at link-4 points where J_p's condition number is 1.2-1.4e3 (4.6e-3 at 100 um, truncation;
+// 2.5e-5 at 10 um, rounding: the difference's own limit there), 4.8e-7 on the FR3; so the bound
+// 1e-4. A term of the derivative left out (the force's own change, dF) fails all comparisons
+// (checked: with dF = 0 all 1600 fail, the worst ratio 1.6e3).
+TEST(LocalizeDerivative, TheRefinementsDerivativeMatchesFiniteDifferences) {
+  // the LWR4 (cylinders along their link's axes) and the FR3 (several cylinders per link, turned
+  // in their link's frame: pose_in_link's rotation is in the derivative too)
+  for (const std::string urdf : {test::lwr4Urdf(), std::string(HFVC_SOURCE_DIR) + "/models/fr3.urdf"}) {
+    const RobotModel model = RobotModel::fromUrdf(urdf);
+    RobotData data(model);
+    std::mt19937 rng(11);
+    const int n = model.n();
+    ProprioceptiveLocalizerParams params;
+    params.min_link = 5;
+    ProprioceptiveLocalizer loc(model, params);
+    std::uniform_int_distribution<size_t> pick(0, loc.grid().size() - 1);
+    std::uniform_int_distribution<int> link(4, n);
+    std::uniform_real_distribution<double> jitter(-0.002, 0.002), unit(-0.85, 0.85);
+    std::normal_distribution<double> noise(0.0, 0.05);
+    constexpr double h = 3e-5;
+    Eigen::VectorXd e(n), ep(n), em(n);
+    Eigen::MatrixXd de(n, 2), dummy(n, 2);
+    int side = 0, caps = 0, turned = 0;
+    double worst = 0.0, largest = 0.0;
+    for (int trial = 0; trial < 400; ++trial) {
+      Eigen::VectorXd q(n);
+      for (int i = 0; i < n; ++i)
+        q[i] = model.positionLower()[i] + 0.5 * (1.0 + unit(rng)) * (model.positionUpper()[i] - model.positionLower()[i]);
+      computeDynamics(model, data, q, Eigen::VectorXd::Zero(n));
+      sim::ContactSample c;
+      if (!sim::sampleContact(model, data, link(rng), {}, rng, c)) continue;
+      computeContactKinematics(model, data, c.contact);
+      Eigen::VectorXd r = data.J_c.transpose() * c.force;
+      for (int j = 0; j < n; ++j) r[j] += noise(rng);
+      ProprioceptiveLocalizer::SurfacePoint s = loc.grid()[pick(rng)];
+      const LinkCylinder& cyl = model.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)];
+      s.u += s.patch == 0 ? jitter(rng) / cyl.radius : jitter(rng);
+      s.v += jitter(rng);
+      // (away from the rims, where the central difference would straddle two patches)
+      if (s.patch == 0 ? std::abs(s.v) > 0.5 * cyl.length - 1e-4 : std::hypot(s.u, s.v) > cyl.radius - 1e-4) continue;
+      // the force's conditioning there: the singular values of J_p (3 x k: the point's
+      // translational Jacobian, joints 1..k)
+      Eigen::Vector3d p_link, n_link;
+      loc.surface(s, p_link, n_link);
+      computeContactKinematics(model, data, ContactPoint{s.link, p_link});
+      const Eigen::JacobiSVD<Eigen::MatrixXd> svd(data.J_c.leftCols(s.link));
+      const double cond = svd.singularValues()[0] / svd.singularValues()[2];
+      ASSERT_TRUE(loc.fitResidual(data, r, s, e, de));
+      ASSERT_TRUE(e.allFinite() && de.allFinite());
+      const double scale = s.patch == 0 ? cyl.radius : 1.0;  // the side's u is arc length R u
+      for (int d = 0; d < 2; ++d) {
+        // the five-point central difference (error ~h^4)
+        auto at = [&](double step, Eigen::VectorXd& out) {
+          ProprioceptiveLocalizer::SurfacePoint sp = s;
+          (d == 0 ? sp.u : sp.v) += (d == 0 ? step / scale : step);
+          ASSERT_TRUE(loc.fitResidual(data, r, sp, out, dummy));
+        };
+        Eigen::VectorXd e2p(n), e2m(n);
+        at(h, ep);
+        at(-h, em);
+        at(2 * h, e2p);
+        at(-2 * h, e2m);
+        const Eigen::VectorXd fd = (8.0 * (ep - em) - (e2p - e2m)) / (12.0 * h);
+        const double err = (de.col(d) - fd).cwiseAbs().maxCoeff(), mag = fd.cwiseAbs().maxCoeff();
+        worst = std::max(worst, err / (1.0 + mag));
+        largest = std::max(largest, mag);
+        EXPECT_LE(err, 1e-4 * (1.0 + mag)) << urdf << ": link " << s.link << " patch " << s.patch << " coordinate " << d << " cond " << cond;
+      }
+      ++(s.patch == 0 ? side : caps);
+      turned += !cyl.pose_in_link.linear().isIdentity(1e-9);
     }
-    ++(s.patch == 0 ? side : caps);
+    std::printf("%s: %d side and %d cap points (%d on cylinders turned in their link), worst |analytic - central| / "
+                "(1 + |de|) %.2e, largest |de| %.1f N m/m\n",
+                urdf.substr(urdf.rfind('/') + 1).c_str(), side, caps, turned, worst, largest);
+    EXPECT_GE(side, 100);
+    EXPECT_GE(caps, 20);
+    EXPECT_GT(largest, 1.0);  // (the derivative is not trivially zero)
+    if (urdf.find("fr3") != std::string::npos) EXPECT_GE(turned, 50);
+    // (and a wrong input is refused, not read)
+    ProprioceptiveLocalizer::SurfacePoint bad = loc.grid()[0];
+    bad.cylinder = 99;
+    EXPECT_FALSE(loc.fitResidual(data, Eigen::VectorXd::Zero(n), bad, e, de));
   }
-  std::printf("derivative: %d side and %d cap points, worst |analytic - central| / (1 + |de|) %.2e, largest |de| %.1f N m/m\n",
-              side, caps, worst, largest);
-  EXPECT_GE(side, 100);
-  EXPECT_GE(caps, 20);
-  EXPECT_GT(largest, 1.0);  // (the derivative is not trivially zero)
-  // (and a wrong input is refused, not read)
-  ProprioceptiveLocalizer::SurfacePoint bad = loc.grid()[0];
-  bad.cylinder = 99;
-  EXPECT_FALSE(loc.fitResidual(data, Eigen::VectorXd::Zero(7), bad, e, de));
 }
 
 // Links 1-3 (k < 5 joints for 5 unknowns): a push there leaves joints 4-7 at zero torque, which

@@ -18,7 +18,7 @@ YIELD_LIMIT = 0.050    # s: beyond the cap, the robot leaves engagement within t
 
 
 def names():
-    """The C++ enums' names by code: {mode, stop_reason, engage_blocker, frame_status}."""
+    """The C++ enums' names by code: {mode, stop_reason, engage_blocker, frame_status, loc_status}."""
     import hfvc
 
     return hfvc.enum_names()

@@ -876,9 +876,12 @@ void bindScenario(nb::module_& m) {
         d["stop_reason"] = names([](StopReason x) { return toString(x); }, StopReason::kNone);
         d["engage_blocker"] = names([](EngageBlocker x) { return toString(x); }, EngageBlocker::kNone);
         d["frame_status"] = names([](FrameStatus x) { return frameStatusName(x); }, FrameStatus::kOk);
+        // (localizationStatusName gives "?" past the last code)
+        for (int i = 0; std::string(localizationStatusName(static_cast<LocalizationStatus>(i))) != "?"; ++i)
+          d["loc_status"].push_back(localizationStatusName(static_cast<LocalizationStatus>(i)));
         return d;
       },
-      "the names of the log's coded columns, by code: {mode, stop_reason, engage_blocker, frame_status}");
+      "the names of the log's coded columns, by code: {mode, stop_reason, engage_blocker, frame_status, loc_status}");
   m.def(
       "load_scenario",
       [](const std::string& path, const std::map<std::string, std::string>& sets, const std::string& root) {

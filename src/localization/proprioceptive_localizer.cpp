@@ -132,17 +132,18 @@ void ProprioceptiveLocalizer::surface(const SurfacePoint& s, Eigen::Vector3d& p_
 void ProprioceptiveLocalizer::surfaceTangents(const SurfacePoint& s, Eigen::Vector3d& du_link,
                                               Eigen::Vector3d& dv_link) const noexcept {
   // the derivatives of surface()'s point along the refinement's two coordinates, in metres (the
-  // side's u as arc length R u); where surface() clamps, those of the clamped point, as a step
-  // outwards sees them
+  // side's u as arc length R u). At a rim they are the patch's own: a step across it is wrapped
+  // onto the neighbouring patch (wrap()), not clamped. Only a cap point outside its circle
+  // (never left so by the refinement) has the clamped point's derivative.
   const LinkCylinder& c = model_.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)];
-  const double R = c.radius, half = 0.5 * c.length;
+  const double R = c.radius;
   Eigen::Vector3d du, dv;
   if (s.patch == 0) {
     du << -std::sin(s.u), std::cos(s.u), 0.0;
-    dv << 0.0, 0.0, s.v >= half ? 0.0 : 1.0;
+    dv << 0.0, 0.0, 1.0;
   } else {
     const double rho = std::hypot(s.u, s.v);
-    if (rho >= R && rho > 0.0) {  // on the rim: the projection onto the circle, R/rho (I - e e^T)
+    if (rho > R) {  // outside the cap: surface() projects onto the circle, R/rho (I - e e^T)
       const double ex = s.u / rho, ey = s.v / rho, f = R / rho;
       du << f * (1.0 - ex * ex), -f * ex * ey, 0.0;
       dv << -f * ex * ey, f * (1.0 - ey * ey), 0.0;
@@ -338,14 +339,9 @@ void ProprioceptiveLocalizer::wrap(SurfacePoint& s) const noexcept {
 // that would take p farther than `reach` from where it started is refused, as a step that does
 // not improve the fit is (docs/method.md#seed-reach).
 void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double reach) noexcept {
-  const int n = model_.n();
   auto residual = [&](Candidate& x, Eigen::Ref<Eigen::VectorXd> e) {
     score(data, x);
-    const Eigen::Vector3d m = x.x.cross(x.F);
-    for (int j = 0; j < n; ++j) {
-      const auto S = data.pin.J.col(j);
-      e[j] = r_[j] - (j < x.s.link ? S.head<3>().dot(x.F) + S.tail<3>().dot(m) : 0.0);
-    }
+    fitResidualOf(data, x, e);
   };
   auto scale = [&](const SurfacePoint& s) {
     return s.patch == 0 ? model_.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)].radius : 1.0;
@@ -406,13 +402,18 @@ bool ProprioceptiveLocalizer::fitResidual(const RobotData& data, const Eigen::Re
   Candidate c;
   c.s = s;
   score(data, c);
-  const Eigen::Vector3d m = c.x.cross(c.F);
-  for (int j = 0; j < n; ++j) {
-    const auto S = data.pin.J.col(j);
-    e[j] = r[j] - (j < s.link ? S.head<3>().dot(c.F) + S.tail<3>().dot(m) : 0.0);
-  }
+  fitResidualOf(data, c, e);
   fitJacobian(data, c, de);
   return true;
+}
+
+void ProprioceptiveLocalizer::fitResidualOf(const RobotData& data, const Candidate& c,
+                                            Eigen::Ref<Eigen::VectorXd> e) const noexcept {
+  const Eigen::Vector3d m = c.x.cross(c.F);
+  for (int j = 0; j < model_.n(); ++j) {
+    const auto S = data.pin.J.col(j);
+    e[j] = r_[j] - (j < c.s.link ? S.head<3>().dot(c.F) + S.tail<3>().dot(m) : 0.0);
+  }
 }
 
 bool ProprioceptiveLocalizer::touchable(const RobotData& data, const Candidate& c) const noexcept {

@@ -162,7 +162,8 @@ class ProprioceptiveLocalizer {
   /// there, not restricted to pushes) and its derivative along the refinement's two coordinates
   /// (metres; the side's u as arc length R u), as the refinement uses them; for the consistency
   /// test against finite differences. e: size n, de: n x 2. `data` as for update(). Returns false
-  /// (e, de untouched) for an invalid link, cylinder or input.
+  /// (e, de untouched) for an invalid link, cylinder or input. It overwrites the update's
+  /// workspace (the next update() rebuilds it): not concurrently with update().
   bool fitResidual(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r, const SurfacePoint& s,
                    Eigen::Ref<Eigen::VectorXd> e, Eigen::Ref<Eigen::MatrixXd> de) noexcept;
   /// Signed distance [m] from a world point to link k's surface at the posture in `data`.
@@ -181,6 +182,8 @@ class ProprioceptiveLocalizer {
   void prepareLinks(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r) noexcept;
   void score(const RobotData& data, Candidate& c) noexcept;
   void score(const RobotData& data, Candidate& c, const Eigen::Vector3d& p_link, const Eigen::Vector3d& n_link) noexcept;
+  /// The fit's residual e = r - J_p^T F(p) of a scored candidate (size n), as the refinement uses it.
+  void fitResidualOf(const RobotData& data, const Candidate& c, Eigen::Ref<Eigen::VectorXd> e) const noexcept;
   /// d e / d(u, v) of the fit's residual e = r - J_p^T F(p) at a scored candidate (n x 2).
   void fitJacobian(const RobotData& data, const Candidate& c, Eigen::Ref<Eigen::MatrixXd> Je) const noexcept;
   /// d p_link / d(u, v) of surface(), in metres (the side's u as arc length).
