@@ -349,8 +349,9 @@ TEST_F(Localize, PushOnLink4IsNotTakenForOneOnLinks5To7) {
 }
 
 // Two pushes at once (15 N each, >= 5 cm apart): refused when no single push explains r. The
-// rates are physics (2 spare equations at most on a 7-joint arm); measured refusal rates, in %,
-// are the floors minus 10 (docs/method.md#proprioceptive-limits).
+// rates are physics (2 spare equations at most on a 7-joint arm); the floors are 10 points below
+// the rates measured on 2026-12-22 and 10-19 below those of 2026-12-25 (79, 71, 75, 86, 89, 84,
+// 88, 59, 41 and 36 %; docs/method.md#proprioceptive-limits).
 TEST_F(Localize, TwoContactsAreMostlyRefused) {
   ProprioceptiveLocalizer loc(model, {});
   struct Pair {

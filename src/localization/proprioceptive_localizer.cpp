@@ -134,7 +134,9 @@ void ProprioceptiveLocalizer::surfaceTangents(const SurfacePoint& s, Eigen::Vect
   // the derivatives of surface()'s point along the refinement's two coordinates, in metres (the
   // side's u as arc length R u). At a rim they are the patch's own: a step across it is wrapped
   // onto the neighbouring patch (wrap()), not clamped. Only a cap point outside its circle
-  // (never left so by the refinement) has the clamped point's derivative.
+  // (never left so by the refinement) has the clamped point's derivative; a side point beyond
+  // the side's ends (|v| > half: never left so either, but fitResidual accepts one) keeps the
+  // side's dv, although surface() clamps it.
   const LinkCylinder& c = model_.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)];
   const double R = c.radius;
   Eigen::Vector3d du, dv;

@@ -235,15 +235,18 @@ def test_the_proprioceptive_answer_is_in_every_output():
 
 def test_the_coded_log_columns_have_their_names_by_code():
     """hfvc.enum_names() decodes every coded column of the log, loc_status included: code i is
-    the i-th name, as docs/simulation.md lists them, and a run's codes are all within the table."""
+    the i-th name, as docs/simulation.md lists them (and it lists no other code)."""
+    import re
+
     names = hfvc.enum_names()
     assert set(names) == {"mode", "stop_reason", "engage_blocker", "frame_status", "loc_status"}
     assert names["loc_status"] == ["valid", "no_force", "unexplained", "ambiguous", "confirming", "invalid_input",
                                    "unlocalizable"]
     doc = (ROOT / "docs" / "simulation.md").read_text()
-    row = next(line for line in doc.splitlines() if line.startswith("| `loc_status` |"))
-    for code, name in enumerate(names["loc_status"]):
-        assert f"{code} {name.replace('_', ' ')}" in row, (code, name)
+    row = next((line for line in doc.splitlines() if line.startswith("| `loc_status` |")), None)
+    assert row is not None, "docs/simulation.md has no loc_status row"
+    listed = re.findall(r"(?:: |, )(\d+) ([a-z][a-z ]*?)(?= \(|,|;| \||$)", row)
+    assert [(int(c), n) for c, n in listed] == [(i, n.replace("_", " ")) for i, n in enumerate(names["loc_status"])], listed
 
 
 def test_python_parameter_mistakes_are_errors_not_silent():
