@@ -862,11 +862,12 @@ void bindScenario(nb::module_& m) {
   m.def(
       "enum_names",
       []() {
-        auto names = [](auto to_string, auto first) {
+        // (each name function gives `past_last` for the first code past the last one)
+        auto names = [](auto to_string, auto first, const char* past_last = "unknown") {
           std::vector<std::string> v;
           for (int i = 0;; ++i) {
             const std::string s = to_string(static_cast<decltype(first)>(i));
-            if (s == "unknown") break;
+            if (s == past_last) break;
             v.push_back(s);
           }
           return v;
@@ -876,9 +877,7 @@ void bindScenario(nb::module_& m) {
         d["stop_reason"] = names([](StopReason x) { return toString(x); }, StopReason::kNone);
         d["engage_blocker"] = names([](EngageBlocker x) { return toString(x); }, EngageBlocker::kNone);
         d["frame_status"] = names([](FrameStatus x) { return frameStatusName(x); }, FrameStatus::kOk);
-        // (localizationStatusName gives "?" past the last code)
-        for (int i = 0; std::string(localizationStatusName(static_cast<LocalizationStatus>(i))) != "?"; ++i)
-          d["loc_status"].push_back(localizationStatusName(static_cast<LocalizationStatus>(i)));
+        d["loc_status"] = names([](LocalizationStatus x) { return localizationStatusName(x); }, LocalizationStatus::kValid, "?");
         return d;
       },
       "the names of the log's coded columns, by code: {mode, stop_reason, engage_blocker, frame_status, loc_status}");
