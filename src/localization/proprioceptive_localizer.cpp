@@ -105,7 +105,7 @@ ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, Propri
   h_.assign(static_cast<size_t>(model.n()), Eigen::Matrix<double, 6, 1>::Zero());
   rr_.assign(static_cast<size_t>(model.n()), 0.0);
   rest_.assign(static_cast<size_t>(model.n()), 0.0);
-  r_ = e0_ = e1_ = Eigen::VectorXd::Zero(model.n());
+  r_ = e0_ = Eigen::VectorXd::Zero(model.n());
   Je_ = Eigen::MatrixXd::Zero(model.n(), 2);
   seeds_.resize(kMaxSeeds);
   seed_grid_.resize(kMaxSeeds);
@@ -341,14 +341,10 @@ void ProprioceptiveLocalizer::wrap(SurfacePoint& s) const noexcept {
 // that would take p farther than `reach` from where it started is refused, as a step that does
 // not improve the fit is (docs/method.md#seed-reach).
 void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double reach) noexcept {
-  auto residual = [&](Candidate& x, Eigen::Ref<Eigen::VectorXd> e) {
-    score(data, x);
-    fitResidualOf(data, x, e);
-  };
   auto scale = [&](const SurfacePoint& s) {
     return s.patch == 0 ? model_.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)].radius : 1.0;
   };
-  residual(c, e0_);
+  fitResidualOf(data, c, e0_);  // (c is scored: a grid point's copy, or the track)
   const Eigen::Vector3d x0 = c.x;
   double lambda = 1e-3;
   Candidate trial;
@@ -370,14 +366,14 @@ void ProprioceptiveLocalizer::refine(const RobotData& data, Candidate& c, double
       trial.s.u += step[0] / sc;
       trial.s.v += step[1];
       wrap(trial.s);
-      residual(trial, e1_);
+      score(data, trial);
       if (trial.fit2 < c.fit2 && (trial.x - x0).norm() <= reach) {
         improved = true;
         const bool done = step.norm() < params_.refine_tolerance;
         c = trial;
-        e0_ = e1_;
         lambda = std::max(lambda * 0.3, 1e-7);
         if (done) return;
+        fitResidualOf(data, c, e0_);  // (only at a step taken, for the next one)
       } else {
         lambda *= 10.0;
       }
@@ -431,15 +427,36 @@ bool ProprioceptiveLocalizer::touchable(const RobotData& data, const Candidate& 
 }
 
 void ProprioceptiveLocalizer::scoreGrid(const RobotData& data, size_t begin, size_t end) noexcept {
+  const size_t range = begin < first_candidate_ ? 1 : 0;
+  auto& ranked = ranked_[range];
+  int& n = n_ranked_[range];
+  n = 0;
   for (size_t i = begin; i < end; ++i) {
     scored_[i].s = grid_[i];
     score(data, scored_[i], grid_p_[i], grid_n_[i]);
     rejected_[i] = 0;
+    // keep the best kRanked pushes sorted by (fit, index): i grows, so an equal fit goes after
+    const double f = scored_[i].fit2;
+    if (!(f < kInf) || (n == kRanked && !(f < ranked[static_cast<size_t>(n - 1)].fit2))) continue;
+    int j = n < kRanked ? n++ : n - 1;
+    for (; j > 0 && f < ranked[static_cast<size_t>(j - 1)].fit2; --j) ranked[static_cast<size_t>(j)] = ranked[static_cast<size_t>(j - 1)];
+    ranked[static_cast<size_t>(j)] = {f, static_cast<int>(i)};
   }
 }
 
 int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from, bool lower, const Eigen::Vector3d* near,
                                       double radius, bool skip_rejected) const noexcept {
+  // the ranked pushes first, in the scan's order: the first that qualifies is the scan's answer;
+  // if the ranking holds every push of the range and none qualifies, neither does any other point
+  const size_t range = lower ? 1 : 0;
+  for (int j = 0; j < n_ranked_[range]; ++j) {
+    const size_t i = static_cast<size_t>(ranked_[range][static_cast<size_t>(j)].i);
+    if (skip_rejected && rejected_[i]) continue;
+    if (away_from && (scored_[i].x - *away_from).norm() <= params_.ambiguity_distance) continue;
+    if (near && (scored_[i].x - *near).norm() > radius) continue;
+    return static_cast<int>(i);
+  }
+  if (n_ranked_[range] < kRanked) return -1;
   int best = -1;
   double best_fit = kInf;
   const size_t begin = lower ? 0 : first_candidate_, end = lower ? first_candidate_ : scored_.size();
@@ -518,6 +535,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
                         t.patch <= 1 && std::isfinite(t.u) && std::isfinite(t.v);
     if (usable) {
       tracked.s = t;
+      score(data, tracked);
       refine(data, tracked, kInf);
       have_track = std::isfinite(tracked.fit2) && touchable(data, tracked);
       stayed = have_track && (data.pin.oMi[static_cast<size_t>(t.link)].actInv(tracked.x) - state.anchor).norm() <=

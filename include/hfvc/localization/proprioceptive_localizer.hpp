@@ -188,6 +188,7 @@ class ProprioceptiveLocalizer {
   void fitJacobian(const RobotData& data, const Candidate& c, Eigen::Ref<Eigen::MatrixXd> Je) const noexcept;
   /// d p_link / d(u, v) of surface(), in metres (the side's u as arc length).
   void surfaceTangents(const SurfacePoint& s, Eigen::Vector3d& du_link, Eigen::Vector3d& dv_link) const noexcept;
+  /// Refines a scored candidate (its x, F and fit2 those of its surface point) in place.
   void refine(const RobotData& data, Candidate& c, double reach) noexcept;
   void refineLocal(const RobotData& data, Candidate& c) noexcept;
   void wrap(SurfacePoint& s) const noexcept;
@@ -197,7 +198,7 @@ class ProprioceptiveLocalizer {
   /// ambiguity_distance from it; near: within radius of it.
   int bestGrid(const Eigen::Vector3d* away_from, bool lower, const Eigen::Vector3d* near = nullptr, double radius = 0.0,
                bool skip_rejected = true) const noexcept;
-  /// Scores grid points [begin, end) and clears their rejection.
+  /// Scores grid points [begin, end), clears their rejection and ranks the best of them.
   void scoreGrid(const RobotData& data, size_t begin, size_t end) noexcept;
 
   const RobotModel& model_;
@@ -210,6 +211,16 @@ class ProprioceptiveLocalizer {
   std::vector<double> bound_r_;                           ///< and radius [m] (< 0: no geometry)
   std::vector<Candidate> scored_;
   std::vector<char> rejected_;
+  /// The best kRanked pushes of a range of the grid (0: the candidate links, 1: the links searched
+  /// as alternatives only), by fit and then index: the order in which bestGrid's scan meets them,
+  /// so that it reads them here first and scans the grid only when none of them qualifies.
+  struct Ranked {
+    double fit2 = 0.0;
+    int i = 0;
+  };
+  static constexpr int kRanked = 32;
+  std::array<std::array<Ranked, kRanked>, 2> ranked_{};
+  std::array<int, 2> n_ranked_{};
   std::vector<Candidate> seeds_;            ///< the refined starting points
   std::vector<Eigen::Vector3d> seed_grid_;  ///< their grid positions (world)
   // per link k (index k-1): H = B^T B, h = B^T r with B = J_k^T (rows 1..k), rr = |r_1..k|^2,
@@ -218,7 +229,7 @@ class ProprioceptiveLocalizer {
   std::vector<Eigen::Matrix<double, 6, 1>> h_;
   std::vector<double> rr_, rest_;
   double r_norm_ = 0.0, cos_cone_ = 0.0;
-  Eigen::VectorXd r_, e0_, e1_;  ///< the residual; the refinement's fit residuals
+  Eigen::VectorXd r_, e0_;  ///< the residual; the refinement's fit residual at its current point
   Eigen::MatrixXd Je_;           ///< n x 2 their derivatives (analytic)
   ProprioceptiveFix fix_;
   int evaluated_ = 0;
