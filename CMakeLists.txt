@@ -52,6 +52,7 @@ add_library(hfvc
   src/supervisor/supervisor.cpp
   src/localization/contact_localizer.cpp
   src/localization/proprioceptive_localizer.cpp
+  src/localization/grid_kernel.cpp
   src/common/params.cpp
   src/pipeline.cpp
 )
@@ -72,6 +73,9 @@ target_include_directories(hfvc PUBLIC
 target_link_libraries(hfvc PUBLIC pinocchio::pinocchio_default pinocchio::pinocchio_parsers console_bridge::console_bridge)
 # -Wno-maybe-uninitialized: GCC 12 false positive inside Eigen's fixed-size JacobiSVD.
 target_compile_options(hfvc PRIVATE -Wall -Wextra -Wpedantic -Wno-maybe-uninitialized)
+# The localizer's grid kernel: without -fno-trapping-math GCC keeps its selects as branches and
+# does not vectorize it; the option changes no value (src/localization/grid_kernel.cpp).
+set_source_files_properties(src/localization/grid_kernel.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)
 
 # ---- simulation: MuJoCo plant, human partner, depth camera, experiment runner ----
 # MuJoCo's C API comes from the PyPI `mujoco` wheel (scripts/setup.sh passes its folder).

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The sanitizer job: builds the library and the boundary tests with AddressSanitizer and
 # UndefinedBehaviorSanitizer (HFVC_SANITIZE=ON) in build-sanitize/, then runs the fuzzers
-# (10^6 update() cycles, mutated scenario files) and the pipeline, supervisor, real-time and parameter
-# tests under them. Any sanitizer report fails the run. Called by .ci/run after the test command.
+# (10^6 update() cycles, mutated scenario files), the pipeline, supervisor, real-time and parameter
+# tests and the camera-free localizer's path tests under them. Any sanitizer report fails the run. Called by .ci/run after the test command.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/setup.sh" > /dev/null
@@ -16,13 +16,24 @@ cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLA
   -DHFVC_SANITIZE=ON -DHFVC_BUILD_BENCH=OFF -DHFVC_BUILD_PYTHON=ON -DPython_EXECUTABLE="$PY" \
   -DCMAKE_PREFIX_PATH="$CMEEL_PREFIX" -DHFVC_MUJOCO_DIR="$MUJOCO_DIR" -DHFVC_PYTHON="$PY" > /dev/null
 targets=(test_fuzz test_scenario_fuzz test_pipeline test_supervisor test_realtime test_params)
-cmake --build "$BUILD" --target "${targets[@]}" _hfvc
+cmake --build "$BUILD" --target "${targets[@]}" test_proprioceptive _hfvc
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 for t in "${targets[@]}"; do
   echo "== $t (ASan + UBSan)"
   "$BUILD/tests/$t" --gtest_brief=1
 done
+# The camera-free localizer: the tests that reach each of its paths (the refusals, the link-4
+# search, the track, the prior, the refinement's derivative, the Pipeline with it), not the
+# statistical ones (the whole suite takes about 11 minutes under the sanitizers, 14 s without).
+LOCALIZER_PATHS="Localize.ExactResidualGivesTheTruePointLinks5To7:Localize.PushOnLinks1To3IsNeverLocated"
+LOCALIZER_PATHS+=":Localize.PushOnLink4IsNotTakenForOneOnLinks5To7:Localize.TwoContactsAreMostlyRefused"
+LOCALIZER_PATHS+=":Localize.ATrackSurvivesAShortLossAndEndsAfterTrackUpdates:Localize.AForeignTrackIsDropped"
+LOCALIZER_PATHS+=":Localize.FusedUsesTheMeanOfTheCameraFixesAsItsPrior:Localize.FusedIgnoresACameraPointOlderThanCameraTimeout"
+LOCALIZER_PATHS+=":LocalizeDerivative.*:LocalizePipeline.FusedStopsOnAValidFixFarFromTheContactInUse"
+LOCALIZER_PATHS+=":LocalizePipeline.AStaleTouchNeverEngagesOnALaterPushElsewhere:LocalizePipeline.TheCameraFreeChainNeverReadsTheMeasuredContact"
+echo "== test_proprioceptive, its paths (ASan + UBSan)"
+"$BUILD/tests/test_proprioceptive" --gtest_brief=1 --gtest_filter="$LOCALIZER_PATHS"
 
 # The Python bindings' argument checks under ASan + UBSan: the instrumented module, staged as a
 # package in front of the installed one, in a Python that preloads the sanitizer runtimes.

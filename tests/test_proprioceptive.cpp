@@ -283,6 +283,60 @@ TEST(LocalizeDerivative, TheRefinementsDerivativeMatchesFiniteDifferences) {
   }
 }
 
+// The grid is scored by a vectorized kernel (compiled for AVX2 and the baseline, the processor's
+// chosen at load), the refinement by score(): the kernel must give score()'s results to the bit,
+// so that the fixes do not depend on which path scored a point, nor on the processor. Exact
+// equality is the property (the kernel does score()'s operations in the same order); the cases
+// cover pushes and non-pushes (inf), every link with a grid (link 4 included), both robots.
+TEST(LocalizeGrid, TheGridKernelScoresAsTheRefinementDoes) {
+  for (const std::string urdf : {test::lwr4Urdf(), std::string(HFVC_SOURCE_DIR) + "/models/fr3.urdf"}) {
+    const RobotModel model = RobotModel::fromUrdf(urdf);
+    RobotData data(model);
+    std::mt19937 rng(12);
+    const int n = model.n();
+    ProprioceptiveLocalizer loc(model, {});
+    std::uniform_int_distribution<int> link(4, n);
+    std::uniform_real_distribution<double> unit(-0.85, 0.85);
+    std::normal_distribution<double> noise(0.0, 0.05);
+    std::vector<ProprioceptiveLocalizer::PointScore> scalar;
+    std::vector<std::vector<ProprioceptiveLocalizer::PointScore>> kernels;
+    long compared = 0, pushes = 0, differ = 0;
+    size_t sets = 0;
+    for (int trial = 0; trial < 200; ++trial) {
+      Eigen::VectorXd q(n);
+      for (int i = 0; i < n; ++i)
+        q[i] = model.positionLower()[i] + 0.5 * (1.0 + unit(rng)) * (model.positionUpper()[i] - model.positionLower()[i]);
+      computeDynamics(model, data, q, Eigen::VectorXd::Zero(n));
+      sim::ContactSample c;
+      if (!sim::sampleContact(model, data, link(rng), {}, rng, c)) continue;
+      computeContactKinematics(model, data, c.contact);
+      Eigen::VectorXd r = data.J_c.transpose() * c.force;
+      for (int j = 0; j < n; ++j) r[j] += noise(rng);
+      ASSERT_TRUE(loc.gridScores(data, r, scalar, kernels));
+      ASSERT_EQ(scalar.size(), loc.grid().size());
+      ASSERT_GE(kernels.size(), 1u);  // (the baseline always)
+      sets = kernels.size();
+      for (size_t k = 0; k < kernels.size(); ++k)
+        for (size_t i = 0; i < scalar.size(); ++i) {
+          const auto &a = kernels[k][i], &b = scalar[i];
+          const bool same = a.fit2 == b.fit2 && a.x == b.x && a.n == b.n && a.F == b.F;
+          differ += !same;
+          if (!same && differ <= 5)
+            ADD_FAILURE() << urdf << " instruction set " << k << ", grid point " << i << " (link " << loc.grid()[i].link
+                          << "): fit2 " << a.fit2 << " vs " << b.fit2 << ", F " << a.F.transpose() << " vs " << b.F.transpose();
+          ++compared;
+          pushes += b.fit2 < 1e300;
+        }
+    }
+    std::printf("%s: %zu instruction set(s), %ld grid scores compared (%ld pushes), %ld differ\n",
+                urdf.substr(urdf.rfind('/') + 1).c_str(), sets, compared, pushes, differ);
+    EXPECT_EQ(differ, 0);
+    EXPECT_GT(pushes, compared / 10);
+    EXPECT_GT(compared - pushes, compared / 10);
+    EXPECT_FALSE(loc.gridScores(data, Eigen::VectorXd::Constant(n, std::nan("")), scalar, kernels));
+  }
+}
+
 // Links 1-3 (k < 5 joints for 5 unknowns): a push there leaves joints 4-7 at zero torque, which
 // a link-5 push (no spare equation) or a link-6 push through the wrist centre can also give.
 // Before links 1-3 were an alternative (|r_4..7| is their fit), 40 of 450 (8.9 %) were taken for

@@ -1,6 +1,7 @@
 #include "hfvc/localization/proprioceptive_localizer.hpp"
 
 #include "hfvc/common/validation.hpp"
+#include "grid_kernel.hpp"
 
 
 #include <algorithm>
@@ -101,6 +102,14 @@ ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, Propri
   }
   scored_.resize(grid_.size());
   rejected_.assign(grid_.size(), 0);
+  isa_ = static_cast<int>(grid_kernel::best());
+  for (auto& v : grid_soa_) v.resize(grid_.size());
+  for (auto& v : out_soa_) v.assign(grid_.size(), 0.0);
+  for (size_t i = 0; i < grid_.size(); ++i)
+    for (int d = 0; d < 3; ++d) {
+      grid_soa_[static_cast<size_t>(d)][i] = grid_p_[i][d];
+      grid_soa_[static_cast<size_t>(3 + d)][i] = grid_n_[i][d];
+    }
   H_.assign(static_cast<size_t>(model.n()), Eigen::Matrix<double, 6, 6>::Zero());
   h_.assign(static_cast<size_t>(model.n()), Eigen::Matrix<double, 6, 1>::Zero());
   rr_.assign(static_cast<size_t>(model.n()), 0.0);
@@ -405,6 +414,30 @@ bool ProprioceptiveLocalizer::fitResidual(const RobotData& data, const Eigen::Re
   return true;
 }
 
+bool ProprioceptiveLocalizer::gridScores(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r,
+                                         std::vector<PointScore>& scalar, std::vector<std::vector<PointScore>>& kernels) {
+  if (data.model != &model_ || r.size() != model_.n() || !r.allFinite() || !data.pin.J.allFinite()) return false;
+  prepareLinks(data, r);
+  scalar.resize(grid_.size());
+  for (size_t i = 0; i < grid_.size(); ++i) {
+    Candidate c;
+    c.s = grid_[i];
+    score(data, c);
+    scalar[i] = {c.x, c.n, c.F, c.fit2};
+  }
+  kernels.clear();
+  const int chosen = isa_;
+  for (const grid_kernel::Isa isa : {grid_kernel::Isa::kBaseline, grid_kernel::Isa::kAvx2}) {
+    if (!grid_kernel::available(isa)) continue;
+    isa_ = static_cast<int>(isa);
+    scoreGrid(data, 0, grid_.size());
+    auto& k = kernels.emplace_back(grid_.size());
+    for (size_t i = 0; i < grid_.size(); ++i) k[i] = {scored_[i].x, scored_[i].n, scored_[i].F, scored_[i].fit2};
+  }
+  isa_ = chosen;
+  return true;
+}
+
 void ProprioceptiveLocalizer::fitResidualOf(const RobotData& data, const Candidate& c,
                                             Eigen::Ref<Eigen::VectorXd> e) const noexcept {
   const Eigen::Vector3d m = c.x.cross(c.F);
@@ -431,9 +464,43 @@ void ProprioceptiveLocalizer::scoreGrid(const RobotData& data, size_t begin, siz
   auto& ranked = ranked_[range];
   int& n = n_ranked_[range];
   n = 0;
+  // the kernel, link by link (the grid is ordered by link)
+  for (size_t a = begin; a < end;) {
+    const int k = grid_[a].link;
+    size_t e = a;
+    while (e < end && grid_[e].link == k) ++e;
+    const pinocchio::SE3& T = data.pin.oMi[static_cast<size_t>(k)];
+    const auto& H = H_[static_cast<size_t>(k - 1)];
+    const auto& h = h_[static_cast<size_t>(k - 1)];
+    grid_kernel::GridLink L;
+    for (int r = 0; r < 3; ++r) {
+      L.t[r] = T.translation()[r];
+      L.h1[r] = h[r];
+      L.h2[r] = h[3 + r];
+      for (int c = 0; c < 3; ++c) {
+        L.R[r][c] = T.rotation()(r, c);
+        L.A[r][c] = H(r, c);
+        L.B[r][c] = H(r, 3 + c);
+        L.C[r][c] = H(3 + r, 3 + c);
+      }
+    }
+    L.rr = rr_[static_cast<size_t>(k - 1)];
+    L.rest = rest_[static_cast<size_t>(k - 1)];
+    L.cos_cone = cos_cone_;
+    grid_kernel::scoreGridPoints(L, {&grid_soa_[0][a], &grid_soa_[1][a], &grid_soa_[2][a], &grid_soa_[3][a], &grid_soa_[4][a], &grid_soa_[5][a]},
+                    {&out_soa_[0][a], &out_soa_[1][a], &out_soa_[2][a], &out_soa_[3][a], &out_soa_[4][a], &out_soa_[5][a],
+                     &out_soa_[6][a], &out_soa_[7][a], &out_soa_[8][a], &out_soa_[9][a]},
+                    static_cast<int>(e - a), static_cast<grid_kernel::Isa>(isa_));
+    a = e;
+  }
+  evaluated_ += static_cast<int>(end - begin);
   for (size_t i = begin; i < end; ++i) {
-    scored_[i].s = grid_[i];
-    score(data, scored_[i], grid_p_[i], grid_n_[i]);
+    Candidate& c = scored_[i];
+    c.s = grid_[i];
+    c.x = {out_soa_[0][i], out_soa_[1][i], out_soa_[2][i]};
+    c.n = {out_soa_[3][i], out_soa_[4][i], out_soa_[5][i]};
+    c.F = {out_soa_[6][i], out_soa_[7][i], out_soa_[8][i]};
+    c.fit2 = out_soa_[9][i];
     rejected_[i] = 0;
     // keep the best kRanked pushes sorted by (fit, index): i grows, so an equal fit goes after
     const double f = scored_[i].fit2;

@@ -166,6 +166,20 @@ class ProprioceptiveLocalizer {
   /// workspace (the next update() rebuilds it): not concurrently with update().
   bool fitResidual(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r, const SurfacePoint& s,
                    Eigen::Ref<Eigen::VectorXd> e, Eigen::Ref<Eigen::MatrixXd> de) noexcept;
+  /// A scored surface point: world position and outward normal, the least-squares force there
+  /// and the squared fit [N^2 m^2] (infinity: not a push).
+  struct PointScore {
+    Eigen::Vector3d x = Eigen::Vector3d::Zero(), n = Eigen::Vector3d::Zero(), F = Eigen::Vector3d::Zero();
+    double fit2 = 0.0;
+  };
+  /// Every grid point's score at this posture and residual, as the refinement scores a point
+  /// (into `scalar`) and as update() scores the grid (the vectorized kernel), once per
+  /// instruction set this processor runs (into `kernels`: the baseline, then AVX2 if available),
+  /// all in grid() order; for the consistency test (LocalizeGrid.TheGridKernelScoresAsTheRefinementDoes).
+  /// Resizes the vectors (allocates: not for the cycle) and overwrites the update's workspace,
+  /// like fitResidual. Returns false (vectors untouched) for an invalid input.
+  bool gridScores(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r, std::vector<PointScore>& scalar,
+                  std::vector<std::vector<PointScore>>& kernels);
   /// Signed distance [m] from a world point to link k's surface at the posture in `data`.
   double distanceToLink(const RobotData& data, int k, const Eigen::Vector3d& x) const;
   /// True if x (world) is inside or within `margin` of any link other than `except_link`'s
@@ -206,6 +220,9 @@ class ProprioceptiveLocalizer {
   std::vector<SurfacePoint> grid_;  ///< [0, first_candidate_): links lower_link_..min_link-1, alternatives only
   size_t first_candidate_ = 0;
   std::vector<Eigen::Vector3d> grid_p_, grid_n_;  ///< the grid's points and outward normals (link frame)
+  std::array<std::vector<double>, 6> grid_soa_;  ///< the same, by coordinate (p x y z, n x y z), for the grid's kernel
+  std::array<std::vector<double>, 10> out_soa_;  ///< the kernel's x, n, F (by coordinate) and fit2 per grid point
+  int isa_ = 0;  ///< the kernel's instruction set (grid_kernel::Isa), the fastest this processor runs
   std::vector<std::vector<Eigen::Isometry3d>> inv_pose_;  ///< per link (index k): cylinder <- link
   std::vector<Eigen::Vector3d> bound_c_;                  ///< per link: bounding sphere centre (link frame)
   std::vector<double> bound_r_;                           ///< and radius [m] (< 0: no geometry)
