@@ -100,7 +100,6 @@ ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, Propri
     bound_c_[static_cast<size_t>(k)] = c;
     bound_r_[static_cast<size_t>(k)] = rad;
   }
-  scored_.resize(grid_.size());
   rejected_.assign(grid_.size(), 0);
   isa_ = static_cast<int>(grid_kernel::best());
   for (auto& v : grid_soa_) v.resize(grid_.size());
@@ -432,7 +431,10 @@ bool ProprioceptiveLocalizer::gridScores(const RobotData& data, const Eigen::Ref
     isa_ = static_cast<int>(isa);
     scoreGrid(data, 0, grid_.size());
     auto& k = kernels.emplace_back(grid_.size());
-    for (size_t i = 0; i < grid_.size(); ++i) k[i] = {scored_[i].x, scored_[i].n, scored_[i].F, scored_[i].fit2};
+    for (size_t i = 0; i < grid_.size(); ++i) {
+      const Candidate g = gridCandidate(i);
+      k[i] = {g.x, g.n, g.F, g.fit2};
+    }
   }
   isa_ = chosen;
   return true;
@@ -494,21 +496,27 @@ void ProprioceptiveLocalizer::scoreGrid(const RobotData& data, size_t begin, siz
     a = e;
   }
   evaluated_ += static_cast<int>(end - begin);
+  // the best kRanked pushes, sorted by (fit, index): i grows, so an equal fit goes after
+  const double* fit2 = out_soa_[9].data();
+  char* rejected = rejected_.data();
   for (size_t i = begin; i < end; ++i) {
-    Candidate& c = scored_[i];
-    c.s = grid_[i];
-    c.x = {out_soa_[0][i], out_soa_[1][i], out_soa_[2][i]};
-    c.n = {out_soa_[3][i], out_soa_[4][i], out_soa_[5][i]};
-    c.F = {out_soa_[6][i], out_soa_[7][i], out_soa_[8][i]};
-    c.fit2 = out_soa_[9][i];
-    rejected_[i] = 0;
-    // keep the best kRanked pushes sorted by (fit, index): i grows, so an equal fit goes after
-    const double f = scored_[i].fit2;
+    rejected[i] = 0;
+    const double f = fit2[i];
     if (!(f < kInf) || (n == kRanked && !(f < ranked[static_cast<size_t>(n - 1)].fit2))) continue;
     int j = n < kRanked ? n++ : n - 1;
     for (; j > 0 && f < ranked[static_cast<size_t>(j - 1)].fit2; --j) ranked[static_cast<size_t>(j)] = ranked[static_cast<size_t>(j - 1)];
     ranked[static_cast<size_t>(j)] = {f, static_cast<int>(i)};
   }
+}
+
+ProprioceptiveLocalizer::Candidate ProprioceptiveLocalizer::gridCandidate(size_t i) const noexcept {
+  Candidate c;
+  c.s = grid_[i];
+  c.x = gridX(i);
+  c.n = {out_soa_[3][i], out_soa_[4][i], out_soa_[5][i]};
+  c.F = {out_soa_[6][i], out_soa_[7][i], out_soa_[8][i]};
+  c.fit2 = gridFit2(i);
+  return c;
 }
 
 int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from, bool lower, const Eigen::Vector3d* near,
@@ -519,20 +527,20 @@ int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from, bool low
   for (int j = 0; j < n_ranked_[range]; ++j) {
     const size_t i = static_cast<size_t>(ranked_[range][static_cast<size_t>(j)].i);
     if (skip_rejected && rejected_[i]) continue;
-    if (away_from && (scored_[i].x - *away_from).norm() <= params_.ambiguity_distance) continue;
-    if (near && (scored_[i].x - *near).norm() > radius) continue;
+    if (away_from && (gridX(i) - *away_from).norm() <= params_.ambiguity_distance) continue;
+    if (near && (gridX(i) - *near).norm() > radius) continue;
     return static_cast<int>(i);
   }
   if (n_ranked_[range] < kRanked) return -1;
   int best = -1;
   double best_fit = kInf;
-  const size_t begin = lower ? 0 : first_candidate_, end = lower ? first_candidate_ : scored_.size();
+  const size_t begin = lower ? 0 : first_candidate_, end = lower ? first_candidate_ : grid_.size();
   for (size_t i = begin; i < end; ++i) {
-    if ((skip_rejected && rejected_[i]) || !(scored_[i].fit2 < best_fit)) continue;
-    if (away_from && (scored_[i].x - *away_from).norm() <= params_.ambiguity_distance) continue;
-    if (near && (scored_[i].x - *near).norm() > radius) continue;
+    if ((skip_rejected && rejected_[i]) || !(gridFit2(i) < best_fit)) continue;
+    if (away_from && (gridX(i) - *away_from).norm() <= params_.ambiguity_distance) continue;
+    if (near && (gridX(i) - *near).norm() > radius) continue;
     best = static_cast<int>(i);
-    best_fit = scored_[i].fit2;
+    best_fit = gridFit2(i);
   }
   return best;
 }
@@ -561,11 +569,11 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     rejected_[static_cast<size_t>(i)] = 1;
     bool near_seed = false;
     for (int j = 0; j < n_seeds && !near_seed; ++j)
-      near_seed = (seed_grid_[static_cast<size_t>(j)] - scored_[static_cast<size_t>(i)].x).norm() < 1.5 * params_.spacing;
+      near_seed = (seed_grid_[static_cast<size_t>(j)] - gridX(static_cast<size_t>(i))).norm() < 1.5 * params_.spacing;
     if (near_seed) continue;
-    seed_grid_[static_cast<size_t>(n_seeds)] = scored_[static_cast<size_t>(i)].x;
+    seed_grid_[static_cast<size_t>(n_seeds)] = gridX(static_cast<size_t>(i));
     Candidate& c = seeds_[static_cast<size_t>(n_seeds++)];
-    c = scored_[static_cast<size_t>(i)];
+    c = gridCandidate(static_cast<size_t>(i));
     refineLocal(data, c);
     if (!(std::isfinite(c.fit2) && touchable(data, c))) c.fit2 = kInf;
   }
@@ -579,7 +587,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     const int i = bestGrid(nullptr, false);
     if (i < 0) break;
     rejected_[static_cast<size_t>(i)] = 1;
-    best = scored_[static_cast<size_t>(i)];
+    best = gridCandidate(static_cast<size_t>(i));
     refineLocal(data, best);
     found = std::isfinite(best.fit2) && touchable(data, best);
   }
@@ -631,9 +639,9 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     // and the best grid candidate not yet refined that lies away from the fix
     for (int tries = 0; tries < kMaxTries; ++tries) {
       const int i = bestGrid(&best.x, false);
-      if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt)) break;
+      if (i < 0 || !(std::sqrt(gridFit2(static_cast<size_t>(i))) < alt)) break;
       rejected_[static_cast<size_t>(i)] = 1;
-      Candidate c = scored_[static_cast<size_t>(i)];
+      Candidate c = gridCandidate(static_cast<size_t>(i));
       refineLocal(data, c);
       if ((c.x - best.x).norm() <= params_.ambiguity_distance || !std::isfinite(c.fit2) || !touchable(data, c)) continue;
       if (c.fit2 < best.fit2) {  // better than the seeds' best: it is the fix, and that the alternative
@@ -691,7 +699,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
       if (refined_alt.fit2 < c.fit2 && (refined_alt.x - x_prior).norm() <= prior_reach) c = refined_alt;
       const int g = bestGrid(nullptr, false, &x_prior, prior_reach, false);
       if (g >= 0) {
-        Candidate cg = scored_[static_cast<size_t>(g)];
+        Candidate cg = gridCandidate(static_cast<size_t>(g));
         rejected_[static_cast<size_t>(g)] = 1;
         refine(data, cg, prior_reach);
         if (std::isfinite(cg.fit2) && (cg.x - x_prior).norm() <= prior_reach && cg.fit2 < c.fit2 && touchable(data, cg)) c = cg;
@@ -715,9 +723,9 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
     if (inside(refined_alt)) alt = std::min(alt, std::sqrt(refined_alt.fit2));
     for (int tries = 0; tries < kMaxTries; ++tries) {
       const int i = bestGrid(&best.x, false, &x_prior, prior_reach);
-      if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt)) break;
+      if (i < 0 || !(std::sqrt(gridFit2(static_cast<size_t>(i))) < alt)) break;
       rejected_[static_cast<size_t>(i)] = 1;
-      Candidate c = scored_[static_cast<size_t>(i)];
+      Candidate c = gridCandidate(static_cast<size_t>(i));
       refineLocal(data, c);
       if ((c.x - best.x).norm() <= params_.ambiguity_distance || (c.x - x_prior).norm() > prior_reach ||
           !std::isfinite(c.fit2) || !touchable(data, c))
@@ -762,9 +770,9 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
   const Eigen::Vector3d* near = use_prior ? &x_prior : nullptr;
   for (int tries = 0; tries < kMaxTries && search_lower; ++tries) {
     const int i = bestGrid(&best.x, true, near, prior_reach);
-    if (i < 0 || !(std::sqrt(scored_[static_cast<size_t>(i)].fit2) < alt_low)) break;
+    if (i < 0 || !(std::sqrt(gridFit2(static_cast<size_t>(i))) < alt_low)) break;
     rejected_[static_cast<size_t>(i)] = 1;
-    Candidate c = scored_[static_cast<size_t>(i)];
+    Candidate c = gridCandidate(static_cast<size_t>(i));
     refineLocal(data, c);
     if ((c.x - best.x).norm() <= params_.ambiguity_distance || (near && (c.x - *near).norm() > prior_reach) ||
         !std::isfinite(c.fit2) || !touchable(data, c))

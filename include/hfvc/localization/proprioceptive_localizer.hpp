@@ -226,7 +226,10 @@ class ProprioceptiveLocalizer {
   std::vector<std::vector<Eigen::Isometry3d>> inv_pose_;  ///< per link (index k): cylinder <- link
   std::vector<Eigen::Vector3d> bound_c_;                  ///< per link: bounding sphere centre (link frame)
   std::vector<double> bound_r_;                           ///< and radius [m] (< 0: no geometry)
-  std::vector<Candidate> scored_;
+  /// Grid point i as scored in this update (the kernel's outputs): a candidate, its position, its fit.
+  Candidate gridCandidate(size_t i) const noexcept;
+  Eigen::Vector3d gridX(size_t i) const noexcept { return {out_soa_[0][i], out_soa_[1][i], out_soa_[2][i]}; }
+  double gridFit2(size_t i) const noexcept { return out_soa_[9][i]; }
   std::vector<char> rejected_;
   /// The best kRanked pushes of a range of the grid (0: the candidate links, 1: the links searched
   /// as alternatives only), by fit and then index: the order in which bestGrid's scan meets them,
