@@ -24,13 +24,14 @@ for t in "${targets[@]}"; do
   "$BUILD/tests/$t" --gtest_brief=1
 done
 # The camera-free localizer: the tests that reach each of its paths (the refusals, the link-4
-# search, the track, the prior, the refinement's derivative, the Pipeline with it), not the
-# statistical ones (the whole suite takes about 11 minutes under the sanitizers, 14 s without).
+# search, the track, the prior, the refinement's derivative, the grid's kernel with each
+# instruction set, the Pipeline with it), not the statistical ones (the whole suite takes about
+# 11 minutes under the sanitizers, 14 s without).
 LOCALIZER_PATHS="Localize.ExactResidualGivesTheTruePointLinks5To7:Localize.PushOnLinks1To3IsNeverLocated"
 LOCALIZER_PATHS+=":Localize.PushOnLink4IsNotTakenForOneOnLinks5To7:Localize.TwoContactsAreMostlyRefused"
 LOCALIZER_PATHS+=":Localize.ATrackSurvivesAShortLossAndEndsAfterTrackUpdates:Localize.AForeignTrackIsDropped"
 LOCALIZER_PATHS+=":Localize.FusedUsesTheMeanOfTheCameraFixesAsItsPrior:Localize.FusedIgnoresACameraPointOlderThanCameraTimeout"
-LOCALIZER_PATHS+=":LocalizeDerivative.*:LocalizePipeline.FusedStopsOnAValidFixFarFromTheContactInUse"
+LOCALIZER_PATHS+=":LocalizeDerivative.*:LocalizeGrid.*:LocalizePipeline.FusedStopsOnAValidFixFarFromTheContactInUse"
 LOCALIZER_PATHS+=":LocalizePipeline.AStaleTouchNeverEngagesOnALaterPushElsewhere:LocalizePipeline.TheCameraFreeChainNeverReadsTheMeasuredContact"
 echo "== test_proprioceptive, its paths (ASan + UBSan)"
 "$BUILD/tests/test_proprioceptive" --gtest_brief=1 --gtest_filter="$LOCALIZER_PATHS"

@@ -289,12 +289,17 @@ TEST(LocalizeDerivative, TheRefinementsDerivativeMatchesFiniteDifferences) {
 // equality is the property (the kernel does score()'s operations in the same order); the cases
 // cover pushes and non-pushes (inf), every link with a grid (link 4 included), both robots.
 TEST(LocalizeGrid, TheGridKernelScoresAsTheRefinementDoes) {
-  for (const std::string urdf : {test::lwr4Urdf(), std::string(HFVC_SOURCE_DIR) + "/models/fr3.urdf"}) {
+  // min_link 1: links 1-3 too, whose normal equations are rank-deficient (regularized by eps)
+  for (const auto& [urdf, min_link] : {std::pair{test::lwr4Urdf(), 5}, std::pair{test::lwr4Urdf(), 1},
+                                       std::pair{std::string(HFVC_SOURCE_DIR) + "/models/fr3.urdf", 5},
+                                       std::pair{std::string(HFVC_SOURCE_DIR) + "/models/fr3.urdf", 1}}) {
     const RobotModel model = RobotModel::fromUrdf(urdf);
     RobotData data(model);
     std::mt19937 rng(12);
     const int n = model.n();
-    ProprioceptiveLocalizer loc(model, {});
+    ProprioceptiveLocalizerParams params;
+    params.min_link = min_link;
+    ProprioceptiveLocalizer loc(model, params);
     std::uniform_int_distribution<int> link(4, n);
     std::uniform_real_distribution<double> unit(-0.85, 0.85);
     std::normal_distribution<double> noise(0.0, 0.05);
@@ -314,7 +319,7 @@ TEST(LocalizeGrid, TheGridKernelScoresAsTheRefinementDoes) {
       for (int j = 0; j < n; ++j) r[j] += noise(rng);
       ASSERT_TRUE(loc.gridScores(data, r, scalar, kernels));
       ASSERT_EQ(scalar.size(), loc.grid().size());
-      ASSERT_GE(kernels.size(), 1u);  // (the baseline always)
+      ASSERT_GE(kernels.size(), 1u);  // (point by point always; the kernel where the build has it)
       sets = kernels.size();
       for (size_t k = 0; k < kernels.size(); ++k)
         for (size_t i = 0; i < scalar.size(); ++i) {
@@ -322,14 +327,14 @@ TEST(LocalizeGrid, TheGridKernelScoresAsTheRefinementDoes) {
           const bool same = a.fit2 == b.fit2 && a.x == b.x && a.n == b.n && a.F == b.F;
           differ += !same;
           if (!same && differ <= 5)
-            ADD_FAILURE() << urdf << " instruction set " << k << ", grid point " << i << " (link " << loc.grid()[i].link
+            ADD_FAILURE() << urdf << " min_link " << min_link << ", way " << k << ", grid point " << i << " (link " << loc.grid()[i].link
                           << "): fit2 " << a.fit2 << " vs " << b.fit2 << ", F " << a.F.transpose() << " vs " << b.F.transpose();
           ++compared;
           pushes += b.fit2 < 1e300;
         }
     }
-    std::printf("%s: %zu instruction set(s), %ld grid scores compared (%ld pushes), %ld differ\n",
-                urdf.substr(urdf.rfind('/') + 1).c_str(), sets, compared, pushes, differ);
+    std::printf("%s, min_link %d: %zu ways (point by point, then each instruction set), %ld grid scores compared (%ld pushes), %ld differ\n",
+                urdf.substr(urdf.rfind('/') + 1).c_str(), min_link, sets, compared, pushes, differ);
     EXPECT_EQ(differ, 0);
     EXPECT_GT(pushes, compared / 10);
     EXPECT_GT(compared - pushes, compared / 10);

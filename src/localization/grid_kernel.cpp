@@ -8,10 +8,13 @@
 #include <algorithm>
 #include <limits>
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-#define HFVC_GRID_KERNEL_AVX2 1
+// The kernel is used where it is known to give score()'s bits: x86-64 with GCC or Clang and no
+// fused multiply-add in the build (which the compiler could apply differently to the two paths;
+// Eigen's packets use it on AArch64). Elsewhere the localizer scores its grid point by point.
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(__FMA__)
+#define HFVC_GRID_KERNEL_EXACT 1
 #else
-#define HFVC_GRID_KERNEL_AVX2 0
+#define HFVC_GRID_KERNEL_EXACT 0
 #endif
 
 namespace hfvc::grid_kernel {
@@ -19,11 +22,11 @@ namespace hfvc::grid_kernel {
 namespace {
 
 // score() for `count` grid points of one link, written as plain arithmetic so that the compiler
-// vectorizes it across points; compiled twice (below), for the baseline and for AVX2. It does
+// vectorizes it across points; compiled twice (below), for the x86-64 baseline and for AVX2. It does
 // score()'s operations in score()'s order, the order in which Eigen evaluates them there (R p:
 // rows 0 and 1 from the left, row 2 paired from the right), so the results are score()'s to the
 // bit: LocalizeGrid.TheGridKernelScoresAsTheRefinementDoes checks it for each instruction set.
-// Neither target enables fused multiply-add, which would round differently. (The arrays are
+// Neither x86-64 target enables fused multiply-add, which would round differently. (The arrays are
 // restrict parameters: GCC does not take restrict from pointers copied out of a struct, and
 // would need more run-time alias checks than it allows for 16 arrays.)
 [[gnu::always_inline]] inline void scoreBody(const GridLink& L, const double* __restrict px, const double* __restrict py,
@@ -63,7 +66,7 @@ namespace {
     const double b1 = L.h1[1] - (x2 * L.h2[0] - x0 * L.h2[2]);
     const double b2 = L.h1[2] - (x0 * L.h2[1] - x1 * L.h2[0]);
     // Adjugate
-    const double eps = 1e-12 * (((Q00 + Q11) + Q22) + 1.0);
+    const double eps = 1e-12 * ((Q00 + (Q11 + Q22)) + 1.0);  // (Q.trace(): Eigen pairs a diagonal from the right)
     const double q00 = Q00 + eps, q11 = Q11 + eps, q22 = Q22 + eps;
     const double a00 = q11 * q22 - Q12 * Q12, a01 = Q02 * Q12 - Q01 * q22, a02 = Q01 * Q12 - Q02 * q11;
     const double a11 = q00 * q22 - Q02 * Q02, a12 = Q01 * Q02 - q00 * Q12, a22 = q00 * q11 - Q01 * Q01;
@@ -91,8 +94,10 @@ namespace {
 #define HFVC_GRID_KERNEL_ARGS                                                                                     \
   L, in.px, in.py, in.pz, in.nx, in.ny, in.nz, out.x0, out.x1, out.x2, out.n0, out.n1, out.n2, out.F0, out.F1, out.F2, \
       out.fit2, count
-void scoreBaseline(const GridLink& L, GridIn in, GridOut out, int count) noexcept { scoreBody(HFVC_GRID_KERNEL_ARGS); }
-#if HFVC_GRID_KERNEL_AVX2
+[[maybe_unused]] void scoreBaseline(const GridLink& L, GridIn in, GridOut out, int count) noexcept {
+  scoreBody(HFVC_GRID_KERNEL_ARGS);
+}
+#if HFVC_GRID_KERNEL_EXACT
 __attribute__((target("avx2"))) void scoreAvx2(const GridLink& L, GridIn in, GridOut out, int count) noexcept {
   scoreBody(HFVC_GRID_KERNEL_ARGS);
 }
@@ -101,23 +106,27 @@ __attribute__((target("avx2"))) void scoreAvx2(const GridLink& L, GridIn in, Gri
 }  // namespace
 
 bool available(Isa isa) noexcept {
+#if HFVC_GRID_KERNEL_EXACT
   if (isa == Isa::kBaseline) return true;
-#if HFVC_GRID_KERNEL_AVX2
   __builtin_cpu_init();
-  return __builtin_cpu_supports("avx2");  // (the processor's, and the OS saves its registers)
+  return isa == Isa::kAvx2 && __builtin_cpu_supports("avx2");  // (the processor's, and the OS saves its registers)
 #else
+  (void)isa;
   return false;
 #endif
 }
 
-Isa best() noexcept { return available(Isa::kAvx2) ? Isa::kAvx2 : Isa::kBaseline; }
+Isa best() noexcept {
+  return available(Isa::kAvx2) ? Isa::kAvx2 : available(Isa::kBaseline) ? Isa::kBaseline : Isa::kNone;
+}
 
 void scoreGridPoints(const GridLink& L, GridIn in, GridOut out, int count, Isa isa) noexcept {
-#if HFVC_GRID_KERNEL_AVX2
+#if HFVC_GRID_KERNEL_EXACT
   if (isa == Isa::kAvx2) return scoreAvx2(L, in, out, count);
-#endif
-  (void)isa;
   scoreBaseline(L, in, out, count);
+#else
+  (void)L, (void)in, (void)out, (void)count, (void)isa;  // (never called: best() is kNone)
+#endif
 }
 
 }  // namespace hfvc::grid_kernel

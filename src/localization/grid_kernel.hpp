@@ -21,16 +21,17 @@ struct GridOut {
   double *x0, *x1, *x2, *n0, *n1, *n2, *F0, *F1, *F2, *fit2;
 };
 
-/// The instruction sets the kernel is compiled for.
-enum class Isa { kBaseline = 0, kAvx2 = 1 };
-/// Whether this processor (and OS) runs `isa`.
+/// The instruction sets the kernel is compiled for (x86-64 without fused multiply-add in the
+/// build; elsewhere none: kNone, and the localizer scores its grid point by point).
+enum class Isa { kNone = -1, kBaseline = 0, kAvx2 = 1 };
+/// Whether the kernel is built for `isa` and this processor (and OS) runs it.
 bool available(Isa isa) noexcept;
-/// The fastest available one (read once, at configuration).
+/// The fastest available one, or kNone (read once, at configuration).
 Isa best() noexcept;
 
 /// ProprioceptiveLocalizer::score() for `count` points: the same operations in the same order, so
 /// the same bits with either instruction set (LocalizeGrid.TheGridKernelScoresAsTheRefinementDoes).
-/// `isa` must be available. No allocation.
+/// `isa` must be available (not kNone). No allocation.
 void scoreGridPoints(const GridLink& L, GridIn in, GridOut out, int count, Isa isa) noexcept;
 
 }  // namespace hfvc::grid_kernel

@@ -426,9 +426,10 @@ bool ProprioceptiveLocalizer::gridScores(const RobotData& data, const Eigen::Ref
   }
   kernels.clear();
   const int chosen = isa_;
-  for (const grid_kernel::Isa isa : {grid_kernel::Isa::kBaseline, grid_kernel::Isa::kAvx2}) {
-    if (!grid_kernel::available(isa)) continue;
+  for (const grid_kernel::Isa isa : {grid_kernel::Isa::kNone, grid_kernel::Isa::kBaseline, grid_kernel::Isa::kAvx2}) {
+    if (isa != grid_kernel::Isa::kNone && !grid_kernel::available(isa)) continue;
     isa_ = static_cast<int>(isa);
+    for (auto& v : out_soa_) std::fill(v.begin(), v.end(), std::nan(""));  // (a point it does not write differs)
     scoreGrid(data, 0, grid_.size());
     auto& k = kernels.emplace_back(grid_.size());
     for (size_t i = 0; i < grid_.size(); ++i) {
@@ -466,8 +467,22 @@ void ProprioceptiveLocalizer::scoreGrid(const RobotData& data, size_t begin, siz
   auto& ranked = ranked_[range];
   int& n = n_ranked_[range];
   n = 0;
+  if (isa_ == static_cast<int>(grid_kernel::Isa::kNone)) {  // (no exact kernel for this build: point by point)
+    for (size_t i = begin; i < end; ++i) {
+      Candidate c;
+      c.s = grid_[i];
+      score(data, c, grid_p_[i], grid_n_[i]);
+      --evaluated_;  // (counted once below, as the kernel's)
+      for (int d = 0; d < 3; ++d) {
+        out_soa_[static_cast<size_t>(d)][i] = c.x[d];
+        out_soa_[static_cast<size_t>(3 + d)][i] = c.n[d];
+        out_soa_[static_cast<size_t>(6 + d)][i] = c.F[d];
+      }
+      out_soa_[9][i] = c.fit2;
+    }
+  }
   // the kernel, link by link (the grid is ordered by link)
-  for (size_t a = begin; a < end;) {
+  for (size_t a = begin; a < end && isa_ != static_cast<int>(grid_kernel::Isa::kNone);) {
     const int k = grid_[a].link;
     size_t e = a;
     while (e < end && grid_[e].link == k) ++e;

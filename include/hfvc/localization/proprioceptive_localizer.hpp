@@ -67,7 +67,7 @@ struct ProprioceptiveLocalizerParams {
   static void describe(V& v) {
     using P = ProprioceptiveLocalizerParams;
     v(&P::min_link, {"min_link", "", within(1, 1000), "candidate links min_link..n (at most n); a link with fewer than 5 joints before it cannot fix a point (docs/method.md#proprioceptive)"});
-    v(&P::spacing, {"spacing", "m", within(0.01, 0.2), "spacing of the candidate grid on the collision surfaces; the cost grows as 1/spacing^2 (LWR4 links 5-7: 306 points, 15 us at 0.025, and 186 on link 4 scored only when lower_alternatives needs them; ~1900 at 0.01)"});
+    v(&P::spacing, {"spacing", "m", within(0.01, 0.2), "spacing of the candidate grid on the collision surfaces; the cost grows as 1/spacing^2 (LWR4 links 5-7: 306 points, 2.5-4 us at 0.025, vectorized, and 186 on link 4 scored only when lower_alternatives needs them; ~1900 at 0.01)"});
     v(&P::refine_tolerance, {"refine_tolerance", "m", within(1e-5, 0.05), "the refinement on the surface stops at this step"});
     v(&P::cone_angle, {"cone_angle", "rad", above(0, 1.5707963267948966), "a candidate's force must lie within this angle of its inward surface normal (a push)"});
     v(&P::min_force, {"min_force", "N", above(0, 1e4), "no fix below this |F|"});
@@ -173,8 +173,9 @@ class ProprioceptiveLocalizer {
     double fit2 = 0.0;
   };
   /// Every grid point's score at this posture and residual, as the refinement scores a point
-  /// (into `scalar`) and as update() scores the grid (the vectorized kernel), once per
-  /// instruction set this processor runs (into `kernels`: the baseline, then AVX2 if available),
+  /// (into `scalar`) and as update() can score the grid (into `kernels`: point by point, as where
+  /// the build has no exact kernel; then the vectorized kernel once per instruction set this
+  /// processor runs, the x86-64 baseline and AVX2 if available),
   /// all in grid() order; for the consistency test (LocalizeGrid.TheGridKernelScoresAsTheRefinementDoes).
   /// Resizes the vectors (allocates: not for the cycle) and overwrites the update's workspace,
   /// like fitResidual. Returns false (vectors untouched) for an invalid input.
@@ -222,7 +223,7 @@ class ProprioceptiveLocalizer {
   std::vector<Eigen::Vector3d> grid_p_, grid_n_;  ///< the grid's points and outward normals (link frame)
   std::array<std::vector<double>, 6> grid_soa_;  ///< the same, by coordinate (p x y z, n x y z), for the grid's kernel
   std::array<std::vector<double>, 10> out_soa_;  ///< the kernel's x, n, F (by coordinate) and fit2 per grid point
-  int isa_ = 0;  ///< the kernel's instruction set (grid_kernel::Isa), the fastest this processor runs
+  int isa_ = -1;  ///< the kernel's instruction set (grid_kernel::Isa), the fastest this processor runs; -1: none
   std::vector<std::vector<Eigen::Isometry3d>> inv_pose_;  ///< per link (index k): cylinder <- link
   std::vector<Eigen::Vector3d> bound_c_;                  ///< per link: bounding sphere centre (link frame)
   std::vector<double> bound_r_;                           ///< and radius [m] (< 0: no geometry)
