@@ -202,6 +202,26 @@ TEST_F(Localize, ExactResidualGivesTheTruePointLinks5To7) {
 // 2.5e-5 at 10 um, rounding: the difference's own limit there), 4.8e-7 on the FR3; so the bound
 // 1e-4. A term of the derivative left out (the force's own change, dF) fails all comparisons
 // (checked: with dF = 0 all 1600 fail, the worst ratio 1.6e3).
+// A random posture (every joint within the middle 85 % of its range) and the residual of a random
+// push on links 4..n with per-joint noise, for any robot (the Localize fixture's helpers are the
+// LWR4's). False if the sampler found no touchable point.
+bool noisyPushResidual(const RobotModel& model, RobotData& data, std::mt19937& rng, std::normal_distribution<double>& noise,
+                       Eigen::VectorXd& r) {
+  const int n = model.n();
+  std::uniform_int_distribution<int> link(4, n);
+  std::uniform_real_distribution<double> unit(-0.85, 0.85);
+  Eigen::VectorXd q(n);
+  for (int i = 0; i < n; ++i)
+    q[i] = model.positionLower()[i] + 0.5 * (1.0 + unit(rng)) * (model.positionUpper()[i] - model.positionLower()[i]);
+  computeDynamics(model, data, q, Eigen::VectorXd::Zero(n));
+  sim::ContactSample c;
+  if (!sim::sampleContact(model, data, link(rng), {}, rng, c)) return false;
+  computeContactKinematics(model, data, c.contact);
+  r = data.J_c.transpose() * c.force;
+  for (int j = 0; j < n; ++j) r[j] += noise(rng);
+  return true;
+}
+
 TEST(LocalizeDerivative, TheRefinementsDerivativeMatchesFiniteDifferences) {
   // the LWR4 (cylinders along their link's axes) and the FR3 (several cylinders per link, turned
   // in their link's frame: pose_in_link's rotation is in the derivative too)
@@ -214,8 +234,7 @@ TEST(LocalizeDerivative, TheRefinementsDerivativeMatchesFiniteDifferences) {
     params.min_link = 5;
     ProprioceptiveLocalizer loc(model, params);
     std::uniform_int_distribution<size_t> pick(0, loc.grid().size() - 1);
-    std::uniform_int_distribution<int> link(4, n);
-    std::uniform_real_distribution<double> jitter(-0.002, 0.002), unit(-0.85, 0.85);
+    std::uniform_real_distribution<double> jitter(-0.002, 0.002);
     std::normal_distribution<double> noise(0.0, 0.05);
     constexpr double h = 3e-5;
     Eigen::VectorXd e(n), ep(n), em(n);
@@ -223,15 +242,8 @@ TEST(LocalizeDerivative, TheRefinementsDerivativeMatchesFiniteDifferences) {
     int side = 0, caps = 0, turned = 0;
     double worst = 0.0, largest = 0.0;
     for (int trial = 0; trial < 400; ++trial) {
-      Eigen::VectorXd q(n);
-      for (int i = 0; i < n; ++i)
-        q[i] = model.positionLower()[i] + 0.5 * (1.0 + unit(rng)) * (model.positionUpper()[i] - model.positionLower()[i]);
-      computeDynamics(model, data, q, Eigen::VectorXd::Zero(n));
-      sim::ContactSample c;
-      if (!sim::sampleContact(model, data, link(rng), {}, rng, c)) continue;
-      computeContactKinematics(model, data, c.contact);
-      Eigen::VectorXd r = data.J_c.transpose() * c.force;
-      for (int j = 0; j < n; ++j) r[j] += noise(rng);
+      Eigen::VectorXd r;
+      if (!noisyPushResidual(model, data, rng, noise, r)) continue;
       ProprioceptiveLocalizer::SurfacePoint s = loc.grid()[pick(rng)];
       const LinkCylinder& cyl = model.linkGeometry(s.link)[static_cast<size_t>(s.cylinder)];
       s.u += s.patch == 0 ? jitter(rng) / cyl.radius : jitter(rng);
@@ -300,23 +312,14 @@ TEST(LocalizeGrid, TheGridKernelScoresAsTheRefinementDoes) {
     ProprioceptiveLocalizerParams params;
     params.min_link = min_link;
     ProprioceptiveLocalizer loc(model, params);
-    std::uniform_int_distribution<int> link(4, n);
-    std::uniform_real_distribution<double> unit(-0.85, 0.85);
     std::normal_distribution<double> noise(0.0, 0.05);
     std::vector<ProprioceptiveLocalizer::PointScore> scalar;
     std::vector<std::vector<ProprioceptiveLocalizer::PointScore>> kernels;
     long compared = 0, pushes = 0, differ = 0;
     size_t sets = 0;
     for (int trial = 0; trial < 200; ++trial) {
-      Eigen::VectorXd q(n);
-      for (int i = 0; i < n; ++i)
-        q[i] = model.positionLower()[i] + 0.5 * (1.0 + unit(rng)) * (model.positionUpper()[i] - model.positionLower()[i]);
-      computeDynamics(model, data, q, Eigen::VectorXd::Zero(n));
-      sim::ContactSample c;
-      if (!sim::sampleContact(model, data, link(rng), {}, rng, c)) continue;
-      computeContactKinematics(model, data, c.contact);
-      Eigen::VectorXd r = data.J_c.transpose() * c.force;
-      for (int j = 0; j < n; ++j) r[j] += noise(rng);
+      Eigen::VectorXd r;
+      if (!noisyPushResidual(model, data, rng, noise, r)) continue;
       ASSERT_TRUE(loc.gridScores(data, r, scalar, kernels));
       ASSERT_EQ(scalar.size(), loc.grid().size());
       ASSERT_GE(kernels.size(), 1u);  // (point by point always; the kernel where the build has it)

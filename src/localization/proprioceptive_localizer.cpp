@@ -61,8 +61,10 @@ ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, Propri
         for (int cj = 0; cj < static_cast<int>(cyls.size()); ++cj)
           if (cj != ci && cyls[static_cast<size_t>(cj)].signedDistance(p) < params_.clearance) return;
         grid_.push_back(s);
-        grid_p_.push_back(p);
-        grid_n_.push_back(nrm);
+        for (int d = 0; d < 3; ++d) {
+          grid_soa_[static_cast<size_t>(d)].push_back(p[d]);
+          grid_soa_[static_cast<size_t>(3 + d)].push_back(nrm[d]);
+        }
       };
       const int n_theta = std::max(8, static_cast<int>(std::ceil(2.0 * M_PI * R / h)));
       const int n_z = std::max(1, static_cast<int>(std::ceil(L / h)));
@@ -102,13 +104,7 @@ ProprioceptiveLocalizer::ProprioceptiveLocalizer(const RobotModel& model, Propri
   }
   rejected_.assign(grid_.size(), 0);
   isa_ = static_cast<int>(grid_kernel::best());
-  for (auto& v : grid_soa_) v.resize(grid_.size());
   for (auto& v : out_soa_) v.assign(grid_.size(), 0.0);
-  for (size_t i = 0; i < grid_.size(); ++i)
-    for (int d = 0; d < 3; ++d) {
-      grid_soa_[static_cast<size_t>(d)][i] = grid_p_[i][d];
-      grid_soa_[static_cast<size_t>(3 + d)][i] = grid_n_[i][d];
-    }
   H_.assign(static_cast<size_t>(model.n()), Eigen::Matrix<double, 6, 6>::Zero());
   h_.assign(static_cast<size_t>(model.n()), Eigen::Matrix<double, 6, 1>::Zero());
   rr_.assign(static_cast<size_t>(model.n()), 0.0);
@@ -415,7 +411,7 @@ bool ProprioceptiveLocalizer::fitResidual(const RobotData& data, const Eigen::Re
 
 bool ProprioceptiveLocalizer::gridScores(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r,
                                          std::vector<PointScore>& scalar, std::vector<std::vector<PointScore>>& kernels) {
-  if (data.model != &model_ || r.size() != model_.n() || !r.allFinite() || !data.pin.J.allFinite()) return false;
+  if (!validInput(data, r)) return false;
   prepareLinks(data, r);
   scalar.resize(grid_.size());
   for (size_t i = 0; i < grid_.size(); ++i) {
@@ -439,6 +435,10 @@ bool ProprioceptiveLocalizer::gridScores(const RobotData& data, const Eigen::Ref
   }
   isa_ = chosen;
   return true;
+}
+
+bool ProprioceptiveLocalizer::validInput(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r) const noexcept {
+  return data.model == &model_ && r.size() == model_.n() && r.allFinite() && data.pin.J.allFinite();
 }
 
 void ProprioceptiveLocalizer::fitResidualOf(const RobotData& data, const Candidate& c,
@@ -471,8 +471,7 @@ void ProprioceptiveLocalizer::scoreGrid(const RobotData& data, size_t begin, siz
     for (size_t i = begin; i < end; ++i) {
       Candidate c;
       c.s = grid_[i];
-      score(data, c, grid_p_[i], grid_n_[i]);
-      --evaluated_;  // (counted once below, as the kernel's)
+      score(data, c, {grid_soa_[0][i], grid_soa_[1][i], grid_soa_[2][i]}, {grid_soa_[3][i], grid_soa_[4][i], grid_soa_[5][i]});
       for (int d = 0; d < 3; ++d) {
         out_soa_[static_cast<size_t>(d)][i] = c.x[d];
         out_soa_[static_cast<size_t>(3 + d)][i] = c.n[d];
@@ -480,6 +479,8 @@ void ProprioceptiveLocalizer::scoreGrid(const RobotData& data, size_t begin, siz
       }
       out_soa_[9][i] = c.fit2;
     }
+  } else {
+    evaluated_ += static_cast<int>(end - begin);
   }
   // the kernel, link by link (the grid is ordered by link)
   for (size_t a = begin; a < end && isa_ != static_cast<int>(grid_kernel::Isa::kNone);) {
@@ -510,7 +511,6 @@ void ProprioceptiveLocalizer::scoreGrid(const RobotData& data, size_t begin, siz
                     static_cast<int>(e - a), static_cast<grid_kernel::Isa>(isa_));
     a = e;
   }
-  evaluated_ += static_cast<int>(end - begin);
   // the best kRanked pushes, sorted by (fit, index): i grows, so an equal fit goes after
   const double* fit2 = out_soa_[9].data();
   char* rejected = rejected_.data();
@@ -536,24 +536,23 @@ ProprioceptiveLocalizer::Candidate ProprioceptiveLocalizer::gridCandidate(size_t
 
 int ProprioceptiveLocalizer::bestGrid(const Eigen::Vector3d* away_from, bool lower, const Eigen::Vector3d* near,
                                       double radius, bool skip_rejected) const noexcept {
+  const auto qualifies = [&](size_t i) {
+    return !(skip_rejected && rejected_[i]) && !(away_from && (gridX(i) - *away_from).norm() <= params_.ambiguity_distance) &&
+           !(near && (gridX(i) - *near).norm() > radius);
+  };
   // the ranked pushes first, in the scan's order: the first that qualifies is the scan's answer;
   // if the ranking holds every push of the range and none qualifies, neither does any other point
   const size_t range = lower ? 1 : 0;
   for (int j = 0; j < n_ranked_[range]; ++j) {
     const size_t i = static_cast<size_t>(ranked_[range][static_cast<size_t>(j)].i);
-    if (skip_rejected && rejected_[i]) continue;
-    if (away_from && (gridX(i) - *away_from).norm() <= params_.ambiguity_distance) continue;
-    if (near && (gridX(i) - *near).norm() > radius) continue;
-    return static_cast<int>(i);
+    if (qualifies(i)) return static_cast<int>(i);
   }
   if (n_ranked_[range] < kRanked) return -1;
   int best = -1;
   double best_fit = kInf;
   const size_t begin = lower ? 0 : first_candidate_, end = lower ? first_candidate_ : grid_.size();
   for (size_t i = begin; i < end; ++i) {
-    if ((skip_rejected && rejected_[i]) || !(gridFit2(i) < best_fit)) continue;
-    if (away_from && (gridX(i) - *away_from).norm() <= params_.ambiguity_distance) continue;
-    if (near && (gridX(i) - *near).norm() > radius) continue;
+    if (!(gridFit2(i) < best_fit) || !qualifies(i)) continue;
     best = static_cast<int>(i);
     best_fit = gridFit2(i);
   }
@@ -565,7 +564,7 @@ const ProprioceptiveFix& ProprioceptiveLocalizer::update(const RobotData& data, 
                                                          double prior_reach) noexcept {
   fix_ = ProprioceptiveFix{};
   evaluated_ = 0;
-  if (data.model != &model_ || r.size() != model_.n() || !r.allFinite() || !data.pin.J.allFinite()) {
+  if (!validInput(data, r)) {
     fix_.status = LocalizationStatus::kInvalidInput;
     state.agreeing = 0;
     state.tracking = false;

@@ -194,6 +194,8 @@ class ProprioceptiveLocalizer {
     Eigen::Vector3d x = Eigen::Vector3d::Zero(), n = Eigen::Vector3d::Zero(), F = Eigen::Vector3d::Zero();
     double fit2 = 0.0;  ///< squared fit; infinity: not a push
   };
+  /// The model's data, r of size n, r and the joint Jacobians finite.
+  bool validInput(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r) const noexcept;
   void prepareLinks(const RobotData& data, const Eigen::Ref<const Eigen::VectorXd>& r) noexcept;
   void score(const RobotData& data, Candidate& c) noexcept;
   void score(const RobotData& data, Candidate& c, const Eigen::Vector3d& p_link, const Eigen::Vector3d& n_link) noexcept;
@@ -220,8 +222,7 @@ class ProprioceptiveLocalizer {
   ProprioceptiveLocalizerParams params_;
   std::vector<SurfacePoint> grid_;  ///< [0, first_candidate_): links lower_link_..min_link-1, alternatives only
   size_t first_candidate_ = 0;
-  std::vector<Eigen::Vector3d> grid_p_, grid_n_;  ///< the grid's points and outward normals (link frame)
-  std::array<std::vector<double>, 6> grid_soa_;  ///< the same, by coordinate (p x y z, n x y z), for the grid's kernel
+  std::array<std::vector<double>, 6> grid_soa_;  ///< the grid's points and outward normals (link frame), by coordinate (p x y z, n x y z)
   std::array<std::vector<double>, 10> out_soa_;  ///< the kernel's x, n, F (by coordinate) and fit2 per grid point
   int isa_ = -1;  ///< the kernel's instruction set (grid_kernel::Isa), the fastest this processor runs; -1: none
   std::vector<std::vector<Eigen::Isometry3d>> inv_pose_;  ///< per link (index k): cylinder <- link
